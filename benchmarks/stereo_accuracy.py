@@ -1,0 +1,70 @@
+"""How matchable are the renders? Plain OpenCV StereoSGBM against ground-truth disparity on head pixels.
+
+Usage::
+
+    stereohead render --n 300 --lighting daylight --out data/bench/daylight   # one dataset per preset
+    python benchmarks/stereo_accuracy.py data/bench/daylight data/bench/neon data/bench/side-lamp
+
+Prints, per lighting preset and lux, the share of head pixels whose SGBM disparity
+(sub-pixel, 1/16 px) lies within 0.25 px and 1 px of the truth (pixels without a
+disparity count as misses), and the median absolute error.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import defaultdict
+
+import cv2
+import numpy as np
+
+from stereohead.render import open_dataset
+
+
+def sgbm(left_gray: np.ndarray, right_gray: np.ndarray, num_disparities: int = 48, block: int = 5) -> np.ndarray:
+    """Plain OpenCV semi-global matching; float32 disparity in pixels, NaN where invalid."""
+    matcher = cv2.StereoSGBM_create(
+        minDisparity=0, numDisparities=num_disparities, blockSize=block,
+        P1=8 * block * block, P2=32 * block * block, uniquenessRatio=10,
+        speckleWindowSize=100, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+    )
+    d = matcher.compute(left_gray, right_gray).astype(np.float32) / 16.0
+    d[d < 0] = np.nan
+    return d
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("datasets", nargs="+")
+    ap.add_argument("--limit", type=int, default=None, help="samples per dataset")
+    args = ap.parse_args(argv)
+    stats = defaultdict(lambda: [0, 0, 0, []])  # within 0.25, within 1, total, per-sample medians
+    for path in args.datasets:
+        ds = open_dataset(path)
+        if ds.rig.orientation != "horizontal":
+            raise SystemExit(f"{path}: this benchmark expects a horizontal rig")
+        count = len(ds) if args.limit is None else min(args.limit, len(ds))
+        for i in range(count):
+            s = ds[i]
+            gl = cv2.cvtColor(s.left, cv2.COLOR_RGB2GRAY)
+            gr = cv2.cvtColor(s.right, cv2.COLOR_RGB2GRAY)
+            d = sgbm(gl, gr)
+            m = s.mask & np.isfinite(s.disparity)
+            if not m.any():
+                continue
+            err = np.abs(d[m] - s.disparity[m])
+            err = np.where(np.isfinite(err), err, np.inf)
+            key = (s.lighting, s.lux)
+            st = stats[key]
+            st[0] += int((err <= 0.25).sum())
+            st[1] += int((err <= 1.0).sum())
+            st[2] += int(m.sum())
+            st[3].append(float(np.median(err)))
+    print(f"{'lighting':<12}{'lux':>7}{'samples':>9}{'head px':>10}{'<=0.25px':>10}{'<=1px':>8}{'median err':>12}")
+    for (lighting, lux), (q, one, total, medians) in sorted(stats.items()):
+        print(f"{lighting:<12}{lux:>7.0f}{len(medians):>9}{total:>10}{q / total:>10.3f}{one / total:>8.3f}"
+              f"{np.median(medians):>11.3f}px")
+
+
+if __name__ == "__main__":
+    main()

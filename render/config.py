@@ -1,0 +1,187 @@
+"""Render settings: one dataclass, readable from TOML, overridable from the command line.
+
+Every field except ``n``, ``out`` and ``workers`` defines the data: a dataset
+folder remembers them in its manifest and refuses to be extended with others.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..rig import StereoRig
+
+SAMPLERS = ("random", "grid", "sequence")
+DETAILS = ("full", "test")
+#: Fields that do not change what sample i looks like.
+RUN_ONLY_FIELDS = ("n", "out", "workers")
+
+
+def _range(value, name: str) -> tuple[float, float]:
+    lo, hi = (float(x) for x in value)
+    if not lo < hi:
+        raise ValueError(f"{name} range must have low < high, got {lo}:{hi}")
+    return lo, hi
+
+
+@dataclass
+class RenderConfig:
+    """Everything that defines a rendered dataset (see ``stereohead render --help``).
+
+    Angles in degrees, lengths in metres, lux at the face.
+    """
+
+    n: int = 200
+    out: str = "data/renders"
+    workers: int = 1
+    seed: int = 0
+    lighting: list[str] = field(default_factory=lambda: ["daylight", "neon", "side-lamp"])
+    lux: list[float] = field(default_factory=lambda: [230.0])
+    scenario: list[str] = field(default_factory=lambda: ["portrait"])
+    resolution: tuple[int, int] = (320, 240)
+    spp: int = 16
+    max_depth: int = 4
+    identities: tuple[int, int] = (0, 80)
+    sampler: str = "random"
+    sequence_length: int = 300
+    grid_steps: tuple[float, float, float] = (15.0, 10.0, 10.0)
+    pan: tuple[float, float] = (-90.0, 90.0)
+    tilt: tuple[float, float] = (-40.0, 40.0)
+    roll: tuple[float, float] = (-20.0, 20.0)
+    baseline: float = 0.09
+    rig_orientation: str = "horizontal"
+    focal_length_mm: float = 6.0
+    sensor_width_mm: float = 6.66
+    camera_height: float | None = None
+    camera_tilt: float | None = None
+    head_detail: str = "full"
+    lighting_file: str | None = None
+    variant: str | None = None
+    spectral: bool = False
+    shard_size: int = 50
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first setting that is out of bounds."""
+        if self.n < 0:
+            raise ValueError(f"n must be >= 0, got {self.n}")
+        if self.workers < 1:
+            raise ValueError(f"workers must be >= 1, got {self.workers}")
+        if not (1 <= self.spp <= 4096):
+            raise ValueError(f"spp must be in [1, 4096], got {self.spp}")
+        if not (1 <= self.max_depth <= 32):
+            raise ValueError(f"max_depth must be in [1, 32], got {self.max_depth}")
+        w, h = self.resolution
+        if not (16 <= w <= 4096 and 16 <= h <= 4096):
+            raise ValueError(f"resolution {w}x{h} is outside 16..4096 pixels")
+        lo, hi = self.identities
+        if not (0 <= lo < hi):
+            raise ValueError(f"identities must be a range lo:hi with 0 <= lo < hi, got {lo}:{hi}")
+        if self.sampler not in SAMPLERS:
+            raise ValueError(f"sampler must be one of {', '.join(SAMPLERS)}, not {self.sampler!r}")
+        if self.head_detail not in DETAILS:
+            raise ValueError(f"head_detail must be one of {', '.join(DETAILS)}, not {self.head_detail!r}")
+        if not self.lux or any(not (0.1 <= x <= 100000) for x in self.lux):
+            raise ValueError(f"lux values must lie in [0.1, 100000], got {self.lux}")
+        if not self.lighting:
+            raise ValueError("at least one lighting preset is needed")
+        if not self.scenario:
+            raise ValueError("at least one scenario is needed")
+        if self.shard_size < 1:
+            raise ValueError(f"shard_size must be >= 1, got {self.shard_size}")
+        if self.sequence_length < 2:
+            raise ValueError(f"sequence_length must be >= 2, got {self.sequence_length}")
+        for name in ("pan", "tilt", "roll"):
+            setattr(self, name, _range(getattr(self, name), name))
+        self.rig()  # validates baseline, orientation and optics
+
+    def rig(self) -> StereoRig:
+        w, h = self.resolution
+        return StereoRig.from_lens(w, h, self.focal_length_mm, self.sensor_width_mm, self.baseline, self.rig_orientation)
+
+    def settings(self) -> dict:
+        """The JSON-able settings that define the data (all but n, out, workers)."""
+        d = dataclasses.asdict(self)
+        for k in RUN_ONLY_FIELDS:
+            d.pop(k)
+        for k, v in d.items():
+            if isinstance(v, tuple):
+                d[k] = list(v)
+        if self.lighting_file:
+            d["lighting_file"] = str(Path(self.lighting_file).resolve())
+            d["lighting_file_text"] = Path(self.lighting_file).read_text()
+        return d
+
+    def replace(self, **changes) -> "RenderConfig":
+        return dataclasses.replace(self, **changes)
+
+
+def parse_list(text: str, kind=str) -> list:
+    """'a,b,c' -> ['a', 'b', 'c'] (converted with ``kind``)."""
+    items = [t.strip() for t in str(text).split(",") if t.strip()]
+    if not items:
+        raise ValueError(f"empty list {text!r}")
+    return [kind(t) for t in items]
+
+
+def parse_span(text: str, kind=float) -> tuple:
+    """'lo:hi' -> (lo, hi)."""
+    parts = str(text).split(":")
+    if len(parts) != 2:
+        raise ValueError(f"expected a range lo:hi, got {text!r}")
+    return kind(parts[0]), kind(parts[1])
+
+
+def parse_resolution(text: str) -> tuple[int, int]:
+    parts = str(text).lower().split("x")
+    if len(parts) != 2:
+        raise ValueError(f"expected a resolution WIDTHxHEIGHT such as 320x240, got {text!r}")
+    return int(parts[0]), int(parts[1])
+
+
+def _coerce(name: str, value, current):
+    """Turn a TOML or CLI value into the field's type."""
+    if name == "resolution" and isinstance(value, str):
+        return parse_resolution(value)
+    if name == "identities" and isinstance(value, str):
+        return parse_span(value, int)
+    if name in ("pan", "tilt", "roll") and isinstance(value, str):
+        return parse_span(value, float)
+    if name in ("lighting", "scenario") and isinstance(value, str):
+        return parse_list(value)
+    if name == "lux":
+        return parse_list(value, float) if isinstance(value, str) else [float(x) for x in (value if isinstance(value, list) else [value])]
+    if name == "grid_steps" and isinstance(value, str):
+        return tuple(parse_list(value, float))
+    if isinstance(current, tuple) and isinstance(value, list):
+        return tuple(value)
+    return value
+
+
+def load_config(path: str | Path | None = None, **overrides) -> RenderConfig:
+    """Build a :class:`RenderConfig` from an optional TOML file (a ``[render]`` table or top-level keys), then overrides.
+
+    Unknown keys are an error naming the key, so a typo is never silently ignored.
+    """
+    values: dict = {}
+    if path is not None:
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"config file {path} does not exist")
+        try:
+            data = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"config file {path} is not valid TOML: {exc}") from exc
+        values.update(data.get("render", data))
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    defaults = RenderConfig.__dataclass_fields__
+    unknown = sorted(set(values) - set(defaults))
+    if unknown:
+        raise ValueError(f"unknown render setting(s): {', '.join(unknown)}; known: {', '.join(defaults)}")
+    base = RenderConfig()
+    coerced = {k: _coerce(k, v, getattr(base, k)) for k, v in values.items()}
+    return RenderConfig(**{**dataclasses.asdict(base), **coerced})

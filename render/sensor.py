@@ -1,0 +1,139 @@
+"""Camera sensor model: from rendered radiance to the 8-bit images a real stereo camera gives.
+
+Rendered pixels are linear RGB radiance in Mitsuba's units (emitters in W/(sr nm)
+scale, scene in metres). The model converts them to luminance units (cd/m^2),
+integrates photo-electrons over an exposure time chosen by auto exposure,
+adds shot and read noise, applies analog gain, white balance, an sRGB tone
+curve and 8-bit quantisation. Auto exposure first lengthens the exposure up to
+``max_exposure_s`` (the frame time), then raises the gain up to ``max_gain``;
+past that the image gets darker. So a 35-lux frame is noisier (fewer
+electrons, more gain) and darker than a 230-lux one, not a scaled copy.
+
+Both cameras of the pair share one exposure and gain (a synchronised rig) and
+draw independent noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+#: mitsuba.MI_CIE_Y_NORMALIZATION (1 / integral of ybar over Mitsuba's CIE tables), copied so that
+#: this module needs no Mitsuba variant; tests check it against Mitsuba's value.
+CIE_Y_NORMALIZATION = 0.009367658735689113
+#: Linear sRGB / Rec.709 luminance weights.
+LUMA = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Parameters of the simulated camera (defaults: a 2004-era CMOS stereo head, f/2 lens).
+
+    Parameters
+    ----------
+    electrons_per_nit_second : float
+        Photo-electrons per pixel per (cd/m^2 * s) of scene luminance.
+    full_well : float
+        Electrons at which a pixel saturates (digital value 1.0 at gain 1).
+    read_noise : float
+        Read noise, electrons rms.
+    target_level : float
+        Auto exposure aims the mean linear signal of the frame at this fraction of full scale.
+    max_exposure_s, min_exposure_s : float
+        Exposure time limits (max = frame time at 30 fps).
+    max_gain : float
+        Largest analog gain auto exposure may use.
+    white_balance : {"gray-world", "none"}
+        Per-channel gains that make the frame's mean neutral (clipped to [0.5, 2]), as a camera's auto white balance.
+    """
+
+    electrons_per_nit_second: float = 1200.0
+    full_well: float = 10000.0
+    read_noise: float = 5.0
+    target_level: float = 0.18
+    max_exposure_s: float = 1.0 / 30.0
+    min_exposure_s: float = 1.0e-4
+    max_gain: float = 8.0
+    white_balance: str = "gray-world"
+
+    def __post_init__(self) -> None:
+        if self.white_balance not in ("gray-world", "none"):
+            raise ValueError(f"white_balance must be 'gray-world' or 'none', not {self.white_balance!r}")
+        for name in ("electrons_per_nit_second", "full_well", "target_level", "max_exposure_s", "min_exposure_s", "max_gain"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"sensor parameter {name} must be positive, got {getattr(self, name)}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Exposure:
+    """What auto exposure chose for a frame."""
+
+    exposure_s: float
+    gain: float
+    mean_luminance: float  # cd/m^2, metered
+    wb_gains: tuple[float, float, float]
+
+
+def radiance_to_luminance_units(rgb: np.ndarray) -> np.ndarray:
+    """Scale Mitsuba RGB radiance so that its luma is luminance in cd/m^2."""
+    return rgb * np.float32(683.0 / CIE_Y_NORMALIZATION)
+
+
+def auto_expose(left_nits: np.ndarray, model: SensorModel) -> Exposure:
+    """Choose exposure time, gain and white balance from the left image (luminance units).
+
+    Metering is centre-weighted (the middle half of the frame counts double), as most cameras do.
+    """
+    h, w = left_nits.shape[:2]
+    luma = left_nits @ LUMA
+    weights = np.ones((h, w), dtype=np.float32)
+    weights[h // 4: 3 * h // 4, w // 4: 3 * w // 4] = 2.0
+    mean_lum = float(max((luma * weights).sum() / weights.sum(), 1e-6))
+    needed = model.target_level * model.full_well / (model.electrons_per_nit_second * mean_lum)  # exposure * gain
+    exposure = float(np.clip(needed, model.min_exposure_s, model.max_exposure_s))
+    gain = float(np.clip(needed / exposure, 1.0, model.max_gain))
+    if model.white_balance == "gray-world":
+        channel_means = left_nits.reshape(-1, 3).mean(0) + 1e-9
+        wb = np.clip(channel_means @ LUMA / channel_means, 0.5, 2.0)
+    else:
+        wb = np.ones(3)
+    return Exposure(exposure, gain, mean_lum, tuple(float(x) for x in wb))
+
+
+def srgb_encode(linear: np.ndarray) -> np.ndarray:
+    """The sRGB transfer curve on values in [0, 1]."""
+    linear = np.clip(linear, 0.0, 1.0)
+    return np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * np.power(linear, 1.0 / 2.4) - 0.055)
+
+
+def capture(radiance: np.ndarray, exposure: Exposure, model: SensorModel, rng: np.random.Generator) -> np.ndarray:
+    """One camera's 8-bit RGB image from its linear radiance image.
+
+    Parameters
+    ----------
+    radiance : (H, W, 3) float32
+        Rendered linear RGB radiance.
+    exposure : Exposure
+        From :func:`auto_expose` (shared by both cameras of a pair).
+    model : SensorModel
+    rng : numpy Generator
+        Source of the noise; seed it from the sample index for determinism.
+    """
+    scale = np.float32(683.0 / CIE_Y_NORMALIZATION * model.electrons_per_nit_second * exposure.exposure_s)
+    electrons = np.maximum(radiance.astype(np.float32) * scale, 0.0)
+    # Shot noise (Poisson, Gaussian approximation: electrons are plentiful except in black areas) and read noise.
+    sigma = np.sqrt(electrons + np.float32(model.read_noise ** 2))
+    noisy = electrons + sigma * rng.standard_normal(electrons.shape, dtype=np.float32)
+    signal = noisy * np.float32(exposure.gain / model.full_well)
+    signal *= np.asarray(exposure.wb_gains, dtype=np.float32)
+    return np.round(srgb_encode(signal) * 255.0).astype(np.uint8)
+
+
+def capture_pair(left: np.ndarray, right: np.ndarray, model: SensorModel, rng: np.random.Generator):
+    """Auto-expose on the left view and capture both views; returns (left_u8, right_u8, Exposure)."""
+    exposure = auto_expose(radiance_to_luminance_units(left), model)
+    return capture(left, exposure, model, rng), capture(right, exposure, model, rng), exposure

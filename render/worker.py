@@ -1,0 +1,186 @@
+"""One render worker: loaded Mitsuba scenes, updated in place, turning sample specs into samples.
+
+A worker keeps one :class:`~stereohead.render.scene.StereoScene` per light and
+room layout it has met (a lighting preset's sources and a scenario's room
+pieces fix the scene's shapes), loaded on first use and then only updated.
+Built heads and room textures are cached, so a sample costs one ``mi.render``
+plus a ray cast for ground truth and the sensor model.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..heads import build_head, pose_head, sample_identity
+from ..rig import StereoRig
+from ..scenes import (
+    RigOptions, build_lights, load_presets, room_meshes, room_textures, sample_setup, second_camera_to_world,
+    spectrum_samples,
+)
+from .config import RenderConfig
+from .recipe import SampleSpec, rng_for
+from .scene import LightSlot, StereoScene, Surface
+from .sensor import SensorModel, capture_pair
+
+LANDMARK_NAMES = ("nose_tip", "left_eye_outer", "left_eye_inner", "right_eye_inner", "right_eye_outer", "head_centre", "chin")
+_SETUP_STREAM, _LIGHT_STREAM = 201, 203
+
+
+def body_to_world(camera_position: np.ndarray, head_pivot: np.ndarray, body_yaw_deg: float) -> np.ndarray:
+    """Rotation from the head frame at rest (torso upright, facing the camera horizontally) to the world.
+
+    Head frame axes: x = the person's left, y = down, z = backwards (see :mod:`stereohead.pose`).
+    World: z up. ``body_yaw_deg`` turns the torso away from the camera about the vertical.
+    """
+    to_camera = np.asarray(camera_position, float) - np.asarray(head_pivot, float)
+    to_camera[2] = 0.0
+    norm = np.linalg.norm(to_camera)
+    forward = to_camera / norm if norm > 1e-9 else np.array([0.0, -1.0, 0.0])
+    a = np.radians(body_yaw_deg)
+    c, s = np.cos(a), np.sin(a)
+    forward = np.array([c * forward[0] - s * forward[1], s * forward[0] + c * forward[1], 0.0])
+    up = np.array([0.0, 0.0, 1.0])
+    return np.stack([np.cross(up, forward), -up, -forward], axis=1)
+
+
+class _LRU(OrderedDict):
+    def __init__(self, size: int):
+        super().__init__()
+        self.size = size
+
+    def get_or_make(self, key, make):
+        if key in self:
+            self.move_to_end(key)
+            return self[key]
+        value = make()
+        self[key] = value
+        while len(self) > self.size:
+            self.popitem(last=False)
+        return value
+
+
+@dataclass
+class Timing:
+    """Seconds spent, for throughput reports."""
+
+    render: float = 0.0  # inside mi.render
+    total: float = 0.0  # the whole render_sample
+    samples: int = 0
+
+
+class Worker:
+    """Renders samples of one configuration.
+
+    Parameters
+    ----------
+    config : RenderConfig
+    mi : module
+        mitsuba with its variant set.
+    """
+
+    def __init__(self, config: RenderConfig, mi):
+        self.config, self.mi = config, mi
+        self.rig: StereoRig = config.rig()
+        self.presets = load_presets(config.lighting_file)
+        for name in config.lighting:
+            if name not in self.presets:
+                raise ValueError(f"unknown lighting preset {name!r}; known: {', '.join(sorted(self.presets))}")
+        self.sensor = SensorModel()
+        self.rig_options = RigOptions(camera_height=config.camera_height, tilt_deg=config.camera_tilt)
+        self._scenes: dict = {}
+        self._heads = _LRU(256)
+        self._textures = room_textures(config.seed)
+        self._tinted = _LRU(512)
+        self.timing = Timing()
+
+    # -- building blocks ------------------------------------------------------------------------
+    def _head(self, identity: int):
+        return self._heads.get_or_make(identity, lambda: build_head(sample_identity(identity), self.config.head_detail))
+
+    def _room_albedo(self, material: str, tint) -> tuple[object, np.ndarray]:
+        key = (material, tuple(np.round(np.asarray(tint, float), 4)))
+        tex = self._tinted.get_or_make(key, lambda: (self._textures[material] * np.asarray(tint, np.float32)).astype(np.float32))
+        return key, tex
+
+    def layout(self, spec: SampleSpec):
+        """Geometry of a sample in world coordinates: (surfaces, head_face_masks, lights, cameras, landmarks)."""
+        room, placement = sample_setup(spec.scenario, rng_for(spec.scene_seed, 0, _SETUP_STREAM), self.rig_options, self.rig)
+        rng_light = rng_for(spec.scene_seed, 0, _LIGHT_STREAM)
+        left_to_world = placement.camera_to_world
+        right_to_world = second_camera_to_world(left_to_world, self.rig)
+        camera_position = left_to_world[:3, 3]
+
+        asset = self._head(spec.identity)
+        R_world_body = body_to_world(camera_position, placement.head_pivot, placement.body_yaw_deg)
+        R_world_head = left_to_world[:3, :3] @ spec.pose.matrix()
+        posed = pose_head(asset, R_world_body.T @ R_world_head)
+        pivot = np.asarray(placement.head_pivot, np.float64)
+        surfaces, head_faces = [], []
+        for part, verts in zip(asset.parts, posed.vertices):
+            world = (verts.astype(np.float64) @ R_world_body.T + pivot).astype(np.float32)
+            surfaces.append((Surface(part.name, world, part.faces, part.uv, part.albedo, part.roughness, part.specular,
+                                     smooth=True),
+                             (("head", spec.identity, part.name), part.albedo)))
+            head_faces.append(np.asarray(part.head_faces, bool))
+        for piece in room_meshes(room, placement):
+            key, tex = self._room_albedo(piece.material, piece.tint)
+            surfaces.append((Surface(piece.name, piece.vertices, piece.faces, piece.uv, tex, roughness=0.8, specular=0.2),
+                             (key, tex)))
+            head_faces.append(np.zeros(len(piece.faces), bool))
+        head_world = pivot + R_world_body @ np.asarray(posed.landmarks["head_centre"], float)
+        lights = build_lights(self.presets[spec.lighting], spec.lux, room, head_world, camera_position, rng_light)
+        landmarks_world = np.array([pivot + R_world_body @ np.asarray(posed.landmarks[n], float) for n in LANDMARK_NAMES])
+        return surfaces, head_faces, lights, (left_to_world, right_to_world), landmarks_world, placement
+
+    def _scene_for(self, spec: SampleSpec, surfaces, lights) -> StereoScene:
+        key = (spec.scenario, tuple((s.name, len(s.vertices), len(s.faces), s.albedo.shape) for s, _ in surfaces),
+               tuple((l.name, l.kind, l.spectrum) for l in lights))
+        if key not in self._scenes:
+            slots = [LightSlot(l.name, l.kind, tuple(zip(*spectrum_samples(l.spectrum)))) for l in lights]
+            self._scenes[key] = StereoScene(self.mi, self.rig, [s for s, _ in surfaces], slots, self.config.max_depth)
+        return self._scenes[key]
+
+    # -- one sample -----------------------------------------------------------------------------
+    def render_sample(self, spec: SampleSpec) -> dict:
+        """Render one sample; returns the dataset writer's sample dict."""
+        t0 = time.perf_counter()
+        surfaces, head_faces, lights, (left_to_world, right_to_world), landmarks_world, placement = self.layout(spec)
+        scene = self._scene_for(spec, surfaces, lights)
+        scene.update_surfaces({s.name: s.vertices for s, _ in surfaces}, {s.name: tex for s, tex in surfaces})
+        scene.update_lights({l.name: (l.position if l.kind == "point" else l.to_world, l.intensity) for l in lights})
+        scene.update_cameras(left_to_world, right_to_world)
+        scene.commit()
+        t1 = time.perf_counter()
+        left_lin, right_lin = scene.render(spec.render_seed, self.config.spp)
+        t2 = time.perf_counter()
+        depth, surface, triangle = scene.cast_ground_truth()
+        mask = np.zeros(depth.shape, bool)
+        for k, faces in enumerate(head_faces):
+            if faces.any():
+                here = surface == k
+                mask[here] = faces[triangle[here]]
+        left, right, exposure = capture_pair(left_lin, right_lin, self.sensor, np.random.default_rng(spec.noise_seed))
+        world_to_cam = np.linalg.inv(left_to_world)
+        lm_cam = landmarks_world @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
+        sample = {
+            "left": left, "right": right, "depth": depth, "mask": mask,
+            "pose": spec.pose.as_array().astype(np.float32),
+            "landmarks_3d": lm_cam.astype(np.float32),
+            "landmarks_2d": self.rig.project(lm_cam).astype(np.float32),
+            "identity": spec.identity, "lighting": spec.lighting, "lux": spec.lux, "scenario": spec.scenario,
+            "sequence": spec.sequence, "frame": spec.frame,
+            "meta": {
+                "exposure_s": exposure.exposure_s, "gain": exposure.gain, "metered_luminance": exposure.mean_luminance,
+                "distance": float(placement.distance), "head_pivot": [float(x) for x in placement.head_pivot],
+                "body_yaw_deg": float(placement.body_yaw_deg), "camera_to_world": left_to_world.round(6).tolist(),
+            },
+        }
+        t3 = time.perf_counter()
+        self.timing.render += t2 - t1
+        self.timing.total += t3 - t0
+        self.timing.samples += 1
+        return sample

@@ -1,0 +1,142 @@
+"""Stereo rig calibration in OpenCV's conventions (the code that also runs on the robot).
+
+The *left* camera is the reference camera; its frame is the camera frame of
+:mod:`stereohead.pose`. Pairs are rectified: both cameras share the intrinsics
+``K`` and have no distortion. The second ("right") camera sits
+
+* ``horizontal`` rig: ``baseline`` metres along +x (to the right), so a point at
+  depth z appears ``d = fx * baseline / z`` pixels further *left* in the right
+  image: ``x_right = x_left - d``;
+* ``vertical`` rig: ``baseline`` metres along +y (below the reference camera),
+  so ``y_second = y_reference - d`` with ``d = fy * baseline / z``.
+
+OpenCV's stereo extrinsics map left-camera points into the right camera:
+``X_right = R @ X_left + T``; here ``R = I`` and ``T = -offset``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+#: Videre MEGA-D-like default: 6 mm lens on a 1/2" sensor, about 58 deg horizontal field of view.
+DEFAULT_HFOV_DEG = 58.0
+DEFAULT_BASELINE_M = 0.09
+
+
+@dataclass(frozen=True)
+class StereoRig:
+    """Intrinsics and baseline of a rectified stereo pair.
+
+    Parameters
+    ----------
+    width, height : int
+        Image size in pixels.
+    fx, fy, cx, cy : float
+        Pinhole intrinsics in pixels (OpenCV: pixel centres at integer coordinates).
+    baseline : float
+        Distance between the optical centres, metres.
+    orientation : {"horizontal", "vertical"}
+        Direction of the baseline, see module docstring.
+    """
+
+    width: int = 320
+    height: int = 240
+    fx: float = 0.0
+    fy: float = 0.0
+    cx: float = 0.0
+    cy: float = 0.0
+    baseline: float = DEFAULT_BASELINE_M
+    orientation: str = "horizontal"
+
+    def __post_init__(self) -> None:
+        if self.width < 8 or self.height < 8:
+            raise ValueError(f"rig resolution {self.width}x{self.height} is too small")
+        if not (0.005 <= self.baseline <= 2.0):
+            raise ValueError(f"baseline {self.baseline} m is outside [0.005, 2] m")
+        if self.orientation not in ("horizontal", "vertical"):
+            raise ValueError(f"rig orientation must be 'horizontal' or 'vertical', not {self.orientation!r}")
+        if self.fx <= 0 or self.fy <= 0:
+            raise ValueError(f"focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
+
+    @classmethod
+    def from_fov(
+        cls,
+        width: int = 320,
+        height: int = 240,
+        hfov_deg: float = DEFAULT_HFOV_DEG,
+        baseline: float = DEFAULT_BASELINE_M,
+        orientation: str = "horizontal",
+    ) -> "StereoRig":
+        """Rig with square pixels, principal point at the image centre and the given horizontal FOV."""
+        if not (5.0 <= hfov_deg <= 150.0):
+            raise ValueError(f"horizontal field of view {hfov_deg} deg is outside [5, 150] deg")
+        fx = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
+        return cls(width, height, fx, fx, (width - 1) / 2.0, (height - 1) / 2.0, baseline, orientation)
+
+    @classmethod
+    def from_lens(
+        cls,
+        width: int = 320,
+        height: int = 240,
+        focal_length_mm: float = 6.0,
+        sensor_width_mm: float = 6.66,
+        baseline: float = DEFAULT_BASELINE_M,
+        orientation: str = "horizontal",
+    ) -> "StereoRig":
+        """Rig from a lens focal length and the sensor's active width (MEGA-D: 1280 px of 5.2 um)."""
+        if focal_length_mm <= 0 or sensor_width_mm <= 0:
+            raise ValueError("focal length and sensor width must be positive")
+        hfov = 2.0 * math.degrees(math.atan(sensor_width_mm / 2.0 / focal_length_mm))
+        return cls.from_fov(width, height, hfov, baseline, orientation)
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1]], dtype=np.float64)
+
+    @property
+    def second_camera_offset(self) -> np.ndarray:
+        """Position of the second camera's centre in the left (reference) camera frame, metres."""
+        axis = np.array([1.0, 0.0, 0.0]) if self.orientation == "horizontal" else np.array([0.0, 1.0, 0.0])
+        return self.baseline * axis
+
+    @property
+    def disparity_focal(self) -> float:
+        """Focal length (pixels) along the baseline direction."""
+        return self.fx if self.orientation == "horizontal" else self.fy
+
+    def depth_to_disparity(self, z: np.ndarray) -> np.ndarray:
+        """Disparity in pixels of points at depth ``z`` (metres); NaN where z is not positive."""
+        z = np.asarray(z, dtype=np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(z > 0, self.disparity_focal * self.baseline / z, np.nan)
+
+    def disparity_to_depth(self, d: np.ndarray) -> np.ndarray:
+        """Depth in metres from disparity in pixels; NaN where d is not positive."""
+        d = np.asarray(d, dtype=np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(d > 0, self.disparity_focal * self.baseline / d, np.nan)
+
+    def project(self, points_cam: np.ndarray) -> np.ndarray:
+        """Project (N, 3) left-camera points to (N, 2) pixel coordinates (x, y)."""
+        p = np.asarray(points_cam, dtype=np.float64)
+        uv = (self.K @ p.T).T
+        return uv[:, :2] / uv[:, 2:3]
+
+    def opencv_calibration(self) -> dict:
+        """The calibration as OpenCV's ``stereoCalibrate`` reports it: K1, D1, K2, D2, R, T (metres)."""
+        return {
+            "K1": self.K, "D1": np.zeros(5), "K2": self.K, "D2": np.zeros(5),
+            "R": np.eye(3), "T": -self.second_camera_offset,
+            "image_size": (self.width, self.height), "baseline": self.baseline,
+            "orientation": self.orientation,
+        }
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "StereoRig":
+        return cls(**{k: d[k] for k in ("width", "height", "fx", "fy", "cx", "cy", "baseline", "orientation")})

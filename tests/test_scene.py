@@ -1,0 +1,105 @@
+"""The Mitsuba view: camera geometry, ground truth and in-place updates on a tiny scene."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from stereohead.rig import StereoRig
+from stereohead.render.scene import LightSlot, StereoScene, Surface
+
+WHITE = ((400.0, 1.0), (700.0, 1.0))
+
+
+def _ball(center, radius=0.1):
+    m = trimesh.creation.icosphere(3, radius=radius)
+    v = np.asarray(m.vertices, np.float32)
+    uv = (v[:, :2] / radius * 0.5 + 0.5).astype(np.float32)
+    tex = np.random.default_rng(0).uniform(0.3, 0.9, (32, 32, 3)).astype(np.float32)
+    return v, Surface("ball", v + np.asarray(center, np.float32), np.asarray(m.faces), uv, tex, smooth=True)
+
+
+def _wall(z=3.0):
+    return Surface("wall", np.array([[-5, -5, z], [5, -5, z], [5, 5, z], [-5, 5, z]], np.float32),
+                   np.array([[0, 1, 2], [0, 2, 3]]), np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float32),
+                   np.full((4, 4, 3), 0.5, np.float32))
+
+
+def _scene(mi, rig, center):
+    v0, ball = _ball(center)
+    sc = StereoScene(mi, rig, [_wall(), ball], [LightSlot("lamp", "point", WHITE)], max_depth=2)
+    right = np.eye(4)
+    right[:3, 3] = rig.second_camera_offset
+    sc.update_cameras(np.eye(4), right)
+    sc.update_lights({"lamp": (np.zeros(3), 1.0)})
+    sc.commit()
+    return sc, v0
+
+
+def _centroid(img):
+    lum = img.mean(-1)
+    ys, xs = np.nonzero(lum > 0.5 * lum.max())
+    return np.array([xs.mean(), ys.mean()])
+
+
+@pytest.mark.parametrize("orientation", ["horizontal", "vertical"])
+def test_images_and_ground_truth_follow_opencv_geometry(mi, orientation):
+    rig = StereoRig.from_fov(64, 48, orientation=orientation)
+    center = np.array([0.3, -0.1, 1.5])
+    sc, _ = _scene(mi, rig, center)
+    left, right = sc.render(seed=0, spp=4)
+    depth, surface, _ = sc.cast_ground_truth()
+    expected = rig.project(center[None])[0]
+    ys, xs = np.nonzero(surface == 1)
+    np.testing.assert_allclose([xs.mean(), ys.mean()], expected, atol=0.5)  # mask around the projection
+    np.testing.assert_allclose(_centroid(left), expected, atol=1.0)  # render agrees with the ray cast
+    # nearest point of the sphere has z = center z - r
+    assert np.nanmin(depth[surface == 1]) == pytest.approx(center[2] - 0.1, abs=0.005)
+    shift = _centroid(left) - _centroid(right)
+    d = rig.depth_to_disparity(1.45)
+    axis = 0 if orientation == "horizontal" else 1
+    assert shift[axis] == pytest.approx(d, abs=0.6)
+    assert abs(shift[1 - axis]) < 0.3
+    # depth of the wall pixels is its plane z = 3
+    np.testing.assert_allclose(depth[surface == 0], 3.0, rtol=1e-5)
+
+
+def test_principal_point_offset(mi):
+    rig0 = StereoRig.from_fov(64, 48)
+    rig = StereoRig(64, 48, rig0.fx, rig0.fy, rig0.cx + 6, rig0.cy - 4, rig0.baseline)
+    center = np.array([0.0, 0.0, 1.5])
+    sc, _ = _scene(mi, rig, center)
+    left, _ = sc.render(seed=0, spp=4)
+    _, surface, _ = sc.cast_ground_truth()
+    ys, xs = np.nonzero(surface == 1)
+    np.testing.assert_allclose([xs.mean(), ys.mean()], [rig.cx, rig.cy], atol=0.5)
+    np.testing.assert_allclose(_centroid(left), [rig.cx, rig.cy], atol=1.0)
+
+
+def test_in_place_updates_leave_no_state(mi):
+    rig = StereoRig.from_fov(64, 48)
+    sc, v0 = _scene(mi, rig, [0.0, 0.0, 1.5])
+    first, _ = sc.render(seed=3, spp=4)
+    sc.update_surfaces({"ball": v0 + np.float32([0.2, 0.1, 1.2])})
+    sc.commit()
+    moved, _ = sc.render(seed=3, spp=4)
+    sc.update_surfaces({"ball": v0 + np.float32([0.0, 0.0, 1.5])})
+    sc.commit()
+    again, _ = sc.render(seed=3, spp=4)
+    assert not np.array_equal(first, moved)
+    np.testing.assert_array_equal(first, again)  # same state + same seed = same bits
+
+
+def test_light_intensity_scales_linearly(mi):
+    rig = StereoRig.from_fov(64, 48)
+    sc, _ = _scene(mi, rig, [0.0, 0.0, 1.5])
+    one, _ = sc.render(seed=1, spp=4)
+    sc.update_lights({"lamp": (np.zeros(3), 3.0)})
+    sc.commit()
+    three, _ = sc.render(seed=1, spp=4)
+    np.testing.assert_allclose(three, 3 * one, rtol=1e-4, atol=1e-7)
+
+
+def test_non_square_pixels_refused(mi):
+    rig = StereoRig(64, 48, 60.0, 70.0, 31.5, 23.5)
+    with pytest.raises(ValueError, match="square pixels"):
+        StereoScene(mi, rig, [_wall()], [LightSlot("lamp", "point", WHITE)])

@@ -1,0 +1,60 @@
+"""Sensor model: auto exposure, noise and the look of dark frames."""
+
+import numpy as np
+import pytest
+
+from stereohead.render.sensor import CIE_Y_NORMALIZATION, SensorModel, capture_pair
+
+
+def _scene_at(lux: float, shape=(48, 64)) -> np.ndarray:
+    """A textured gray-ish Lambertian scene lit with ``lux``: radiance in Mitsuba units."""
+    rng = np.random.default_rng(1)
+    albedo = rng.uniform(0.1, 0.6, shape + (1,)).repeat(3, -1).astype(np.float32)
+    nits = albedo * lux / np.pi
+    return (nits * CIE_Y_NORMALIZATION / 683.0).astype(np.float32)
+
+
+def test_cie_constant_matches_mitsuba(mi):
+    assert CIE_Y_NORMALIZATION == pytest.approx(mi.MI_CIE_Y_NORMALIZATION, rel=1e-6)
+
+
+def test_dark_frames_are_noisier_not_scaled():
+    model = SensorModel()
+    frames = {}
+    for lux in (230.0, 35.0):
+        scene = _scene_at(lux)
+        # the same frame captured twice with different noise: their difference is pure noise
+        a, _, exp_a = capture_pair(scene, scene, model, np.random.default_rng(0))
+        b, _, _ = capture_pair(scene, scene, model, np.random.default_rng(1))
+        frames[lux] = (a.astype(float), b.astype(float), exp_a)
+    bright, dark = frames[230.0], frames[35.0]
+    noise = {lux: np.std(f[0] - f[1]) / np.sqrt(2) / max(f[0].mean(), 1) for lux, f in frames.items()}
+    assert noise[35.0] > 1.8 * noise[230.0]  # relative noise rises as light falls
+    assert dark[2].gain > bright[2].gain  # auto exposure turned the gain up
+    assert dark[0].mean() < bright[0].mean()  # and still could not reach the target level
+
+
+def test_capture_is_deterministic_and_uint8():
+    scene = _scene_at(110.0)
+    a = capture_pair(scene, scene * 0.9, SensorModel(), np.random.default_rng(5))
+    b = capture_pair(scene, scene * 0.9, SensorModel(), np.random.default_rng(5))
+    assert a[0].dtype == np.uint8 and a[0].shape == scene.shape
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    assert not np.array_equal(a[0], a[1])  # independent noise, different scene
+
+
+def test_exposure_adapts_to_light():
+    model = SensorModel()
+    bright = capture_pair(_scene_at(5000.0), _scene_at(5000.0), model, np.random.default_rng(0))
+    normal = capture_pair(_scene_at(230.0), _scene_at(230.0), model, np.random.default_rng(0))
+    # 20x more light, yet similar image brightness: the exposure time went down
+    assert bright[2].exposure_s < normal[2].exposure_s
+    assert abs(bright[0].mean() - normal[0].mean()) < 0.25 * normal[0].mean()
+
+
+def test_bad_sensor_settings():
+    with pytest.raises(ValueError, match="white_balance"):
+        SensorModel(white_balance="auto")
+    with pytest.raises(ValueError, match="max_gain"):
+        SensorModel(max_gain=0)
