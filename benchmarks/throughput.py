@@ -5,8 +5,8 @@ Usage::
     python benchmarks/throughput.py --n 2000 --spp 16 --resolution 320x240
 
 Renders ``n`` samples of the default recipe in this process (one worker, all
-cores, nothing written to disk), after ``warmup`` samples that load the scenes
-and compile the kernels. Reports pairs per second, the ratio of the whole
+cores, nothing written to disk), after building every identity's head and
+rendering ``warmup`` samples that load the scenes and compile the kernels. Reports pairs per second, the ratio of the whole
 per-sample loop's time to the time spent inside ``mi.render`` alone, resident
 memory at the end of warm-up and at the end, and the projected time for
 ``stereohead render --n 50000``.
@@ -43,6 +43,9 @@ def main(argv=None) -> None:
     config = load_config(spp=args.spp, resolution=args.resolution)
     mi = load_mitsuba(config.variant, config.spectral)
     worker = Worker(config, mi)
+    t = time.perf_counter()
+    worker.prepare()  # steady state: every identity's head built and cached, as after the first minutes of a long run
+    print(f"built {config.identities[1] - config.identities[0]} heads in {time.perf_counter() - t:.1f} s")
     for i in range(args.warmup):
         worker.render_sample(sample_spec(config, 10**6 + i))
     rss0 = rss_mib()

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..rig import StereoRig
+from ..scenes import SCENARIOS, load_presets
 
 SAMPLERS = ("random", "grid", "sequence")
 DETAILS = ("full", "test")
@@ -42,7 +43,7 @@ class RenderConfig:
     scenario: list[str] = field(default_factory=lambda: ["portrait"])
     resolution: tuple[int, int] = (320, 240)
     spp: int = 16
-    max_depth: int = 4
+    max_depth: int = 2  # direct light only; the presets carry fill sources for the bounce light (see README)
     identities: tuple[int, int] = (0, 80)
     sampler: str = "random"
     sequence_length: int = 300
@@ -89,8 +90,17 @@ class RenderConfig:
             raise ValueError(f"lux values must lie in [0.1, 100000], got {self.lux}")
         if not self.lighting:
             raise ValueError("at least one lighting preset is needed")
+        if self.lighting_file is not None and not Path(self.lighting_file).is_file():
+            raise FileNotFoundError(f"lighting file {self.lighting_file} does not exist")
+        presets = load_presets(self.lighting_file)
+        unknown = [name for name in self.lighting if name not in presets]
+        if unknown:
+            raise ValueError(f"unknown lighting preset(s) {', '.join(unknown)}; known: {', '.join(sorted(presets))}")
         if not self.scenario:
             raise ValueError("at least one scenario is needed")
+        unknown = [name for name in self.scenario if name not in SCENARIOS]
+        if unknown:
+            raise ValueError(f"unknown scenario(s) {', '.join(unknown)}; known: {', '.join(SCENARIOS)}")
         if self.shard_size < 1:
             raise ValueError(f"shard_size must be >= 1, got {self.shard_size}")
         if self.sequence_length < 2:

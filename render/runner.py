@@ -35,7 +35,10 @@ def _init_worker(config: RenderConfig, threads: int) -> None:
     mi = load_mitsuba(config.variant)
     import drjit as dr
 
-    dr.set_thread_count(threads)
+    # Only when it changes: resizing Dr.Jit's pool in a process that has rendered before made the
+    # next renders differ in the last bits (seen with drjit 1.5.0), and would break byte-identical resumes.
+    if dr.thread_count() != threads:
+        dr.set_thread_count(threads)
     _worker = Worker(config, mi)
 
 

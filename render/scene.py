@@ -15,7 +15,8 @@ renders.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections import OrderedDict
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -23,6 +24,8 @@ from ..rig import StereoRig
 
 #: Mitsuba's camera looks along +z with +x to the left and +y up; OpenCV's has x right, y down.
 _OPENCV_TO_MITSUBA_CAMERA = np.diag([-1.0, -1.0, 1.0, 1.0])
+#: Textures kept on the device for reuse (the room's materials; heads come and go).
+DEVICE_TEXTURE_CACHE = 32
 
 
 @dataclass
@@ -40,7 +43,9 @@ class Surface:
     albedo: np.ndarray
     roughness: float = 0.6
     specular: float = 0.3
-    smooth: bool = False  # shade with interpolated vertex normals (organic shapes) or flat (boxes, walls)
+    normals: np.ndarray | None = None  # (N, 3) unit vertex normals for smooth shading; None = flat facets
+    twosided: bool = False  # open meshes (a bust cut at the chest, hair strands) show their back faces
+    tint: tuple[float, float, float] = (1.0, 1.0, 1.0)  # multiplies the albedo texture
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -61,21 +66,24 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class LightSlot:
-    """The shape of one light (its kind and spectrum); its placement and intensity change per frame."""
+class Emitter:
+    """One rectangular area light for a frame.
 
-    name: str
-    kind: str  # 'point' | 'area_rect'
-    spectrum: tuple  # ((wavelength_nm, relative value), ...)
+    ``to_world`` maps Mitsuba's rectangle ([-1, 1]^2 at z = 0, emitting towards +z) to the
+    world; the spectral radiance is ``scale * values`` at ``wavelengths`` (nm), values being
+    the relative spectrum named ``spectrum`` (the name keys a cache of its RGB conversion).
+    """
+
+    to_world: np.ndarray
+    spectrum: str
+    wavelengths: np.ndarray
+    values: np.ndarray
+    scale: float
 
 
 @dataclass
 class _TextureState:
     key: object = None
-
-
-def _spectrum_dict(spectrum: tuple) -> dict:
-    return {"type": "spectrum", "value": [(float(w), float(v)) for w, v in spectrum]}
 
 
 class StereoScene:
@@ -89,21 +97,30 @@ class StereoScene:
         Intrinsics and baseline; the film holds both views side by side.
     surfaces : list of Surface
         Initial meshes. Their names, vertex and face counts and texture shapes are fixed from here on.
-    lights : list of LightSlot
-        The lights; place them with :meth:`update_lights`.
+    n_lights : int
+        Number of area lights; place them with :meth:`update_lights`. All lights are
+        interchangeable rectangles: Mitsuba orders emitters differently from one load to the next,
+        and the order decides which light a random number samples, so each frame's lights go to
+        the emitters in Mitsuba's order and the image does not depend on it.
+    wavelengths : array
+        The wavelength grid (nm) of every emitter spectrum (spectral variants update values on it).
     max_depth : int
         Path length of the path tracer (3 = direct light plus one bounce).
     """
 
-    def __init__(self, mi, rig: StereoRig, surfaces: list[Surface], lights: list[LightSlot], max_depth: int = 4):
+    def __init__(self, mi, rig: StereoRig, surfaces: list[Surface], n_lights: int, wavelengths: np.ndarray,
+                 max_depth: int = 2):
         if abs(rig.fx - rig.fy) > 1e-6 * rig.fx:
             raise ValueError(f"Mitsuba's perspective camera needs square pixels; rig has fx={rig.fx}, fy={rig.fy}")
         import drjit as dr
 
         self.mi, self.dr, self.rig = mi, dr, rig
         self.surface_names = [s.name for s in surfaces]
-        self._smooth = {s.name: (s.smooth, np.asarray(s.faces)) for s in surfaces}
-        self.light_slots = list(lights)
+        self._smooth = {s.name: s.normals is not None for s in surfaces}
+        self._device_textures: OrderedDict = OrderedDict()
+        self.light_names = [f"light_{k}" for k in range(n_lights)]
+        self._wavelengths = np.asarray(wavelengths, dtype=np.float64)
+        self._spectrum_rgb: dict = {}
         self._spectral = "spectral" in mi.variant()
         scene_dict: dict = {"type": "scene", "integrator": {"type": "path", "max_depth": max_depth}}
         right0 = np.eye(4)
@@ -114,18 +131,19 @@ class StereoScene:
             mesh = self._make_mesh(s)
             self._meshes[s.name] = mesh
             scene_dict[s.name] = mesh
-        for slot in self.light_slots:
-            scene_dict[slot.name] = self._light_dict(slot)
-        self.scene = mi.load_dict(scene_dict)
+        for name in self.light_names:
+            scene_dict[name] = self._light_dict()
+        # Serial loading: parallel loading orders shapes and emitters by completion time, and the
+        # emitter order decides which light each random number samples (same mean, other noise).
+        self.scene = mi.load_dict(scene_dict, parallel=False)
         self.params = mi.traverse(self.scene)
-        self._light_base = {}
-        for slot in self.light_slots:
-            key = f"{slot.name}.intensity.value" if slot.kind == "point" else f"{slot.name}.emitter.radiance.value"
-            if key not in self.params:
-                raise RuntimeError(f"light parameter {key} not found; scene parameters: {list(self.params.keys())}")
-            self._light_base[slot.name] = (key, type(self.params[key])(self.params[key]))
+        order = [e.get_shape().id() if e.get_shape() is not None else e.id() for e in self.scene.emitters()]
+        if sorted(order) != sorted(self.light_names):
+            raise RuntimeError(f"scene emitters {order} do not match the light slots {self.light_names}")
+        self._emitter_order = order
         self._texture_state = {s.name: _TextureState() for s in surfaces}
         self._shape_index = self._shape_ids()
+        self._pixel_rays = None
 
     # -- construction ---------------------------------------------------------------------------
     def _sensor_dict(self, left_to_world: np.ndarray, right_to_world: np.ndarray) -> dict:
@@ -162,30 +180,27 @@ class StereoScene:
     def _make_mesh(self, s: Surface):
         mi = self.mi
         props = mi.Properties()
-        props["bsdf"] = mi.load_dict({
-            "type": "principled", "base_color": self._texture_dict(s.albedo),
+        bsdf = {
+            "type": "principled", "base_color": self._texture_dict(s.albedo * np.asarray(s.tint, np.float32)),
             "roughness": float(s.roughness), "specular": float(s.specular),
-        })
+        }
+        props["bsdf"] = mi.load_dict({"type": "twosided", "bsdf": bsdf} if s.twosided else bsdf)
         mesh = mi.Mesh(s.name, len(s.vertices), len(s.faces), props=props,
-                       has_vertex_normals=s.smooth, has_vertex_texcoords=True)
+                       has_vertex_normals=s.normals is not None, has_vertex_texcoords=True)
         p = mi.traverse(mesh)
         p["vertex_positions"] = mi.Float(np.ascontiguousarray(s.vertices, dtype=np.float32).ravel())
-        if s.smooth:
-            p["vertex_normals"] = mi.Float(vertex_normals(s.vertices, s.faces).ravel())
+        if s.normals is not None:
+            p["vertex_normals"] = mi.Float(np.ascontiguousarray(s.normals, dtype=np.float32).ravel())
         p["faces"] = mi.UInt32(np.ascontiguousarray(s.faces, dtype=np.uint32).ravel())
         p["vertex_texcoords"] = mi.Float(np.ascontiguousarray(s.uv, dtype=np.float32).ravel())
         p.update()
         return mesh
 
-    def _light_dict(self, slot: LightSlot) -> dict:
-        spectrum = _spectrum_dict(slot.spectrum)
-        if slot.kind == "point":
-            return {"type": "point", "position": [0.0, 0.0, -50.0], "intensity": spectrum}
-        if slot.kind == "area_rect":
-            return {"type": "rectangle", "to_world": self.mi.ScalarTransform4f().translate([0, 0, -50]),
-                    "emitter": {"type": "area", "radiance": spectrum},
-                    "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.8, 0.8, 0.8]}}}
-        raise ValueError(f"unknown light kind {slot.kind!r} for light {slot.name!r} (expected 'point' or 'area_rect')")
+    def _light_dict(self) -> dict:
+        flat = [(float(w), 1.0) for w in self._wavelengths]
+        return {"type": "rectangle", "to_world": self.mi.ScalarTransform4f().translate([0, 0, -50]),
+                "emitter": {"type": "area", "radiance": {"type": "spectrum", "value": flat}},
+                "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.8, 0.8, 0.8]}}}
 
     def _shape_ids(self) -> dict[int, int]:
         """Map Mitsuba's per-shape registry id to the index of our surface (lights' rectangles map to -1)."""
@@ -197,44 +212,78 @@ class StereoScene:
         return ids
 
     # -- per-frame updates ------------------------------------------------------------------------
-    def update_surfaces(self, vertices: dict[str, np.ndarray], albedo: dict[str, tuple[object, np.ndarray]] | None = None) -> None:
-        """Move meshes and swap textures.
+    def update_surfaces(self, surfaces: list[Surface], texture_keys: dict[str, object]) -> None:
+        """Move meshes (positions, texture coordinates and, for smooth ones, normals) and swap their textures.
 
-        ``albedo`` maps a surface name to ``(key, texture)``; the upload is skipped when ``key``
-        equals the key of the texture already on that surface.
+        ``texture_keys`` names each surface's albedo texture: the upload is skipped when a
+        surface already shows that texture with that tint. In rgb variants the last few
+        textures stay on the device and the tint is applied there.
         """
         mi, p = self.mi, self.params
-        for name, v in vertices.items():
-            p[f"{name}.vertex_positions"] = mi.Float(np.ascontiguousarray(v, dtype=np.float32).ravel())
-            smooth, faces = self._smooth[name]
-            if smooth:
-                p[f"{name}.vertex_normals"] = mi.Float(vertex_normals(v, faces).ravel())
-        for name, (key, tex) in (albedo or {}).items():
-            state = self._texture_state[name]
-            if key is not None and key == state.key:
+        for s in surfaces:
+            p[f"{s.name}.vertex_positions"] = mi.Float(np.ascontiguousarray(s.vertices, dtype=np.float32).ravel())
+            p[f"{s.name}.vertex_texcoords"] = mi.Float(np.ascontiguousarray(s.uv, dtype=np.float32).ravel())
+            if self._smooth[s.name]:
+                if s.normals is None:
+                    raise ValueError(f"surface {s.name!r} was loaded smooth and needs normals every frame")
+                p[f"{s.name}.vertex_normals"] = mi.Float(np.ascontiguousarray(s.normals, dtype=np.float32).ravel())
+            key = texture_keys.get(s.name)
+            state = self._texture_state[s.name]
+            full_key = (key, tuple(float(t) for t in s.tint))
+            if key is not None and full_key == state.key:
                 continue
-            p[f"{name}.bsdf.base_color.data"] = self._texture_tensor(tex)
-            state.key = key
+            p[self._texture_param(s.name)] = self._tinted_texture(key, s.albedo, s.tint)
+            state.key = full_key if key is not None else None
 
-    def _texture_tensor(self, tex: np.ndarray):
+    def _texture_param(self, name: str) -> str:
+        # a twosided wrapper exposes its inner BSDF as brdf_0
+        nested = f"{name}.bsdf.brdf_0.base_color.data"
+        return nested if nested in self.params else f"{name}.bsdf.base_color.data"
+
+    def _tinted_texture(self, key, albedo: np.ndarray, tint) -> object:
         mi = self.mi
-        tex = np.ascontiguousarray(tex, dtype=np.float32)
-        if not self._spectral:
-            return mi.TensorXf(tex)
-        # Spectral variants store spectral-upsampling coefficients, not RGB: let a bitmap texture compute them.
-        return mi.traverse(mi.load_dict(self._texture_dict(tex)))["data"]
+        if self._spectral:
+            # Spectral variants store spectral-upsampling coefficients, which do not scale linearly
+            # with RGB: tint in RGB and let a bitmap texture compute them.
+            tinted = np.ascontiguousarray(albedo * np.asarray(tint, np.float32), dtype=np.float32)
+            return mi.traverse(mi.load_dict(self._texture_dict(tinted)))["data"]
+        if key is None:
+            base = mi.TensorXf(np.ascontiguousarray(albedo, dtype=np.float32))
+        else:
+            base = self._device_textures.get(key)
+            if base is None:
+                base = mi.TensorXf(np.ascontiguousarray(albedo, dtype=np.float32))
+                self._device_textures[key] = base
+                while len(self._device_textures) > DEVICE_TEXTURE_CACHE:
+                    self._device_textures.popitem(last=False)
+            self._device_textures.move_to_end(key)
+        if tuple(tint) == (1.0, 1.0, 1.0):
+            return base
+        return base * mi.TensorXf(np.asarray(tint, dtype=np.float32))
 
-    def update_lights(self, placements: dict[str, tuple[np.ndarray, float]]) -> None:
-        """Place lights: name -> (position (3,) for points or to_world (4, 4) for rectangles, intensity scale)."""
+    def update_lights(self, emitters: list[Emitter]) -> None:
+        """Place the frame's lights (as many as the scene was built with)."""
+        if len(emitters) != len(self.light_names):
+            raise ValueError(f"scene has {len(self.light_names)} light slots, got {len(emitters)} lights")
         mi, p = self.mi, self.params
-        for slot in self.light_slots:
-            where, scale = placements[slot.name]
-            if slot.kind == "point":
-                p[f"{slot.name}.position"] = mi.Point3f(*np.asarray(where, dtype=np.float64).tolist())
+        for slot, e in zip(self._emitter_order, emitters):
+            p[f"{slot}.to_world"] = mi.Transform4f(np.asarray(e.to_world, dtype=np.float64))
+            if self._spectral:
+                if len(e.values) != len(self._wavelengths) or not np.allclose(e.wavelengths, self._wavelengths):
+                    raise ValueError(f"spectrum {e.spectrum!r} is not on the scene's wavelength grid")
+                p[f"{slot}.emitter.radiance.values"] = mi.Float(np.asarray(e.values, np.float64) * e.scale)
             else:
-                p[f"{slot.name}.to_world"] = mi.Transform4f(np.asarray(where, dtype=np.float64))
-            key, base = self._light_base[slot.name]
-            p[key] = base * float(scale)
+                p[f"{slot}.emitter.radiance.value"] = self._rgb_of(e) * float(e.scale)
+
+    def _rgb_of(self, e: Emitter):
+        """Mitsuba's own RGB of a relative spectrum (what an rgb variant makes of it at load time)."""
+        rgb = self._spectrum_rgb.get(e.spectrum)
+        if rgb is None:
+            pairs = [(float(w), float(v)) for w, v in zip(e.wavelengths, e.values)]
+            texture = self.mi.load_dict({"type": "spectrum", "value": pairs})
+            rgb = self.mi.Color3f(self.mi.traverse(texture)["value"])
+            self._spectrum_rgb[e.spectrum] = rgb
+        return rgb
 
     def update_cameras(self, left_to_world: np.ndarray, right_to_world: np.ndarray) -> None:
         mi, p = self.mi, self.params
@@ -266,19 +315,22 @@ class StereoScene:
             Triangle index within that surface.
         """
         mi, dr, rig = self.mi, self.dr, self.rig
-        u, v = np.meshgrid(np.arange(rig.width, dtype=np.float64), np.arange(rig.height, dtype=np.float64))
-        d_cam = np.stack([(u - rig.cx) / rig.fx, (v - rig.cy) / rig.fy, np.ones_like(u)], -1).reshape(-1, 3)
-        d_cam /= np.linalg.norm(d_cam, axis=1, keepdims=True)
-        R, origin = self._left_to_world[:3, :3], self._left_to_world[:3, 3]
-        d_world = (d_cam @ R.T).astype(np.float32)
-        o = np.broadcast_to(origin.astype(np.float32), d_world.shape)
-        ray = mi.Ray3f(mi.Point3f(np.ascontiguousarray(o.T)), mi.Vector3f(np.ascontiguousarray(d_world.T)))
-        si = self.scene.ray_intersect(ray)
+        if self._pixel_rays is None:
+            u, v = np.meshgrid(np.arange(rig.width, dtype=np.float64), np.arange(rig.height, dtype=np.float64))
+            d = np.stack([(u - rig.cx) / rig.fx, (v - rig.cy) / rig.fy, np.ones_like(u)], -1).reshape(-1, 3)
+            d /= np.linalg.norm(d, axis=1, keepdims=True)
+            self._pixel_rays = (d[:, 2].copy(), mi.Vector3f(np.ascontiguousarray(d.T, dtype=np.float32)))
+        cos_forward, d_cam = self._pixel_rays
+        to_world = mi.Transform4f(self._left_to_world)
+        origin = to_world @ mi.Point3f(0.0, 0.0, 0.0)
+        si = self.scene.ray_intersect(mi.Ray3f(origin, to_world @ d_cam))
+        shape_id = dr.reinterpret_array(mi.UInt32, si.shape)
+        dr.eval(si.t, shape_id, si.prim_index)
         t = np.array(si.t, dtype=np.float64)
-        sid = np.array(dr.reinterpret_array(mi.UInt32, si.shape), dtype=np.int64)
+        sid = np.array(shape_id, dtype=np.int64)
         prim = np.array(si.prim_index, dtype=np.int32)
         hit = np.isfinite(t)
-        depth = np.where(hit, t * d_cam[:, 2], np.nan).astype(np.float32)
+        depth = np.where(hit, t * cos_forward, np.nan).astype(np.float32)
         lut_keys = np.array(sorted(self._shape_index), dtype=np.int64)
         lut_vals = np.array([self._shape_index[k] for k in lut_keys], dtype=np.int16)
         pos = np.clip(np.searchsorted(lut_keys, sid), 0, len(lut_keys) - 1)

@@ -15,6 +15,7 @@ draw independent noise.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -110,6 +111,35 @@ def srgb_encode(linear: np.ndarray) -> np.ndarray:
     return np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * np.power(linear, 1.0 / 2.4) - 0.055)
 
 
+_NOISE_BANK_SIZE = 1 << 22
+
+
+@functools.lru_cache(maxsize=1)
+def _noise_bank() -> np.ndarray:
+    bank = np.random.default_rng(0x5E4503).standard_normal(_NOISE_BANK_SIZE, dtype=np.float32)
+    bank.flags.writeable = False
+    return bank
+
+
+def gaussian_noise(shape: tuple, rng: np.random.Generator) -> np.ndarray:
+    """Standard normal noise of ``shape``: a window of a fixed bank of normal deviates at an offset drawn from ``rng``.
+
+    Drawing 230,000 fresh normal deviates per image cost more than the rest of the
+    sensor model; a random window of a 4-million-value bank is as good for image
+    noise (windows of different frames overlap only by chance) and costs a copy.
+    """
+    count = int(np.prod(shape))
+    if count > _NOISE_BANK_SIZE:
+        return rng.standard_normal(shape, dtype=np.float32)
+    start = int(rng.integers(0, _NOISE_BANK_SIZE - count + 1))
+    return _noise_bank()[start:start + count].reshape(shape).copy()
+
+
+_LUT_MAX = 65535
+#: 8-bit sRGB code of each 16-bit linear level: the tone curve and quantisation in one lookup.
+_SRGB_LUT = np.round(srgb_encode((np.arange(_LUT_MAX + 1) + 0.5) / _LUT_MAX) * 255.0).astype(np.uint8)
+
+
 def capture(radiance: np.ndarray, exposure: Exposure, model: SensorModel, rng: np.random.Generator) -> np.ndarray:
     """One camera's 8-bit RGB image from its linear radiance image.
 
@@ -126,11 +156,13 @@ def capture(radiance: np.ndarray, exposure: Exposure, model: SensorModel, rng: n
     scale = np.float32(683.0 / CIE_Y_NORMALIZATION * model.electrons_per_nit_second * exposure.exposure_s)
     electrons = np.maximum(radiance.astype(np.float32) * scale, 0.0)
     # Shot noise (Poisson, Gaussian approximation: electrons are plentiful except in black areas) and read noise.
-    sigma = np.sqrt(electrons + np.float32(model.read_noise ** 2))
-    noisy = electrons + sigma * rng.standard_normal(electrons.shape, dtype=np.float32)
-    signal = noisy * np.float32(exposure.gain / model.full_well)
-    signal *= np.asarray(exposure.wb_gains, dtype=np.float32)
-    return np.round(srgb_encode(signal) * 255.0).astype(np.uint8)
+    noise = gaussian_noise(electrons.shape, rng)
+    noise *= np.sqrt(electrons + np.float32(model.read_noise ** 2))
+    noisy = electrons
+    noisy += noise
+    noisy *= np.asarray(exposure.wb_gains, dtype=np.float32) * np.float32(exposure.gain / model.full_well * _LUT_MAX)
+    np.clip(noisy, 0, _LUT_MAX, out=noisy)
+    return _SRGB_LUT[noisy.astype(np.uint16)]
 
 
 def capture_pair(left: np.ndarray, right: np.ndarray, model: SensorModel, rng: np.random.Generator):

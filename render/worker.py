@@ -15,18 +15,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..heads import build_head, pose_head, sample_identity
+from ..heads import LANDMARK_NAMES, build_head, pose_head, sample_identity
 from ..rig import StereoRig
 from ..scenes import (
-    RigOptions, build_lights, load_presets, room_meshes, room_textures, sample_setup, second_camera_to_world,
-    spectrum_samples,
+    WAVELENGTHS_NM, RigOptions, build_lights, face_point, load_presets, room_meshes, room_textures, sample_setup,
+    second_camera_to_world, spectrum_samples,
 )
 from .config import RenderConfig
 from .recipe import SampleSpec, rng_for
-from .scene import LightSlot, StereoScene, Surface
+from .scene import Emitter, StereoScene, Surface
 from .sensor import SensorModel, capture_pair
 
-LANDMARK_NAMES = ("nose_tip", "left_eye_outer", "left_eye_inner", "right_eye_inner", "right_eye_outer", "head_centre", "chin")
 _SETUP_STREAM, _LIGHT_STREAM = 201, 203
 
 
@@ -45,6 +44,37 @@ def body_to_world(camera_position: np.ndarray, head_pivot: np.ndarray, body_yaw_
     forward = np.array([c * forward[0] - s * forward[1], s * forward[0] + c * forward[1], 0.0])
     up = np.array([0.0, 0.0, 1.0])
     return np.stack([np.cross(up, forward), -up, -forward], axis=1)
+
+
+#: Edge of the square emitter that stands in for a point lamp: small enough for hard shadows at 0.5 m.
+LAMP_SIZE_M = 0.04
+
+
+def emitters_for(lights, face: np.ndarray) -> list[Emitter]:
+    """Mitsuba emitters for the scene's lights; point lamps become small squares facing ``face``.
+
+    A Lambertian square of area A and radiance L has intensity L * A along its normal, so
+    L = I / A keeps the lamp's intensity (and the calibrated lux) towards the face.
+    """
+    out = []
+    for light in lights:
+        wavelengths, values = spectrum_samples(light.spectrum)
+        if light.kind == "area_rect":
+            out.append(Emitter(np.asarray(light.to_world), light.spectrum, wavelengths, values, float(light.intensity)))
+            continue
+        if light.kind != "point":
+            raise ValueError(f"light {light.name!r} has unknown kind {light.kind!r}")
+        position = np.asarray(light.position, float)
+        normal = face - position
+        normal /= np.linalg.norm(normal)
+        helper = np.array([0.0, 0.0, 1.0]) if abs(normal[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+        u = np.cross(helper, normal)
+        u /= np.linalg.norm(u)
+        v = np.cross(normal, u)
+        to_world = np.eye(4)
+        to_world[:3, 0], to_world[:3, 1], to_world[:3, 2], to_world[:3, 3] = u * LAMP_SIZE_M / 2, v * LAMP_SIZE_M / 2, normal, position
+        out.append(Emitter(to_world, light.spectrum, wavelengths, values, float(light.intensity) / LAMP_SIZE_M ** 2))
+    return out
 
 
 class _LRU(OrderedDict):
@@ -94,17 +124,18 @@ class Worker:
         self._scenes: dict = {}
         self._heads = _LRU(256)
         self._textures = room_textures(config.seed)
-        self._tinted = _LRU(512)
         self.timing = Timing()
+
+    def prepare(self, identities: range | None = None) -> None:
+        """Build (and cache) the heads of ``identities`` (default: the configured range) ahead of rendering."""
+        lo, hi = self.config.identities
+        for identity in identities if identities is not None else range(lo, hi):
+            for part in self._head(identity).parts:
+                part.vertex_normals()  # caches the part's seam welding
 
     # -- building blocks ------------------------------------------------------------------------
     def _head(self, identity: int):
         return self._heads.get_or_make(identity, lambda: build_head(sample_identity(identity), self.config.head_detail))
-
-    def _room_albedo(self, material: str, tint) -> tuple[object, np.ndarray]:
-        key = (material, tuple(np.round(np.asarray(tint, float), 4)))
-        tex = self._tinted.get_or_make(key, lambda: (self._textures[material] * np.asarray(tint, np.float32)).astype(np.float32))
-        return key, tex
 
     def layout(self, spec: SampleSpec):
         """Geometry of a sample in world coordinates: (surfaces, head_face_masks, lights, cameras, landmarks)."""
@@ -119,39 +150,41 @@ class Worker:
         R_world_head = left_to_world[:3, :3] @ spec.pose.matrix()
         posed = pose_head(asset, R_world_body.T @ R_world_head)
         pivot = np.asarray(placement.head_pivot, np.float64)
-        surfaces, head_faces = [], []
+        surfaces, texture_keys, head_faces = [], {}, []
         for part, verts in zip(asset.parts, posed.vertices):
             world = (verts.astype(np.float64) @ R_world_body.T + pivot).astype(np.float32)
-            surfaces.append((Surface(part.name, world, part.faces, part.uv, part.albedo, part.roughness, part.specular,
-                                     smooth=True),
-                             (("head", spec.identity, part.name), part.albedo)))
+            normals = (part.vertex_normals(verts) @ R_world_body.T).astype(np.float32)
+            surfaces.append(Surface(part.name, world, part.faces, part.mitsuba_texcoords(), part.albedo,
+                                    part.roughness, part.specular, normals=normals, twosided=True))
+            texture_keys[part.name] = ("head", spec.identity, part.name)
             head_faces.append(np.asarray(part.head_faces, bool))
         for piece in room_meshes(room, placement):
-            key, tex = self._room_albedo(piece.material, piece.tint)
-            surfaces.append((Surface(piece.name, piece.vertices, piece.faces, piece.uv, tex, roughness=0.8, specular=0.2),
-                             (key, tex)))
+            surfaces.append(Surface(piece.name, piece.vertices, piece.faces, piece.uv, self._textures[piece.material],
+                                    roughness=0.8, specular=0.2, tint=tuple(float(t) for t in piece.tint)))
+            texture_keys[piece.name] = ("room", piece.material)
             head_faces.append(np.zeros(len(piece.faces), bool))
         head_world = pivot + R_world_body @ np.asarray(posed.landmarks["head_centre"], float)
         lights = build_lights(self.presets[spec.lighting], spec.lux, room, head_world, camera_position, rng_light)
         landmarks_world = np.array([pivot + R_world_body @ np.asarray(posed.landmarks[n], float) for n in LANDMARK_NAMES])
-        return surfaces, head_faces, lights, (left_to_world, right_to_world), landmarks_world, placement
+        emitters = emitters_for(lights, face_point(head_world, camera_position)[0])
+        return surfaces, texture_keys, head_faces, emitters, (left_to_world, right_to_world), landmarks_world, placement
 
     def _scene_for(self, spec: SampleSpec, surfaces, lights) -> StereoScene:
-        key = (spec.scenario, tuple((s.name, len(s.vertices), len(s.faces), s.albedo.shape) for s, _ in surfaces),
-               tuple((l.name, l.kind, l.spectrum) for l in lights))
+        key = (tuple((s.name, len(s.vertices), len(s.faces), s.albedo.shape) for s in surfaces),
+               len(lights))
         if key not in self._scenes:
-            slots = [LightSlot(l.name, l.kind, tuple(zip(*spectrum_samples(l.spectrum)))) for l in lights]
-            self._scenes[key] = StereoScene(self.mi, self.rig, [s for s, _ in surfaces], slots, self.config.max_depth)
+            self._scenes[key] = StereoScene(self.mi, self.rig, surfaces, len(lights), WAVELENGTHS_NM, self.config.max_depth)
         return self._scenes[key]
 
     # -- one sample -----------------------------------------------------------------------------
     def render_sample(self, spec: SampleSpec) -> dict:
         """Render one sample; returns the dataset writer's sample dict."""
         t0 = time.perf_counter()
-        surfaces, head_faces, lights, (left_to_world, right_to_world), landmarks_world, placement = self.layout(spec)
+        surfaces, texture_keys, head_faces, lights, (left_to_world, right_to_world), landmarks_world, placement = \
+            self.layout(spec)
         scene = self._scene_for(spec, surfaces, lights)
-        scene.update_surfaces({s.name: s.vertices for s, _ in surfaces}, {s.name: tex for s, tex in surfaces})
-        scene.update_lights({l.name: (l.position if l.kind == "point" else l.to_world, l.intensity) for l in lights})
+        scene.update_surfaces(surfaces, texture_keys)
+        scene.update_lights(lights)
         scene.update_cameras(left_to_world, right_to_world)
         scene.commit()
         t1 = time.perf_counter()

@@ -260,16 +260,33 @@ def _quad(center: np.ndarray, normal: np.ndarray, up: np.ndarray, half_u: float,
     return V, F, uv
 
 
+_QUAD_CORNERS = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.float64)
+_BOX_FACES = (np.array([[0, 1, 2], [0, 2, 3]])[None] + 4 * np.arange(6)[:, None, None]).reshape(-1, 3)
+
+
 def _box_geometry(box: Box, tile: tuple[float, float] | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """6 outward-facing quads (24 vertices, 12 triangles)."""
+    """6 outward-facing quads (24 vertices, 12 triangles), the same as six :func:`_quad` calls, vectorised
+    because rooms are rebuilt for every rendered frame."""
     ex, ey, ez = box.axes()
     a, b, c = 0.5 * np.asarray(box.size, dtype=np.float64)
     centre = box.position + ez * c
-    faces = [  # (normal, up, half-extent along u, along up, distance to face)
-        (ey, ez, a, c, b), (-ey, ez, a, c, b), (ex, ez, b, c, a), (-ex, ez, b, c, a),
-        (ez, ey, a, b, c), (-ez, -ey, a, b, c),
-    ]
-    return _merge([_quad(centre + n * d, n, up, hu, hv, tile) for n, up, hu, hv, d in faces])
+    normals = np.stack([ey, -ey, ex, -ex, ez, -ez])
+    ups = np.stack([ez, ez, ez, ez, ey, -ey])
+    half_u = np.array([a, a, b, b, a, a])
+    half_v = np.array([c, c, c, c, b, b])
+    dist = np.array([b, b, a, a, c, c])
+    u_dir = np.cross(ups, normals)
+    centers = centre + normals * dist[:, None]
+    s = _QUAD_CORNERS
+    V = (centers[:, None, :] + s[None, :, :1] * (u_dir * half_u[:, None])[:, None, :]
+         + s[None, :, 1:] * (ups * half_v[:, None])[:, None, :]).reshape(-1, 3)
+    base_u, base_v = (s[:, 0] + 1) / 2, (1 - s[:, 1]) / 2
+    if tile is None:
+        uv = np.tile(np.stack([base_u, base_v], -1), (6, 1))
+    else:
+        uv = np.stack([(2 * base_u)[None] * (half_u / tile[0])[:, None],
+                       (2 * base_v)[None] * (half_v / tile[1])[:, None]], -1).reshape(-1, 2)
+    return V, _BOX_FACES.copy(), uv
 
 
 def _merge(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

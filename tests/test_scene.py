@@ -5,9 +5,18 @@ import pytest
 import trimesh
 
 from stereohead.rig import StereoRig
-from stereohead.render.scene import LightSlot, StereoScene, Surface
+from stereohead.render.scene import Emitter, StereoScene, Surface, vertex_normals
 
-WHITE = ((400.0, 1.0), (700.0, 1.0))
+WAVELENGTHS = np.arange(360.0, 835.0, 5.0)
+FLAT = np.ones_like(WAVELENGTHS)
+
+
+def _lamp(position, scale=1.0, size=0.2):
+    """A square emitter at ``position`` facing +z (towards the scene)."""
+    to_world = np.diag([size / 2, size / 2, 1.0, 1.0])
+    to_world[:3, 3] = position
+    return Emitter(to_world, "flat", WAVELENGTHS, FLAT, scale)
+
 
 
 def _ball(center, radius=0.1):
@@ -15,7 +24,8 @@ def _ball(center, radius=0.1):
     v = np.asarray(m.vertices, np.float32)
     uv = (v[:, :2] / radius * 0.5 + 0.5).astype(np.float32)
     tex = np.random.default_rng(0).uniform(0.3, 0.9, (32, 32, 3)).astype(np.float32)
-    return v, Surface("ball", v + np.asarray(center, np.float32), np.asarray(m.faces), uv, tex, smooth=True)
+    return v, Surface("ball", v + np.asarray(center, np.float32), np.asarray(m.faces), uv, tex,
+                      normals=vertex_normals(v, m.faces))
 
 
 def _wall(z=3.0):
@@ -26,11 +36,11 @@ def _wall(z=3.0):
 
 def _scene(mi, rig, center):
     v0, ball = _ball(center)
-    sc = StereoScene(mi, rig, [_wall(), ball], [LightSlot("lamp", "point", WHITE)], max_depth=2)
+    sc = StereoScene(mi, rig, [_wall(), ball], 1, WAVELENGTHS, max_depth=2)
     right = np.eye(4)
     right[:3, 3] = rig.second_camera_offset
     sc.update_cameras(np.eye(4), right)
-    sc.update_lights({"lamp": (np.zeros(3), 1.0)})
+    sc.update_lights([_lamp([0.0, 0.0, -0.3])])
     sc.commit()
     return sc, v0
 
@@ -79,10 +89,12 @@ def test_in_place_updates_leave_no_state(mi):
     rig = StereoRig.from_fov(64, 48)
     sc, v0 = _scene(mi, rig, [0.0, 0.0, 1.5])
     first, _ = sc.render(seed=3, spp=4)
-    sc.update_surfaces({"ball": v0 + np.float32([0.2, 0.1, 1.2])})
+    _, ball = _ball([0.0, 0.0, 1.5])
+    moved_ball = Surface(**{**ball.__dict__, "vertices": v0 + np.float32([0.2, 0.1, 1.2])})
+    sc.update_surfaces([moved_ball], {})
     sc.commit()
     moved, _ = sc.render(seed=3, spp=4)
-    sc.update_surfaces({"ball": v0 + np.float32([0.0, 0.0, 1.5])})
+    sc.update_surfaces([ball], {})
     sc.commit()
     again, _ = sc.render(seed=3, spp=4)
     assert not np.array_equal(first, moved)
@@ -93,13 +105,82 @@ def test_light_intensity_scales_linearly(mi):
     rig = StereoRig.from_fov(64, 48)
     sc, _ = _scene(mi, rig, [0.0, 0.0, 1.5])
     one, _ = sc.render(seed=1, spp=4)
-    sc.update_lights({"lamp": (np.zeros(3), 3.0)})
+    sc.update_lights([_lamp([0.0, 0.0, -0.3], scale=3.0)])
     sc.commit()
     three, _ = sc.render(seed=1, spp=4)
     np.testing.assert_allclose(three, 3 * one, rtol=1e-4, atol=1e-7)
 
 
+def test_tint_and_texture_keys(mi):
+    rig = StereoRig.from_fov(64, 48)
+    sc, v0 = _scene(mi, rig, [0.0, 0.0, 1.5])
+    _, ball = _ball([0.0, 0.0, 1.5])
+    sc.update_surfaces([ball], {"ball": "tex"})
+    sc.commit()
+    plain, _ = sc.render(seed=2, spp=4)
+    _, surface, _ = sc.cast_ground_truth()
+    half = Surface(**{**ball.__dict__, "tint": (0.5, 0.5, 0.5)})
+    sc.update_surfaces([half], {"ball": "tex"})
+    sc.commit()
+    dim, _ = sc.render(seed=2, spp=4)
+    on_ball = surface == 1
+    ratio = dim[on_ball].sum() / plain[on_ball].sum()
+    assert ratio == pytest.approx(0.5, rel=0.05)
+
+
 def test_non_square_pixels_refused(mi):
     rig = StereoRig(64, 48, 60.0, 70.0, 31.5, 23.5)
     with pytest.raises(ValueError, match="square pixels"):
-        StereoScene(mi, rig, [_wall()], [LightSlot("lamp", "point", WHITE)])
+        StereoScene(mi, rig, [_wall()], 1, WAVELENGTHS)
+
+
+def test_emitter_order_does_not_change_the_image(mi):
+    """Mitsuba orders emitters differently from load to load; lights must not follow that order."""
+    rig = StereoRig.from_fov(64, 48)
+    v0, ball = _ball([0.0, 0.0, 1.5])
+    lamps = [_lamp([-0.5, 0.0, 0.5], 1.0), _lamp([0.5, 0.2, 0.5], 2.0), _lamp([0.0, -0.5, 0.3], 0.5)]
+    images, orders = [], set()
+    right = np.eye(4)
+    right[:3, 3] = rig.second_camera_offset
+    for _ in range(6):
+        sc = StereoScene(mi, rig, [_wall(), ball], 3, WAVELENGTHS)
+        sc.update_cameras(np.eye(4), right)
+        sc.update_lights(lamps)
+        sc.commit()
+        images.append(sc.render(seed=7, spp=4)[0])
+        orders.add(tuple(sc._emitter_order))
+    for image in images[1:]:
+        np.testing.assert_array_equal(image, images[0])
+
+
+def test_luminance_of_a_white_wall_matches_lux(mi):
+    """An emitter of radiance L and area A facing a white matte wall at distance d (d >> size)
+    gives E = L A / d^2 lux and a wall luminance of E / pi: the renderer's units are photometric."""
+    from stereohead.render.sensor import CIE_Y_NORMALIZATION, LUMA
+
+    rig = StereoRig.from_fov(64, 48)
+    white = Surface("wall", np.array([[-5, -5, 3], [5, -5, 3], [5, 5, 3], [-5, 5, 3]], np.float32),
+                    np.array([[0, 1, 2], [0, 2, 3]]), np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float32),
+                    np.full((4, 4, 3), 1.0, np.float32), roughness=1.0, specular=0.0, twosided=True)
+    norm = 683.0 * np.trapezoid(FLAT * _ybar(WAVELENGTHS), WAVELENGTHS)
+    lamp = _lamp([0.0, 0.0, 1.0], scale=1000.0 / norm, size=0.1)  # 1000 cd/m^2 luminance, area 0.01 m^2
+    sc = StereoScene(mi, rig, [white], 1, WAVELENGTHS)
+    from stereohead.scenes import look_at
+
+    # view the lit spot at an angle, past the lamp (a Lambertian wall looks equally bright from anywhere)
+    camera = look_at([0.6, 0.0, 0.0], [0.0, 0.0, 3.0], up=[0.0, -1.0, 0.0])
+    sc.update_cameras(camera, camera)
+    sc.update_lights([lamp])
+    sc.commit()
+    left, _ = sc.render(seed=0, spp=64)
+    centre = left[22:26, 30:34].reshape(-1, 3).mean(0)
+    luminance = 683.0 * float(centre @ LUMA) / CIE_Y_NORMALIZATION
+    expected_lux = 1000.0 * 0.01 / 2.0 ** 2
+    assert luminance == pytest.approx(expected_lux / np.pi, rel=0.03)
+
+
+def _ybar(wavelengths):
+    import colour
+
+    cmfs = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"]
+    return np.interp(wavelengths, cmfs.wavelengths, cmfs.values[:, 1])
