@@ -56,7 +56,7 @@ class DetailSpec:
 
 DETAILS = {
     "full": DetailSpec(512, 256, (256, 256), (512, 512), (16, 16), 24, 32,
-                       HairResolution(96, 36, 12, 16), GlassesResolution(48, 12, 20, 8)),
+                       HairResolution(64, 28, 10, 12), GlassesResolution(36, 10, 16, 6)),
     "test": DetailSpec(128, 64, (64, 64), (64, 64), (8, 8), 10, 12,
                        HairResolution(32, 12, 6, 6), GlassesResolution(16, 4, 6, 4)),
 }
@@ -141,9 +141,9 @@ class MeshPart:
             object.__setattr__(self, "_weld", weld)
         f = self.faces
         n_face = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # length = 2 x area
-        acc = np.zeros((int(weld.max()) + 1, 3))
-        for k in range(3):
-            np.add.at(acc, weld[f[:, k]], n_face)
+        corners = weld[f].ravel()  # bincount sums in a fixed order, like add.at, but several times faster
+        size = int(weld.max()) + 1
+        acc = np.stack([np.bincount(corners, np.repeat(n_face[:, c], 3), minlength=size) for c in range(3)], axis=1)
         n = acc[weld]
         length = np.linalg.norm(n, axis=1, keepdims=True)
         return np.divide(n, length, out=np.zeros_like(n), where=length > 1e-20).astype(np.float32)

@@ -42,12 +42,16 @@ def _init_worker(config: RenderConfig, threads: int) -> None:
     _worker = Worker(config, mi)
 
 
-def _render_shard(task: tuple[int, int, int]) -> tuple[dict, float, float]:
+def _render_shard(task: tuple[int, int, int], on_sample=None) -> tuple[dict, float, float]:
     index, start, stop = task
     assert _worker is not None
     t0 = time.perf_counter()
     before = _worker.timing.render
-    samples = [_worker.render_sample(sample_spec(_worker.config, i)) for i in range(start, stop)]
+    samples = []
+    for i in range(start, stop):
+        samples.append(_worker.render_sample(sample_spec(_worker.config, i)))
+        if on_sample is not None:
+            on_sample()
     info = write_shard(_worker.config.out, index, start, stop, samples)
     return info, _worker.timing.render - before, time.perf_counter() - t0
 
@@ -75,20 +79,23 @@ def render_dataset(config: RenderConfig, progress: bool = True) -> dict:
     bar = tqdm(total=config.n, initial=config.n - todo, unit="pair", desc="render", disable=not progress,
                dynamic_ncols=True, file=sys.stderr)
 
-    def record(result) -> None:
+    def record(result, counted: bool = False) -> None:
         info, render_s, total_s = result
         writer.record_shard(info)
         n = info["stop"] - info["start"]
         stats["rendered"] += n
         stats["render_seconds"] += render_s
         stats["loop_seconds"] += total_s
-        bar.update(n)
+        if not counted:
+            bar.update(n)
 
     try:
-        if config.workers == 1 or len(pending) <= 1:
+        if not pending:
+            pass
+        elif config.workers == 1 or len(pending) == 1:
             _init_worker(config, threads=os.cpu_count() or 1)
-            for task in pending:
-                record(_render_shard(task))
+            for task in pending:  # in-process: the bar moves with every sample
+                record(_render_shard(task, on_sample=lambda: bar.update(1)), counted=True)
         else:
             threads = max(1, (os.cpu_count() or 1) // config.workers)
             # spawn: Dr.Jit's thread pool and JIT state do not survive fork.

@@ -267,13 +267,20 @@ class StereoScene:
             raise ValueError(f"scene has {len(self.light_names)} light slots, got {len(emitters)} lights")
         mi, p = self.mi, self.params
         for slot, e in zip(self._emitter_order, emitters):
-            p[f"{slot}.to_world"] = mi.Transform4f(np.asarray(e.to_world, dtype=np.float64))
+            p[f"{slot}.to_world"] = self._opaque_transform(e.to_world)
             if self._spectral:
                 if len(e.values) != len(self._wavelengths) or not np.allclose(e.wavelengths, self._wavelengths):
                     raise ValueError(f"spectrum {e.spectrum!r} is not on the scene's wavelength grid")
                 p[f"{slot}.emitter.radiance.values"] = mi.Float(np.asarray(e.values, np.float64) * e.scale)
             else:
-                p[f"{slot}.emitter.radiance.value"] = self._rgb_of(e) * float(e.scale)
+                p[f"{slot}.emitter.radiance.value"] = self._rgb_of(e) * self.dr.opaque(mi.Float, float(e.scale))
+
+    def _opaque_transform(self, matrix: np.ndarray):
+        """A Transform4f whose entries are data, not literals: Dr.Jit bakes literals into kernels, so
+        per-frame values as literals compiled a new kernel every frame (and the cache grew without end)."""
+        t = self.mi.Transform4f(np.asarray(matrix, dtype=np.float64))
+        self.dr.make_opaque(t)
+        return t
 
     def _rgb_of(self, e: Emitter):
         """Mitsuba's own RGB of a relative spectrum (what an rgb variant makes of it at load time)."""
@@ -287,8 +294,8 @@ class StereoScene:
 
     def update_cameras(self, left_to_world: np.ndarray, right_to_world: np.ndarray) -> None:
         mi, p = self.mi, self.params
-        p["stereo.left.to_world"] = mi.Transform4f(np.asarray(left_to_world) @ _OPENCV_TO_MITSUBA_CAMERA)
-        p["stereo.right.to_world"] = mi.Transform4f(np.asarray(right_to_world) @ _OPENCV_TO_MITSUBA_CAMERA)
+        p["stereo.left.to_world"] = self._opaque_transform(np.asarray(left_to_world) @ _OPENCV_TO_MITSUBA_CAMERA)
+        p["stereo.right.to_world"] = self._opaque_transform(np.asarray(right_to_world) @ _OPENCV_TO_MITSUBA_CAMERA)
         self._left_to_world = np.asarray(left_to_world, dtype=np.float64)
 
     def commit(self) -> None:

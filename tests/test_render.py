@@ -143,3 +143,54 @@ def test_preview_writes_png(tiny_dataset, tmp_path):
     out = tmp_path / "sheet.png"
     assert main(["preview", str(tiny_dataset), "--out", str(out), "--n", "3"]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_two_workers_give_the_same_bytes(tiny_dataset, tmp_path):
+    out = tmp_path / "two"
+    render_dataset(load_config(n=6, out=str(out), workers=2, **TINY), progress=False)
+    assert _shard_hashes(out) == _shard_hashes(tiny_dataset)
+
+
+@pytest.mark.parametrize("scenario, orientation", [("robot", "horizontal"), ("studio", "vertical")])
+def test_other_scenarios_and_vertical_rig(scenario, orientation, tmp_path, mi):
+    out = tmp_path / scenario
+    render_dataset(load_config(n=2, out=str(out), scenario=scenario, rig_orientation=orientation, **TINY),
+                   progress=False)
+    ds = open_dataset(out)
+    assert ds.rig.orientation == orientation
+    np.testing.assert_allclose(ds.manifest["rig"]["T"], -ds.rig.second_camera_offset)
+    lo, hi = {"robot": (2.0, 5.5), "studio": (1.2, 5.0)}[scenario]
+    for s in ds:
+        assert s.scenario == scenario and s.mask.any()
+        assert lo < np.median(s.depth[s.mask]) < hi
+
+
+def test_sequences_keep_person_and_room(tmp_path, mi):
+    out = tmp_path / "seq"
+    render_dataset(load_config(n=4, out=str(out), sampler="sequence", sequence_length=4, **TINY), progress=False)
+    ds = open_dataset(out)
+    assert [s.frame for s in ds] == [0, 1, 2, 3] and {s.sequence for s in ds} == {0}
+    assert len({(s.identity, s.lighting, s.meta["distance"]) for s in ds}) == 1
+    steps = np.abs(np.diff(np.array([s.pose for s in ds]), axis=0))
+    assert steps.max() < 8.0  # smooth: a few degrees per frame at 25 fps
+
+
+def test_spectral_variant_renders(tmp_path, mi):
+    out = tmp_path / "spectral"
+    render_dataset(load_config(n=1, out=str(out), spectral=True, shard_size=1, resolution="64x48", spp=4,
+                               head_detail="test", lighting=["neon"]), progress=False)
+    ds = open_dataset(out)
+    assert ds.settings["variant"].endswith("spectral")
+    assert ds[0].left.mean() > 10 and ds[0].mask.any()
+
+
+def test_reader_works_without_mitsuba(tiny_dataset):
+    code = (
+        "import sys; sys.modules['mitsuba'] = None; sys.modules['drjit'] = None\n"
+        "from stereohead.render import open_dataset\n"
+        f"ds = open_dataset({str(tiny_dataset)!r})\n"
+        "s = ds[0]; print(len(ds), s.left.shape, s.pose.shape, ds.rig.baseline)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[0] == "6"
