@@ -25,11 +25,19 @@ import numpy as np
 CIE_Y_NORMALIZATION = 0.009367658735689113
 #: Linear sRGB / Rec.709 luminance weights.
 LUMA = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
+#: Auto exposure ignores luminance above this multiple of the frame's median (lamps, windows in view).
+METER_CLIP = 8.0
 
 
 @dataclass(frozen=True)
 class SensorModel:
     """Parameters of the simulated camera (defaults: a 2004-era CMOS stereo head, f/2 lens).
+
+    The default sensitivity is that of a MEGA-D-like pixel binned to 320x240 (4x4 pixels of
+    5.2 um, QE ~0.4, f/2): 1 cd/m^2 of scene luminance is ~0.2 lux on the sensor, ~2e4
+    electrons per second. Indoors at 230 lux at the face (scene mean ~3 cd/m^2) auto exposure
+    then runs at 1/30 s with a gain of about 2; at 35 lux it runs out of gain (8x) and the
+    frame comes out darker and noisier.
 
     Parameters
     ----------
@@ -49,9 +57,9 @@ class SensorModel:
         Per-channel gains that make the frame's mean neutral (clipped to [0.5, 2]), as a camera's auto white balance.
     """
 
-    electrons_per_nit_second: float = 1200.0
-    full_well: float = 10000.0
-    read_noise: float = 5.0
+    electrons_per_nit_second: float = 20000.0
+    full_well: float = 20000.0
+    read_noise: float = 8.0
     target_level: float = 0.18
     max_exposure_s: float = 1.0 / 30.0
     min_exposure_s: float = 1.0e-4
@@ -87,10 +95,14 @@ def radiance_to_luminance_units(rgb: np.ndarray) -> np.ndarray:
 def auto_expose(left_nits: np.ndarray, model: SensorModel) -> Exposure:
     """Choose exposure time, gain and white balance from the left image (luminance units).
 
-    Metering is centre-weighted (the middle half of the frame counts double), as most cameras do.
+    Metering is centre-weighted (the middle half of the frame counts double), as most cameras
+    do, on luminance clipped at ``METER_CLIP`` times the frame's median.
     """
     h, w = left_nits.shape[:2]
     luma = left_nits @ LUMA
+    # A lamp in view is thousands of times brighter than the room: clip what the meter sees at
+    # a few times the median so that a few such pixels do not stop the whole frame down.
+    luma = np.minimum(luma, METER_CLIP * float(np.median(luma)) + 1e-12)
     weights = np.ones((h, w), dtype=np.float32)
     weights[h // 4: 3 * h // 4, w // 4: 3 * w // 4] = 2.0
     mean_lum = float(max((luma * weights).sum() / weights.sum(), 1e-6))

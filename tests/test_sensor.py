@@ -7,9 +7,13 @@ from stereohead.render.sensor import CIE_Y_NORMALIZATION, SensorModel, capture_p
 
 
 def _scene_at(lux: float, shape=(48, 64)) -> np.ndarray:
-    """A textured gray-ish Lambertian scene lit with ``lux``: radiance in Mitsuba units."""
+    """A textured room-like scene whose face gets ``lux``: radiance in Mitsuba units.
+
+    Most of an indoor frame is walls and furniture farther from the lights than the face,
+    so the effective albedo (reflectance times relative illuminance) is low.
+    """
     rng = np.random.default_rng(1)
-    albedo = rng.uniform(0.1, 0.6, shape + (1,)).repeat(3, -1).astype(np.float32)
+    albedo = rng.uniform(0.02, 0.12, shape + (1,)).repeat(3, -1).astype(np.float32)
     nits = albedo * lux / np.pi
     return (nits * CIE_Y_NORMALIZATION / 683.0).astype(np.float32)
 
@@ -58,3 +62,14 @@ def test_bad_sensor_settings():
         SensorModel(white_balance="auto")
     with pytest.raises(ValueError, match="max_gain"):
         SensorModel(max_gain=0)
+
+
+def test_a_lamp_in_view_does_not_stop_the_frame_down():
+    model = SensorModel()
+    room = _scene_at(230.0)
+    with_lamp = room.copy()
+    with_lamp[2:5, 2:5] = room.max() * 5000.0  # a small, very bright source in the frame
+    plain = capture_pair(room, room, model, np.random.default_rng(0))
+    lit = capture_pair(with_lamp, with_lamp, model, np.random.default_rng(0))
+    assert lit[2].exposure_s * lit[2].gain == pytest.approx(plain[2].exposure_s * plain[2].gain, rel=0.05)
+    assert lit[0][10:, 10:].mean() == pytest.approx(plain[0][10:, 10:].mean(), rel=0.05)
