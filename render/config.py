@@ -7,11 +7,16 @@ folder remembers them in its manifest and refuses to be extended with others.
 from __future__ import annotations
 
 import dataclasses
-import tomllib
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..rig import StereoRig
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 from ..scenes import SCENARIOS, load_presets
 
 SAMPLERS = ("random", "grid", "sequence")
