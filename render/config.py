@@ -17,7 +17,7 @@ if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
-from ..scenes import SCENARIOS, load_presets
+from ..scenes import SCENARIOS, PoseRanges, load_presets
 
 SAMPLERS = ("random", "grid", "sequence")
 DETAILS = ("full", "test")
@@ -112,6 +112,7 @@ class RenderConfig:
             raise ValueError(f"sequence_length must be >= 2, got {self.sequence_length}")
         for name in ("pan", "tilt", "roll"):
             setattr(self, name, _range(getattr(self, name), name))
+        PoseRanges(pan=self.pan, tilt=self.tilt, roll=self.roll)  # the convention's domain, naming the angle
         self.rig()  # validates baseline, orientation and optics
 
     def rig(self) -> StereoRig:

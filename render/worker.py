@@ -138,7 +138,12 @@ class Worker:
         return self._heads.get_or_make(identity, lambda: build_head(sample_identity(identity), self.config.head_detail))
 
     def layout(self, spec: SampleSpec):
-        """Geometry of a sample in world coordinates: (surfaces, head_face_masks, lights, cameras, landmarks)."""
+        """Geometry of a sample in world coordinates.
+
+        Returns ``(surfaces, texture_keys, head_faces, emitters, (left_to_world, right_to_world),
+        landmarks_world, placement)``; ``head_faces[k]`` flags the triangles of ``surfaces[k]`` that
+        count as head for the mask.
+        """
         room, placement = sample_setup(spec.scenario, rng_for(spec.scene_seed, 0, _SETUP_STREAM), self.rig_options, self.rig)
         rng_light = rng_for(spec.scene_seed, 0, _LIGHT_STREAM)
         left_to_world = placement.camera_to_world
@@ -169,7 +174,8 @@ class Worker:
         emitters = emitters_for(lights, face_point(head_world, camera_position)[0])
         return surfaces, texture_keys, head_faces, emitters, (left_to_world, right_to_world), landmarks_world, placement
 
-    def _scene_for(self, spec: SampleSpec, surfaces, lights) -> StereoScene:
+    def _scene_for(self, surfaces: list[Surface], lights: list[Emitter]) -> StereoScene:
+        """The loaded scene for this mesh layout and light count (loaded on first use)."""
         key = (tuple((s.name, len(s.vertices), len(s.faces), s.albedo.shape) for s in surfaces),
                len(lights))
         if key not in self._scenes:
@@ -182,7 +188,7 @@ class Worker:
         t0 = time.perf_counter()
         surfaces, texture_keys, head_faces, lights, (left_to_world, right_to_world), landmarks_world, placement = \
             self.layout(spec)
-        scene = self._scene_for(spec, surfaces, lights)
+        scene = self._scene_for(surfaces, lights)
         scene.update_surfaces(surfaces, texture_keys)
         scene.update_lights(lights)
         scene.update_cameras(left_to_world, right_to_world)

@@ -113,6 +113,7 @@ def test_other_settings_into_same_folder_is_an_error(tiny_dataset, capsys):
 
 @pytest.mark.parametrize("flags, message", [
     (["--pan=-200:90"], "pan"),
+    (["--roll=-30:200"], "roll"),
     (["--tilt", "10:-10"], "tilt"),
     (["--resolution", "320by240"], "resolution"),
     (["--lighting", "moonlight"], "moonlight"),
@@ -124,6 +125,7 @@ def test_bad_input_is_a_clear_error(flags, message, tmp_path, capsys, mi):
     code = main(["render", "--n", "1", "--out", str(tmp_path / "x"), "--quiet", *TINY_FLAGS, *flags])
     assert code == 2
     assert message in capsys.readouterr().err
+    assert not (tmp_path / "x").exists(), "bad input is refused before anything is written"
 
 
 TINY_FLAGS = ["--resolution", "64x48", "--spp", "4", "--head-detail", "test"]
