@@ -90,13 +90,11 @@ def render_dataset(config: RenderConfig, progress: bool = True) -> dict:
             bar.update(n)
 
     try:
-        if not pending:
-            pass
-        elif config.workers == 1 or len(pending) == 1:
+        if len(pending) == 1 or (pending and config.workers == 1):
             _init_worker(config, threads=os.cpu_count() or 1)
             for task in pending:  # in-process: the bar moves with every sample
                 record(_render_shard(task, on_sample=lambda: bar.update(1)), counted=True)
-        else:
+        elif pending:
             threads = max(1, (os.cpu_count() or 1) // config.workers)
             # spawn: Dr.Jit's thread pool and JIT state do not survive fork.
             ctx = mp.get_context("spawn")

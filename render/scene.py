@@ -43,26 +43,12 @@ class Surface:
     albedo: np.ndarray
     roughness: float = 0.6
     specular: float = 0.3
-    normals: np.ndarray | None = None  # (N, 3) unit vertex normals for smooth shading; None = flat facets
+    # (N, 3) unit vertex normals for smooth shading, None = flat facets. Supplied by the caller rather
+    # than recomputed by Mitsuba, whose parallel scatter-add sums in a varying order: the same
+    # positions gave normals differing in the last bit, and renders that were not bit-identical.
+    normals: np.ndarray | None = None
     twosided: bool = False  # open meshes (a bust cut at the chest, hair strands) show their back faces
     tint: tuple[float, float, float] = (1.0, 1.0, 1.0)  # multiplies the albedo texture
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals, (N, 3) float32.
-
-    Computed here rather than by Mitsuba because Mitsuba's parallel scatter-add
-    sums in a varying order: the same positions gave normals differing in the
-    last bit, and renders that were not bit-identical.
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    face_n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    idx = f.ravel()
-    n = np.stack([np.bincount(idx, np.repeat(face_n[:, k], 3), minlength=len(v)) for k in range(3)], axis=1)
-    length = np.linalg.norm(n, axis=1, keepdims=True)
-    n = np.where(length > 0, n / np.maximum(length, 1e-30), np.array([0.0, 0.0, 1.0]))
-    return n.astype(np.float32)
 
 
 @dataclass(frozen=True)
@@ -79,11 +65,6 @@ class Emitter:
     wavelengths: np.ndarray
     values: np.ndarray
     scale: float
-
-
-@dataclass
-class _TextureState:
-    key: object = None
 
 
 class StereoScene:
@@ -141,7 +122,7 @@ class StereoScene:
         if sorted(order) != sorted(self.light_names):
             raise RuntimeError(f"scene emitters {order} do not match the light slots {self.light_names}")
         self._emitter_order = order
-        self._texture_state = {s.name: _TextureState() for s in surfaces}
+        self._texture_on_surface: dict[str, object] = {}  # (texture key, tint) shown by each surface
         self._shape_index = self._shape_ids()
         self._pixel_rays = None
 
@@ -228,12 +209,11 @@ class StereoScene:
                     raise ValueError(f"surface {s.name!r} was loaded smooth and needs normals every frame")
                 p[f"{s.name}.vertex_normals"] = mi.Float(np.ascontiguousarray(s.normals, dtype=np.float32).ravel())
             key = texture_keys.get(s.name)
-            state = self._texture_state[s.name]
             full_key = (key, tuple(float(t) for t in s.tint))
-            if key is not None and full_key == state.key:
+            if key is not None and full_key == self._texture_on_surface.get(s.name):
                 continue
             p[self._texture_param(s.name)] = self._tinted_texture(key, s.albedo, s.tint)
-            state.key = full_key if key is not None else None
+            self._texture_on_surface[s.name] = full_key if key is not None else None
 
     def _texture_param(self, name: str) -> str:
         # a twosided wrapper exposes its inner BSDF as brdf_0

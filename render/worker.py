@@ -168,9 +168,9 @@ class Worker:
                                     roughness=0.8, specular=0.2, tint=tuple(float(t) for t in piece.tint)))
             texture_keys[piece.name] = ("room", piece.material)
             head_faces.append(np.zeros(len(piece.faces), bool))
-        head_world = pivot + R_world_body @ np.asarray(posed.landmarks["head_centre"], float)
-        lights = build_lights(self.presets[spec.lighting], spec.lux, room, head_world, camera_position, rng_light)
         landmarks_world = np.array([pivot + R_world_body @ np.asarray(posed.landmarks[n], float) for n in LANDMARK_NAMES])
+        head_world = landmarks_world[LANDMARK_NAMES.index("head_centre")]
+        lights = build_lights(self.presets[spec.lighting], spec.lux, room, head_world, camera_position, rng_light)
         emitters = emitters_for(lights, face_point(head_world, camera_position)[0])
         return surfaces, texture_keys, head_faces, emitters, (left_to_world, right_to_world), landmarks_world, placement
 

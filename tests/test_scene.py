@@ -5,7 +5,7 @@ import pytest
 import trimesh
 
 from stereohead.rig import StereoRig
-from stereohead.render.scene import Emitter, StereoScene, Surface, vertex_normals
+from stereohead.render.scene import Emitter, StereoScene, Surface
 
 WAVELENGTHS = np.arange(360.0, 835.0, 5.0)
 FLAT = np.ones_like(WAVELENGTHS)
@@ -25,7 +25,7 @@ def _ball(center, radius=0.1):
     uv = (v[:, :2] / radius * 0.5 + 0.5).astype(np.float32)
     tex = np.random.default_rng(0).uniform(0.3, 0.9, (32, 32, 3)).astype(np.float32)
     return v, Surface("ball", v + np.asarray(center, np.float32), np.asarray(m.faces), uv, tex,
-                      normals=vertex_normals(v, m.faces))
+                      normals=np.asarray(m.vertex_normals, np.float32))
 
 
 def _wall(z=3.0):
