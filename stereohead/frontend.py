@@ -1,0 +1,96 @@
+"""The estimator's front end: a rectified stereo pair in, a head pattern out.
+
+Disparity (:mod:`stereohead.stereo`), head detection (:mod:`stereohead.detect`)
+and pattern extraction (:mod:`stereohead.patterns`) composed for one camera: the
+same code runs on rendered validation pairs and on a real rig, and never sees
+ground truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .detect import DEFAULT_DETECTOR, HeadDetection, make_detector
+from .patterns.extract import check_kind, extract_pattern
+from .rig import StereoRig
+from .stereo import DisparityMap, StereoSettings, compute_disparity, depth_from_disparity
+
+__all__ = ["FrontEnd", "FrontEndResult"]
+
+
+@dataclass(frozen=True)
+class FrontEndResult:
+    """What the front end makes of one stereo pair.
+
+    Attributes
+    ----------
+    dmap : DisparityMap
+        Disparity (pixels, NaN invalid) and matching confidence of the left image.
+    depth : (H, W) float32
+        Left-camera depth in metres, NaN where the disparity is invalid.
+    detection : HeadDetection
+        The head found (or ``found=False``).
+    pattern : (C, 32, 24) float32 or None
+        The network input of the detected head; None when no head was found.
+    """
+
+    dmap: DisparityMap
+    depth: np.ndarray
+    detection: HeadDetection
+    pattern: np.ndarray | None
+
+
+class FrontEnd:
+    """Stereo pair -> disparity -> head detection -> pattern, for one rig.
+
+    Parameters
+    ----------
+    rig : StereoRig
+        Calibration of the (rectified) pair; its orientation selects how pairs are matched.
+    stereo : StereoSettings, optional
+        Matcher settings (default: :class:`StereoSettings()`).
+    detector : str
+        Head detection method, a key of :data:`stereohead.detect.DETECTORS`.
+    kind : {"gray", "depth", "depth+gray"}
+        Channels of the patterns produced.
+    **detector_options
+        Passed to the detector's constructor.
+
+    Notes
+    -----
+    The detector may adapt over a sequence (the skin colour model does); call
+    :meth:`reset` when a new sequence or person starts.
+    """
+
+    def __init__(self, rig: StereoRig, stereo: StereoSettings | None = None,
+                 detector: str = DEFAULT_DETECTOR, kind: str = "depth+gray", **detector_options):
+        if not isinstance(rig, StereoRig):
+            raise TypeError(f"rig must be a StereoRig, got {type(rig).__name__}")
+        self.rig = rig
+        self.stereo = stereo if stereo is not None else StereoSettings()
+        self.kind = kind
+        check_kind(kind)
+        self.detector = make_detector(detector, rig, **detector_options)
+
+    def reset(self) -> None:
+        """Forget what the detector adapted to (start of a new sequence)."""
+        self.detector.reset()
+
+    def disparity(self, left: np.ndarray, right: np.ndarray) -> DisparityMap:
+        """Disparity of a pair from this rig, checked against its image size."""
+        expected = (self.rig.height, self.rig.width)
+        for name, image in (("left", left), ("right", right)):
+            if np.shape(image)[:2] != expected:
+                raise ValueError(f"{name} image is {np.shape(image)[1]}x{np.shape(image)[0]}, the rig's "
+                                 f"calibration is for {self.rig.width}x{self.rig.height}")
+        return compute_disparity(left, right, settings=self.stereo, orientation=self.rig.orientation)
+
+    def process(self, left: np.ndarray, right: np.ndarray) -> FrontEndResult:
+        """Run the front end on one rectified pair (uint8 RGB or gray, the rig's size)."""
+        dmap = self.disparity(left, right)
+        depth = depth_from_disparity(dmap.disparity, self.rig)
+        detection = self.detector.detect(left, dmap)
+        pattern = extract_pattern(left, depth, detection.box, self.kind) if detection.found else None
+        return FrontEndResult(dmap, depth, detection, pattern)

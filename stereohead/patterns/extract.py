@@ -1,0 +1,159 @@
+"""Network input patterns from a head crop (Seemann et al. 2004, section 2.1.2).
+
+A pattern is the head box of the left image and its stereo depth, scaled to
+:data:`PATTERN_WIDTH` x :data:`PATTERN_HEIGHT` by plain decimation (each pattern
+pixel takes the nearest image pixel), with two channels:
+
+``depth``
+    1 at the nose tip (the nearest head point), falling linearly to 0 at
+    :data:`HEAD_DEPTH_RANGE_M` behind it; 0 outside the head.
+``gray``
+    The gray value in [0, 1], histogram-equalised over the head pixels (histogram
+    matching to a uniform distribution, the Heeger-Bergen variant the paper
+    uses); 0 outside the head.
+
+The head pixels of a pattern are the crop's pixels with a valid stereo depth
+within the head's depth range, so the mask contour, which tells the networks a lot
+about the pose, comes from the same stereo data at training and at run time.
+
+Layout: ``(channels, rows, columns) = (C, 32, 24)`` float32, channels in the order
+of :data:`KINDS` (``depth`` first for ``depth+gray``); flattened (C-order) it is the
+network's input vector of 768 or 1536 values.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "PATTERN_HEIGHT", "PATTERN_WIDTH", "PATTERN_ASPECT", "CHANNELS", "KINDS", "HEAD_DEPTH_RANGE_M",
+    "check_kind", "pattern_box", "extract_pattern", "select_channels", "equalize_histogram",
+]
+
+PATTERN_HEIGHT = 32
+PATTERN_WIDTH = 24
+#: Width / height of the image region a pattern samples.
+PATTERN_ASPECT = PATTERN_WIDTH / PATTERN_HEIGHT
+#: Channels in storage order (pattern datasets keep both).
+CHANNELS = ("depth", "gray")
+#: Network input kinds and the channels each uses, in order.
+KINDS = {"gray": ("gray",), "depth": ("depth",), "depth+gray": ("depth", "gray")}
+#: Depth behind the nose tip mapped to 0: the visible head surface spans ~0.15 m.
+HEAD_DEPTH_RANGE_M = 0.25
+#: Points more than this in front of the head's median depth are occluders or stereo
+#: outliers, not head.
+_NEAR_LIMIT_M = 0.25
+#: Share of the nearest head samples ignored as stereo outliers when finding the nose tip.
+_NOSE_PERCENTILE = 2.0
+
+
+def check_kind(kind: str) -> tuple[str, ...]:
+    """The channels of input kind ``kind``; ValueError naming the choices if unknown."""
+    try:
+        return KINDS[kind]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown pattern kind {kind!r}; choose one of {', '.join(KINDS)}") from None
+
+
+def pattern_box(box: np.ndarray) -> np.ndarray:
+    """The box grown to the pattern's aspect ratio about its centre (float x0, y0, x1, y1).
+
+    Growing (never shrinking) keeps the whole detected head in the pattern and its
+    proportions undistorted.
+    """
+    x0, y0, x1, y1 = (float(v) for v in box)
+    w, h = x1 - x0, y1 - y0
+    if not (w > 0 and h > 0):
+        raise ValueError(f"head box {list(box)} is empty")
+    cx, cy = (x0 + x1) / 2.0, (y0 + y1) / 2.0
+    if w / h < PATTERN_ASPECT:
+        w = h * PATTERN_ASPECT
+    else:
+        h = w / PATTERN_ASPECT
+    return np.array([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2])
+
+
+def _decimation_grid(box: np.ndarray, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest image pixel (row, column) of every pattern pixel centre, and which lie inside the image."""
+    x0, y0, x1, y1 = pattern_box(box)
+    cols = np.floor(x0 + (np.arange(PATTERN_WIDTH) + 0.5) * (x1 - x0) / PATTERN_WIDTH).astype(np.intp)
+    rows = np.floor(y0 + (np.arange(PATTERN_HEIGHT) + 0.5) * (y1 - y0) / PATTERN_HEIGHT).astype(np.intp)
+    inside = (rows[:, None] >= 0) & (rows[:, None] < shape[0]) & (cols[None, :] >= 0) & (cols[None, :] < shape[1])
+    return np.clip(rows, 0, shape[0] - 1), np.clip(cols, 0, shape[1] - 1), inside
+
+
+def equalize_histogram(values: np.ndarray) -> np.ndarray:
+    """Map values to [0, 1] so that their histogram becomes uniform (rank-based, ties averaged).
+
+    Histogram matching to a uniform target in the manner of Heeger and Bergen: each
+    value goes to the centre of its share of the cumulative distribution, so the
+    result does not depend on the original brightness or contrast (any strictly
+    increasing change of the input gives the same output).
+    """
+    values = np.asarray(values)
+    if values.size == 0:
+        return values.astype(np.float32)
+    levels, inverse, counts = np.unique(values.ravel(), return_inverse=True, return_counts=True)
+    below = np.cumsum(counts) - counts
+    centre = (below + 0.5 * counts) / values.size
+    return centre[inverse].reshape(values.shape).astype(np.float32)
+
+
+def extract_pattern(image_rgb: np.ndarray, depth: np.ndarray, box: np.ndarray,
+                    kind: str = "depth+gray") -> np.ndarray:
+    """The network input pattern of the head in ``box``.
+
+    Parameters
+    ----------
+    image_rgb : (H, W, 3) uint8 or (H, W) uint8
+        Left (reference) image, RGB or gray.
+    depth : (H, W) float
+        Left-camera depth in metres from the stereo matcher, NaN where unknown.
+    box : (4,) array
+        Head box ``x0, y0, x1, y1`` (exclusive end) in left-image pixels, from a
+        detector or the ground truth. It is grown to the pattern's 3:4 aspect ratio;
+        parts outside the image count as background.
+    kind : {"gray", "depth", "depth+gray"}
+
+    Returns
+    -------
+    (C, 32, 24) float32
+        Values in [0, 1]; all zero if the box holds no head depth.
+    """
+    channels = check_kind(kind)
+    image = np.asarray(image_rgb)
+    depth = np.asarray(depth)
+    if image.ndim not in (2, 3) or image.shape[:2] != depth.shape:
+        raise ValueError(f"image {image.shape} and depth {depth.shape} must be (H, W[, 3]) and (H, W)")
+    rows, cols, inside = _decimation_grid(np.asarray(box), depth.shape)
+    z = np.where(inside, depth[rows[:, None], cols[None, :]], np.nan).astype(np.float64)
+    out = np.zeros((len(channels), PATTERN_HEIGHT, PATTERN_WIDTH), np.float32)
+    valid = np.isfinite(z) & (z > 0)
+    centre = valid[PATTERN_HEIGHT // 4: 3 * PATTERN_HEIGHT // 4, PATTERN_WIDTH // 4: 3 * PATTERN_WIDTH // 4]
+    if not centre.any():
+        return out
+    z_head = np.median(z[PATTERN_HEIGHT // 4: 3 * PATTERN_HEIGHT // 4, PATTERN_WIDTH // 4: 3 * PATTERN_WIDTH // 4][centre])
+    near_enough = valid & (z > z_head - _NEAR_LIMIT_M)
+    z_nose = np.percentile(z[near_enough & (z < z_head + HEAD_DEPTH_RANGE_M)], _NOSE_PERCENTILE)
+    head = near_enough & (z < z_nose + HEAD_DEPTH_RANGE_M)
+    for c, name in enumerate(channels):
+        if name == "depth":
+            out[c][head] = np.clip(1.0 - (z[head] - z_nose) / HEAD_DEPTH_RANGE_M, 0.0, 1.0)
+        else:
+            pixels = image[rows[:, None], cols[None, :]]
+            gray = pixels if pixels.ndim == 2 else pixels @ np.array([0.299, 0.587, 0.114])
+            out[c][head] = equalize_histogram(np.round(gray[head]))
+    return out
+
+
+def select_channels(patterns: np.ndarray, kind: str, stored: tuple[str, ...] = CHANNELS) -> np.ndarray:
+    """The channels of ``kind`` from patterns stored with channels ``stored`` (axis -3)."""
+    wanted = check_kind(kind)
+    missing = [c for c in wanted if c not in stored]
+    if missing:
+        raise ValueError(f"patterns with channels {stored} have no {', '.join(missing)} channel for kind {kind!r}")
+    index = [stored.index(c) for c in wanted]
+    patterns = np.asarray(patterns)
+    if index == list(range(len(stored))):
+        return patterns
+    return patterns[..., index, :, :]

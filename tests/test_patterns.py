@@ -1,0 +1,97 @@
+"""Pattern extraction: geometry of the crop, depth and gray normalisation, layout."""
+
+import numpy as np
+import pytest
+
+from stereohead.patterns import (CHANNELS, HEAD_DEPTH_RANGE_M, KINDS, PATTERN_ASPECT, PATTERN_HEIGHT,
+                                 PATTERN_WIDTH, check_kind, equalize_histogram, extract_pattern,
+                                 pattern_box, select_channels)
+
+
+def _scene(z_nose=1.0, offset=0, shape=(120, 160)):
+    """A hemisphere head (radius 0.09 m at depth z_nose + r) on a wall 1.5 m behind, textured."""
+    h, w = shape
+    yy, xx = np.mgrid[0:h, 0:w]
+    cx, cy, r_px = 80, 60, 30
+    r2 = ((xx - cx) ** 2 + (yy - cy) ** 2) / r_px ** 2
+    inside = r2 < 1
+    radius = 0.09
+    depth = np.full(shape, z_nose + 1.5, np.float32)
+    depth[inside] = (z_nose + radius - radius * np.sqrt(1 - r2[inside])).astype(np.float32)
+    rng = np.random.default_rng(0)
+    gray = rng.integers(30, 200, shape).astype(np.int32) + offset
+    image = np.repeat(np.clip(gray, 0, 255).astype(np.uint8)[..., None], 3, axis=2)
+    return image, depth, np.array([cx - r_px, cy - r_px, cx + r_px, cy + r_px])
+
+
+def test_pattern_box_has_pattern_aspect_and_contains_the_box():
+    for box in ([10, 20, 40, 100], [0, 0, 90, 30], [5, 5, 29, 37]):
+        grown = pattern_box(np.array(box))
+        w, h = grown[2] - grown[0], grown[3] - grown[1]
+        assert w / h == pytest.approx(PATTERN_ASPECT)
+        assert grown[0] <= box[0] and grown[1] <= box[1] and grown[2] >= box[2] and grown[3] >= box[3]
+        assert (grown[0] + grown[2]) / 2 == pytest.approx((box[0] + box[2]) / 2)
+    with pytest.raises(ValueError, match="empty"):
+        pattern_box(np.array([5, 5, 5, 9]))
+
+
+def test_equalized_histogram_is_uniform_and_ignores_monotone_changes():
+    rng = np.random.default_rng(1)
+    values = rng.normal(100, 5, 768)
+    eq = equalize_histogram(values)
+    assert eq.min() > 0 and eq.max() < 1
+    # uniform: every decile holds a tenth of the values
+    counts, _ = np.histogram(eq, bins=10, range=(0, 1))
+    assert np.all(np.abs(counts - 76.8) <= 1)
+    np.testing.assert_allclose(equalize_histogram(3 * values + 7), eq)
+    np.testing.assert_allclose(equalize_histogram(np.exp(values / 50)), eq)
+    # ties share the centre of their cumulative share
+    np.testing.assert_allclose(equalize_histogram(np.array([1, 1, 2, 2])), [0.25, 0.25, 0.75, 0.75])
+
+
+def test_depth_channel_is_one_at_the_nose_and_zero_off_the_head():
+    image, depth, box = _scene()
+    p = extract_pattern(image, depth, box, "depth")
+    assert p.shape == (1, PATTERN_HEIGHT, PATTERN_WIDTH) and p.dtype == np.float32
+    assert p.max() == pytest.approx(1.0, abs=0.02)
+    row, col = np.unravel_index(np.argmax(p[0]), p[0].shape)
+    assert abs(row - (PATTERN_HEIGHT - 1) / 2) <= 1.5 and abs(col - (PATTERN_WIDTH - 1) / 2) <= 1.5
+    # the wall 1.5 m behind is not head; the hemisphere's rim (0.09 m back) maps to 1 - 0.09 / range
+    assert p[0, 0, 0] == 0 and p[0, -1, -1] == 0
+    head = p[0] > 0
+    assert p[0][head].min() >= 1 - 0.09 / HEAD_DEPTH_RANGE_M - 0.03
+
+
+def test_patterns_do_not_depend_on_distance_offset_or_brightness():
+    image, depth, box = _scene(z_nose=1.0)
+    far_image, far_depth, _ = _scene(z_nose=1.7, offset=25)
+    near = extract_pattern(image, depth, box)
+    far = extract_pattern(far_image, far_depth, box)
+    np.testing.assert_allclose(near[0], far[0], atol=1e-5)  # depth relative to the nose tip
+    np.testing.assert_allclose(near[1], far[1], atol=1e-6)  # equalised gray: brightness offset gone
+
+
+def test_kinds_share_one_layout_depth_first():
+    image, depth, box = _scene()
+    both = extract_pattern(image, depth, box, "depth+gray")
+    assert KINDS["depth+gray"] == CHANNELS == ("depth", "gray")
+    np.testing.assert_array_equal(both[0], extract_pattern(image, depth, box, "depth")[0])
+    np.testing.assert_array_equal(both[1], extract_pattern(image, depth, box, "gray")[0])
+    np.testing.assert_array_equal(select_channels(both[None], "gray")[0, 0], both[1])
+    assert select_channels(both[None], "depth+gray").shape == (1, 2, PATTERN_HEIGHT, PATTERN_WIDTH)
+    assert 0 <= both.min() and both.max() <= 1
+    with pytest.raises(ValueError, match="unknown pattern kind 'rgb'"):
+        check_kind("rgb")
+    with pytest.raises(ValueError, match="no depth channel"):
+        select_channels(both[None, 1:], "depth", stored=("gray",))
+
+
+def test_box_outside_the_image_and_missing_depth_are_background():
+    image, depth, box = _scene()
+    shifted = box + np.array([-70, -50, -70, -50])  # mostly above-left of the image
+    p = extract_pattern(image, depth, shifted)
+    assert np.isfinite(p).all() and p[:, 0, 0].max() == 0
+    no_depth = np.full_like(depth, np.nan)
+    assert not extract_pattern(image, no_depth, box).any()
+    with pytest.raises(ValueError, match="must be"):
+        extract_pattern(image[:10], depth, box)
