@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -87,22 +88,244 @@ def _cmd_preview(args) -> int:
     return 0
 
 
+def _int_or_off(text: str) -> int | None:
+    return None if text.lower() in ("off", "none") else int(text)
+
+
+def _on_off(text: str) -> bool:
+    if text.lower() not in ("on", "off", "yes", "no", "true", "false"):
+        raise argparse.ArgumentTypeError(f"expected on or off, not {text!r}")
+    return text.lower() in ("on", "yes", "true")
+
+
+STEREO_FLAGS = {
+    # flag: (StereoSettings field, type, help); unset flags keep StereoSettings' defaults
+    "--stereo-method": ("method", str, "disparity matcher: sgbm or bm"),
+    "--max-disparity": ("max_disparity", int, "disparity search range in pixels (rounded up to a multiple of 16)"),
+    "--block-size": ("block_size", int, "odd matching block size in pixels"),
+    "--sgbm-mode": ("sgbm_mode", str, "SGBM paths: 3way, sgbm, hh or hh4"),
+    "--p1": ("p1", int, "SGBM penalty of a 1 px disparity step (default 8 * channels * block_size**2)"),
+    "--p2": ("p2", int, "SGBM penalty of larger disparity steps (default 32 * channels * block_size**2)"),
+    "--uniqueness": ("uniqueness", int, "uniqueness ratio in percent"),
+    "--speckle-window": ("speckle_window", int, "speckle filter blob size in pixels, 0 = off"),
+    "--speckle-range": ("speckle_range", int, "disparity variation within a speckle blob, pixels"),
+    "--lr-tolerance": ("lr_tolerance", _int_or_off, "left-right consistency tolerance in pixels, or off"),
+    "--stereo-colour": ("use_colour", _on_off, "match RGB instead of gray (SGBM): on or off"),
+    "--fill-invalid": ("fill_invalid", _on_off, "fill invalid disparities along scanlines: on or off"),
+    "--texture-sigma": ("texture_sigma", float, "gray-level std at which the texture confidence is 0.5"),
+}
+
+
+def _add_patterns(sub) -> None:
+    p = sub.add_parser(
+        "patterns", help="build the pose networks' pattern dataset from a rendered dataset",
+        description="Run the estimator's stereo on every rendered pair, crop the head (ground-truth box or "
+                    "detector) and store 32x24 depth+gray patterns with the labels; resumable.")
+    p.add_argument("dataset", help="rendered dataset folder")
+    p.add_argument("--out", default=None,
+                   help="pattern dataset folder (default: DATASET-patterns-truth for --crop truth, "
+                        "DATASET-patterns-DETECTOR for --crop detector, next to DATASET)")
+    p.add_argument("--crop", choices=("truth", "detector"), default="truth",
+                   help="head box from the rendered mask (truth) or from the head detector (default truth)")
+    p.add_argument("--detector", default="disparity",
+                   help="detection method for --crop detector: disparity or skin (default disparity)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="worker processes (default: the number of CPU cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    metavars = {int: "N", float: "X", str: "NAME", _int_or_off: "N|off", _on_off: "on|off"}
+    for flag, (name, kind, help_text) in STEREO_FLAGS.items():
+        p.add_argument(flag, dest=f"stereo_{name}", type=kind, default=argparse.SUPPRESS, metavar=metavars[kind],
+                       help=help_text)
+    p.set_defaults(func=_cmd_patterns)
+
+
+def _cmd_patterns(args) -> int:
+    from .patterns import build_patterns
+    from .stereo import StereoSettings
+
+    given = {name: getattr(args, f"stereo_{name}") for name, _k, _h in STEREO_FLAGS.values()
+             if hasattr(args, f"stereo_{name}")}
+    out = args.out or f"{args.dataset.rstrip('/')}-patterns-{'truth' if args.crop == 'truth' else args.detector}"
+    stats = build_patterns(args.dataset, out, crop=args.crop, stereo=StereoSettings(**given),
+                           detector=args.detector, workers=args.workers, progress=not args.quiet)
+    print(f"{out}: {stats['patterns']} patterns ({stats['skipped']} already there, {stats['written']} built "
+          f"in {stats['seconds']:.1f} s); detected {stats['detected']} ({stats['detected_share']:.1%})")
+    if stats["written"]:
+        print(f"throughput {stats['pairs_per_second']:.1f} pairs/s")
+    if stats["preview"]:
+        print(f"preview: {stats['preview']}")
+    return 0
+
+
+def _share_or_ids(text: str) -> float | tuple[int, ...]:
+    """``0.2`` (share of the identities; ``0``: none) or ``3,17,42`` / ``7`` (identity ids)."""
+    try:
+        if text == "0" or ("." in text and "," not in text):
+            return float(text)
+        return tuple(int(v) for v in text.split(",") if v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a share like 0.2 or identity ids like 3,17,42, not {text!r}") from None
+
+
+def _angle_range(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a range LO:HI in degrees, not {text!r}") from None
+    return lo, hi
+
+
+TRAIN_FLAGS = {
+    # flag: (TrainConfig field, type, help); the defaults shown are TrainConfig's
+    "--hidden": ("hidden", int, "hidden units per net"),
+    "--epochs": ("epochs", int, "training epochs (the most, with --early-stopping)"),
+    "--batch-size": ("batch_size", int, "patterns per gradient step"),
+    "--optimizer": ("optimizer", str, "sgd: back-propagation with momentum; adam"),
+    "--lr": ("lr", float, "learning rate"),
+    "--momentum": ("momentum", float, "SGD momentum"),
+    "--weight-decay": ("weight_decay", float, "L2 weight decay"),
+    "--schedule": ("schedule", str, "learning rate per epoch: constant, cosine decay, or x0.1 every epochs/3"),
+    "--early-stopping": ("early_stopping", int,
+                         "patience in epochs: each net keeps its best validation epoch; stop when none improves"),
+    "--val-identities": ("val_identities", _share_or_ids,
+                         "validation identities, held out whole: a share like 0.2 (0: none) or ids like 3,17,42"),
+    "--seed": ("seed", int, "seed of the weights, split and batch order: same seed, same weights"),
+    "--threads": ("threads", int, "torch threads (results are reproducible for a fixed count)"),
+}
+
+
+def _add_train(sub) -> None:
+    from dataclasses import fields
+
+    from .patterns import KINDS
+    from .train.config import OPTIMIZERS, SCHEDULES, TrainConfig
+
+    defaults = {f.name: f.default for f in fields(TrainConfig)}
+    choices = {"optimizer": OPTIMIZERS, "schedule": SCHEDULES}
+    metavars = {int: "N", float: "X", _share_or_ids: "SHARE|IDS"}
+    p = sub.add_parser(
+        "train", help="train the pan, tilt and roll networks on pattern datasets",
+        description="Train three-layer pose networks (one per angle, or --joint) on the detected patterns of "
+                    "one or more pattern datasets; writes weights, model.json and learning_curve.png.")
+    p.add_argument("--inputs", choices=tuple(KINDS), default=defaults["inputs"],
+                   help=f"pattern channels the nets see (default {defaults['inputs']})")
+    p.add_argument("--data", nargs="+", required=True, metavar="PATTERNS", help="pattern dataset folder(s)")
+    p.add_argument("--out", required=True, metavar="MODEL_DIR", help="model folder (new or empty)")
+    p.add_argument("--overwrite", action="store_true", help="replace the model already in MODEL_DIR")
+    p.add_argument("--joint", action="store_true", help="one net with three outputs instead of one per angle")
+    p.add_argument("--mirror", action="store_true",
+                   help="also train on left-right mirrored patterns (pan and roll negated)")
+    for flag, (name, kind, help_text) in TRAIN_FLAGS.items():
+        shown = "off" if defaults[name] is None else defaults[name]
+        p.add_argument(flag, dest=name, type=kind, default=defaults[name], choices=choices.get(name),
+                       metavar=None if name in choices else metavars[kind], help=f"{help_text} (default {shown})")
+    for angle in ("pan", "tilt", "roll"):
+        lo, hi = getattr(TrainConfig().ranges, angle)
+        p.add_argument(f"--{angle}", type=_angle_range, default=None, metavar="LO:HI",
+                       help=f"{angle} range in degrees mapped to the output unit (default {lo:g}:{hi:g})")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_train)
+
+
+def _cmd_train(args) -> int:
+    from .scenes import PoseRanges
+    from .train import TrainConfig, load_pattern_sets, save_model, train_pose_model
+    from .train.io import check_model_dir
+
+    ranges = {a: getattr(args, a) for a in ("pan", "tilt", "roll") if getattr(args, a) is not None}
+    config = TrainConfig(inputs=args.inputs, joint=args.joint, mirror=args.mirror, ranges=PoseRanges(**ranges),
+                         **{name: getattr(args, name) for name, _k, _h in TRAIN_FLAGS.values()})
+    check_model_dir(args.out, args.overwrite)  # before the work, not after it
+    arrays, sources = load_pattern_sets(args.data, args.inputs)
+    for source in sources:
+        print(f"{source['path']}: {source['n_used']} of {source['n']} patterns detected and used")
+    model = train_pose_model(arrays["patterns"], arrays["pose"], arrays["identity"], config,
+                             sources=sources, progress=not args.quiet)
+    out = save_model(model, args.out, overwrite=args.overwrite)
+    info = model.metadata["training"]
+    print(f"{out}: {model!r}; {info['n_train']} training patterns ({len(info['train_identities'])} identities), "
+          f"{info['epochs_run']} epochs in {info['seconds']:.1f} s")
+    if info["validation"]:
+        v = info["validation"]
+        print(f"validation ({v['n']} patterns of identities {v['identities']}): MAE "
+              + ", ".join(f"{a} {v['mae'][a]:.2f}" for a in ("pan", "tilt", "roll")) + " deg")
+    return 0
+
+
+def _add_export(sub) -> None:
+    p = sub.add_parser("export", help="export a trained model as one ONNX graph",
+                       description="Write the model's networks as one ONNX graph, (N, C, 32, 24) float32 patterns "
+                                   "-> (N, 3) pan, tilt, roll degrees, checked against PyTorch with onnxruntime.")
+    p.add_argument("model_dir", help="model folder written by stereohead train")
+    p.add_argument("--out", default=None, metavar="FILE.onnx", help="ONNX file (default MODEL_DIR/model.onnx)")
+    p.set_defaults(func=_cmd_export)
+
+
+def _cmd_export(args) -> int:
+    from pathlib import Path
+
+    from .train import export_onnx, load_model
+    from .train.export import TOLERANCE_DEG
+
+    model = load_model(args.model_dir)
+    out = Path(args.out) if args.out else Path(args.model_dir) / "model.onnx"
+    try:
+        result = export_onnx(model, out)
+    except ModuleNotFoundError as exc:
+        print(f"stereohead export: error: {exc}; pip install onnx onnxruntime", file=sys.stderr)
+        return 2
+    print(f"{out}: {model!r}; onnxruntime vs PyTorch max difference {result['max_abs_diff_deg']:.2e} deg "
+          f"(tolerance {TOLERANCE_DEG:g})")
+    return 0
+
+
+def _add_evaluate(sub) -> None:
+    p = sub.add_parser("evaluate", help="score a trained model on held-out pattern datasets",
+                       description="Predict the poses of the detected patterns of held-out pattern datasets "
+                                   "(e.g. unseen identities) and report the errors per angle, lighting, lux and "
+                                   "scenario; writes report.json and errors.png.")
+    p.add_argument("model_dir", help="model folder written by stereohead train")
+    p.add_argument("--data", nargs="+", required=True, metavar="PATTERNS", help="pattern dataset folder(s)")
+    p.add_argument("--out", default=None, metavar="DIR", help="report folder (default MODEL_DIR/eval)")
+    p.set_defaults(func=_cmd_evaluate)
+
+
+def _cmd_evaluate(args) -> int:
+    from pathlib import Path
+
+    from .eval import evaluate_patterns, format_report
+    from .eval.validate import write_report
+    from .train import load_model
+
+    model = load_model(args.model_dir)
+    result = evaluate_patterns(model, args.data)
+    print(format_report(result["rows"]))
+    print(f"head detected in {result['detected_share']:.1%} of the patterns")
+    out = write_report(result, args.out or Path(args.model_dir) / "eval", args.model_dir)
+    print(f"report: {out / 'report.json'}, {out / 'errors.png'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="stereohead", description="Synthetic stereo head-pose data and estimation.")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_render(sub)
     _add_preview(sub)
+    _add_patterns(sub)
+    _add_train(sub)
+    _add_export(sub)
+    _add_evaluate(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from .render.dataset import DatasetMismatchError
     from .render.mitsuba_env import MitsubaUnavailableError
+    from .storage import DatasetError
 
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError, NotADirectoryError, DatasetMismatchError, MitsubaUnavailableError) as exc:
+    except (ValueError, FileNotFoundError, NotADirectoryError, DatasetError, MitsubaUnavailableError) as exc:
         print(f"stereohead {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

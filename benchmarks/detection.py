@@ -1,0 +1,119 @@
+"""How well do the head detectors find the rendered heads? Detection, false-detection and miss rates.
+
+Usage::
+
+    python benchmarks/detection.py /tmp/bench/daylight /tmp/bench/neon /tmp/bench/side-lamp \\
+        [--methods disparity,skin] [--n N]
+
+For every sample the pair goes through :func:`stereohead.stereo.compute_disparity`
+(default :class:`StereoSettings`) and each detector; a detector is reset whenever
+the sample's sequence changes (in a random dataset every sample is its own
+sequence, so the skin detector initialises from Viola-Jones on every frame).
+The result is scored against the ground-truth ``head_box`` (used here only):
+
+* detected: found and IoU >= 0.5;
+* false detection: found and IoU < 0.5;
+* miss: not found.
+
+Printed per dataset x method x lighting x scenario x lux, per dataset x method x
+lighting x scenario, and over all datasets per method x lighting x scenario and
+per method x scenario: counts and rates, mean IoU of the found heads, and the mean and 95th
+percentile wall time of one ``detect()`` call plus its mean thread CPU time
+(single-threaded OpenCV; on a busy machine the CPU time is the fairer cost).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from stereohead.detect import DETECTORS, box_iou, make_detector
+from stereohead.render import open_dataset
+from stereohead.stereo import StereoSettings, compute_disparity
+
+IOU_HIT = 0.5
+
+
+def score_dataset(path: str, methods: list[str], n: int | None) -> list[dict]:
+    """One record per (sample, method): grouping keys, found, IoU, wall and thread-CPU ms of detect()."""
+    ds = open_dataset(path)
+    detectors = {m: make_detector(m, ds.rig) for m in methods}
+    settings = StereoSettings()
+    records = []
+    count = len(ds) if n is None else min(n, len(ds))
+    last_sequence = None
+    for i in range(count):
+        s = ds[i]
+        if s.sequence != last_sequence:
+            for detector in detectors.values():
+                detector.reset()
+            last_sequence = s.sequence
+        dmap = compute_disparity(s.left, s.right, settings=settings, orientation=ds.rig.orientation)
+        for method, detector in detectors.items():
+            t0, c0 = time.perf_counter(), time.thread_time()
+            det = detector.detect(s.left, dmap)
+            ms, cpu_ms = 1000.0 * (time.perf_counter() - t0), 1000.0 * (time.thread_time() - c0)
+            iou = box_iou(det.box, s.head_box) if det.found else 0.0
+            records.append({"method": method, "lighting": s.lighting, "scenario": s.scenario,
+                            "lux": float(s.lux), "found": bool(det.found), "iou": iou, "ms": ms, "cpu_ms": cpu_ms,
+                            "dataset": Path(path).name})
+    return records
+
+
+def _row(label: str, group: list[dict]) -> str:
+    n = len(group)
+    hit = sum(r["found"] and r["iou"] >= IOU_HIT for r in group)
+    false = sum(r["found"] and r["iou"] < IOU_HIT for r in group)
+    miss = n - hit - false
+    found_iou = [r["iou"] for r in group if r["found"]]
+    mean_iou = np.mean(found_iou) if found_iou else float("nan")
+    ms = np.array([r["ms"] for r in group])
+    cpu = np.array([r["cpu_ms"] for r in group])
+    return (f"{label}{n:>6}{hit:>6}{false:>6}{miss:>6}{hit / n:>8.1%}{false / n:>8.1%}{miss / n:>8.1%}"
+            f"{mean_iou:>7.3f}{ms.mean():>8.2f}{np.percentile(ms, 95):>8.2f}{cpu.mean():>8.2f}")
+
+
+def print_tables(records: list[dict]) -> None:
+    """The per-dataset tables (per lux, per lighting x scenario) and the summaries over all datasets."""
+    head = (f"{'n':>6}{'det':>6}{'false':>6}{'miss':>6}{'det %':>8}{'false %':>8}{'miss %':>8}"
+            f"{'IoU':>7}{'ms':>8}{'ms p95':>8}{'cpu ms':>8}")
+    for keys, title in ((("dataset", "method", "lighting", "scenario", "lux"), "per dataset x lux"),
+                        (("dataset", "method", "lighting", "scenario"), "per dataset x lighting x scenario"),
+                        (("method", "lighting", "scenario"), "per lighting x scenario, all datasets"),
+                        (("method", "scenario"), "per scenario, all datasets")):
+        groups = defaultdict(list)
+        for r in records:
+            groups[tuple(r[k] for k in keys)].append(r)
+        widths = {"dataset": 19, "method": 11, "lighting": 11, "scenario": 10, "lux": 6}
+        print(f"\n== {title} (detected: IoU >= {IOU_HIT}; IoU: mean over found heads; ms: wall time of one "
+              "detect() call, mean and 95th percentile; cpu ms: its thread CPU time)")
+        print("".join(f"{k:<{widths[k]}}" for k in keys) + head)
+        for key in sorted(groups):
+            label = "".join(f"{(f'{v:.0f}' if isinstance(v, float) else v):<{widths[k]}}" for k, v in zip(keys, key))
+            print(_row(label, groups[key]))
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("datasets", nargs="+")
+    ap.add_argument("--methods", default=",".join(DETECTORS), help="comma-separated detector names")
+    ap.add_argument("--n", type=int, default=None, help="samples per dataset (default: all)")
+    args = ap.parse_args(argv)
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    unknown = [m for m in methods if m not in DETECTORS]
+    if unknown:
+        raise SystemExit(f"unknown method(s) {', '.join(unknown)}; choose from {', '.join(DETECTORS)}")
+    cv2.setNumThreads(1)  # timings of one core, as on the robot
+    records = []
+    for path in args.datasets:
+        records += score_dataset(path, methods, args.n)
+    print_tables(records)
+
+
+if __name__ == "__main__":
+    main()

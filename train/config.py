@@ -1,0 +1,118 @@
+"""Hyper-parameters of the pose-network training (no torch import: the CLI reads the defaults)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+from stereohead.patterns import check_kind
+from stereohead.pose import ANGLES
+from stereohead.scenes import PoseRanges
+
+__all__ = ["TrainConfig", "OPTIMIZERS", "SCHEDULES", "MIN_INPUT_STD"]
+
+OPTIMIZERS = ("sgd", "adam")
+SCHEDULES = ("none", "cosine", "step")
+#: Floor of the input standard deviations: pixels that are (nearly) always background
+#: are not blown up into noise.
+MIN_INPUT_STD = 0.05
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Hyper-parameters of :func:`train_pose_model` (all recorded in ``model.json``).
+
+    The defaults are the paper's set-up (three one-output nets, 80 hidden units,
+    plain back-propagation with momentum) with an epoch count, batch size and
+    learning rate picked so that 50,000 depth+gray patterns train in about a
+    minute on two cores and converge (see ``benchmarks/train_speed.py``).
+
+    Attributes
+    ----------
+    inputs : {"gray", "depth", "depth+gray"}
+        Pattern kind (768 or 1536 input units).
+    hidden : int
+        Hidden units per net (the paper used 60 to 80).
+    joint : bool
+        One net with three outputs instead of one net per angle.
+    epochs, batch_size : int
+    optimizer : {"sgd", "adam"}
+        SGD with ``momentum`` is standard back-propagation; Adam ignores ``momentum``.
+    lr, momentum, weight_decay : float
+    schedule : {"none", "cosine", "step"}
+        Learning rate per epoch: constant, cosine decay to 0 over ``epochs``, or
+        times ``step_gamma`` every ``step_size`` epochs (default ``epochs // 3``).
+    early_stopping : int or None
+        Patience in epochs: each net keeps its weights of its best validation
+        epoch and training stops once no net has improved for this many epochs.
+    val_identities : float or tuple of int
+        Share of the identities held out for validation (whole identities, drawn
+        with the seed), or the explicit identity ids; 0 or () trains on all.
+    seed : int
+    threads : int
+        torch threads while training (results are reproducible for a fixed count).
+    ranges : PoseRanges
+        Angle ranges mapped to the sigmoid's [0, 1]; poses outside are clipped.
+    mirror : bool
+        Also train on every training pattern mirrored left-right, labelled with
+        pan and roll negated (a mirrored head at pan p, tilt t, roll r is a head at
+        -p, t, -r). Doubles the training set for free; validation patterns are not
+        mirrored.
+    standardize : bool
+        Standardise each input unit with the training patterns' mean and standard
+        deviation (floored at :data:`MIN_INPUT_STD`), stored in the model. Plain
+        [0, 1] inputs (False, the paper's) train several times slower: most
+        pixels are positive and correlated, which back-propagation handles badly.
+    """
+
+    inputs: str = "depth+gray"
+    hidden: int = 80
+    joint: bool = False
+    epochs: int = 30
+    batch_size: int = 64
+    optimizer: str = "sgd"
+    lr: float = 0.1
+    momentum: float = 0.9
+    weight_decay: float = 0.0
+    schedule: str = "none"
+    step_size: int | None = None
+    step_gamma: float = 0.1
+    early_stopping: int | None = None
+    val_identities: float | tuple[int, ...] = 0.2
+    seed: int = 0
+    threads: int = 1
+    ranges: PoseRanges = field(default_factory=PoseRanges)
+    mirror: bool = False
+    standardize: bool = True
+
+    def __post_init__(self) -> None:
+        check_kind(self.inputs)
+        positive = {"hidden": self.hidden, "epochs": self.epochs, "batch_size": self.batch_size,
+                    "threads": self.threads, "lr": self.lr}
+        for name, value in positive.items():
+            if not value > 0:
+                raise ValueError(f"TrainConfig.{name} must be > 0, got {value}")
+        if self.optimizer not in OPTIMIZERS:
+            raise ValueError(f"unknown optimizer {self.optimizer!r}; choose one of {', '.join(OPTIMIZERS)}")
+        if self.schedule not in SCHEDULES:
+            raise ValueError(f"unknown schedule {self.schedule!r}; choose one of {', '.join(SCHEDULES)}")
+        if not 0 <= self.momentum < 1 or self.weight_decay < 0:
+            raise ValueError(f"need 0 <= momentum < 1 and weight_decay >= 0, got {self.momentum}, {self.weight_decay}")
+        if self.step_size is not None and self.step_size < 1:
+            raise ValueError(f"TrainConfig.step_size must be >= 1, got {self.step_size}")
+        if self.early_stopping is not None and self.early_stopping < 1:
+            raise ValueError(f"TrainConfig.early_stopping (patience) must be >= 1, got {self.early_stopping}")
+        if isinstance(self.val_identities, (int, float)) and not isinstance(self.val_identities, bool):
+            if not 0 <= self.val_identities < 1:
+                raise ValueError(f"val_identities share must be in [0, 1), got {self.val_identities}")
+        else:
+            object.__setattr__(self, "val_identities", tuple(int(i) for i in self.val_identities))
+        if self.early_stopping is not None and not self.val_identities:
+            raise ValueError("early stopping needs a validation split (val_identities is empty)")
+
+    def to_dict(self) -> dict:
+        """JSON-able form (ranges as ``{angle: [low, high]}``)."""
+        out = asdict(self)
+        out["ranges"] = {a: list(r) for a, r in zip(ANGLES, self.ranges.as_array().tolist())}
+        out["val_identities"] = (list(self.val_identities) if isinstance(self.val_identities, tuple)
+                                 else self.val_identities)
+        return out

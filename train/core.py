@@ -1,0 +1,277 @@
+"""Training the pose networks on plain arrays: identity-wise split, loop, evaluation.
+
+The loop is plain back-propagation on the mean squared error of the normalised
+angles, one loss per net, summed (each net's gradient comes from its own loss
+only). Everything random (initial weights, validation identities, batch order)
+comes from generators seeded by ``config.seed``, and torch runs on
+``config.threads`` threads during training, so a seed gives the same weights on
+every run.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from contextlib import contextmanager
+from typing import Iterator, Sequence
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from stereohead import storage
+from stereohead.pose import ANGLES
+
+from .config import MIN_INPUT_STD, TrainConfig
+from .model import PoseModel, StackedMLP, check_patterns, describe_network
+
+__all__ = ["split_identities", "train_pose_model", "evaluate"]
+
+
+def split_identities(identities: np.ndarray, val: float | Sequence[int], seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Split identity ids into training and validation ids, whole identities only.
+
+    Parameters
+    ----------
+    identities : (N,) int array
+        Identity of each sample (repeats allowed).
+    val : float or sequence of int
+        Share of the distinct identities to hold out (rounded, at least one when
+        > 0), drawn with ``seed``; or the explicit validation ids.
+    seed : int
+
+    Returns
+    -------
+    train_ids, val_ids : sorted int64 arrays, disjoint, together all distinct ids.
+    """
+    ids = np.unique(np.asarray(identities, dtype=np.int64))
+    if isinstance(val, (int, float)) and not isinstance(val, bool):
+        if not 0 <= val < 1:
+            raise ValueError(f"validation share must be in [0, 1), got {val}")
+        n_val = 0 if val == 0 else max(1, int(round(val * len(ids))))
+        chosen = np.random.default_rng([seed, 0x5A11]).permutation(ids)[:n_val]
+    else:
+        chosen = np.unique(np.asarray(list(val), dtype=np.int64))
+        unknown = np.setdiff1d(chosen, ids)
+        if unknown.size:
+            raise ValueError(f"validation identities {unknown.tolist()} are not in the data (ids {ids.min()}..{ids.max()})")
+    val_ids = np.sort(chosen)
+    train_ids = np.setdiff1d(ids, val_ids)
+    if train_ids.size == 0:
+        raise ValueError(f"no training identity left: all {len(ids)} identities are held out for validation")
+    return train_ids, val_ids
+
+
+def _errors(predicted: np.ndarray, poses: np.ndarray) -> dict:
+    err = np.asarray(predicted, np.float64) - np.asarray(poses, np.float64)
+    return {"n": int(len(err)),
+            "mae": {a: float(np.mean(np.abs(err[:, k]))) for k, a in enumerate(ANGLES)},
+            "rmse": {a: float(np.sqrt(np.mean(err[:, k] ** 2))) for k, a in enumerate(ANGLES)}}
+
+
+def evaluate(model: PoseModel, patterns: np.ndarray, poses: np.ndarray) -> dict:
+    """Mean absolute and root-mean-square error per angle, degrees.
+
+    Parameters
+    ----------
+    model : PoseModel
+    patterns : (N, C, 32, 24) float array
+    poses : (N, 3) array
+        True pan, tilt, roll in degrees.
+
+    Returns
+    -------
+    dict
+        ``{"n": N, "mae": {"pan": .., "tilt": .., "roll": ..}, "rmse": {...}}``.
+    """
+    poses = np.asarray(poses, np.float64)
+    predicted = model.predict(patterns)
+    if poses.shape != predicted.shape:
+        raise ValueError(f"poses must be ({len(predicted)}, 3) pan, tilt, roll, got shape {poses.shape}")
+    if len(poses) == 0:
+        raise ValueError("cannot evaluate on zero patterns")
+    return _errors(predicted, poses)
+
+
+@contextmanager
+def _torch_threads(n: int) -> Iterator[None]:
+    """Run with ``n`` torch threads, restoring the caller's setting afterwards."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
+
+
+def _input_statistics(x: torch.Tensor, standardize: bool) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Per-input mean and floored standard deviation of the training patterns (None, None: off)."""
+    if not standardize:
+        return None, None
+    total, squares = np.zeros(x.shape[1]), np.zeros(x.shape[1])
+    for start in range(0, len(x), 8192):  # float64 sums without a float64 copy of all patterns
+        chunk = x[start:start + 8192].double()
+        total += chunk.sum(0).numpy()
+        squares += (chunk * chunk).sum(0).numpy()
+    mean = total / len(x)
+    return mean, np.maximum(np.sqrt(np.maximum(squares / len(x) - mean ** 2, 0.0)), MIN_INPUT_STD)
+
+
+def _optimizer(net: StackedMLP, config: TrainConfig) -> tuple[torch.optim.Optimizer, object]:
+    if config.optimizer == "sgd":
+        opt = torch.optim.SGD(net.parameters(), lr=config.lr, momentum=config.momentum,
+                              weight_decay=config.weight_decay)
+    else:
+        opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    if config.schedule == "cosine":
+        schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=config.epochs)
+    elif config.schedule == "step":
+        schedule = torch.optim.lr_scheduler.StepLR(opt, step_size=config.step_size or max(1, config.epochs // 3),
+                                                   gamma=config.step_gamma)
+    else:
+        schedule = None
+    return opt, schedule
+
+
+def _run_epoch(net: StackedMLP, opt: torch.optim.Optimizer, x: torch.Tensor, targets: torch.Tensor,
+               batch_size: int, generator: torch.Generator) -> float:
+    """One pass of back-propagation over the shuffled training set; the mean loss."""
+    net.train()
+    order = torch.randperm(len(x), generator=generator)
+    total = 0.0
+    for start in range(0, len(order), batch_size):
+        batch = order[start:start + batch_size]
+        # One MSE per output unit, summed: each net's gradient comes from its own loss only.
+        loss = ((net.normalized(x[batch]) - targets[batch]) ** 2).mean(dim=0).sum()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        total += loss.item() * len(batch)
+    net.eval()
+    return total / len(order)
+
+
+def _validation_mae(net: StackedMLP, x: torch.Tensor, poses: np.ndarray) -> tuple[dict, np.ndarray]:
+    """Validation MAE per angle (deg) and each net's monitored MAE (its angle's; the mean for a joint net)."""
+    with torch.no_grad():
+        predicted = torch.cat([net(x[i:i + 8192]) for i in range(0, len(x), 8192)]).double().numpy()
+    mae = _errors(predicted, poses)["mae"]
+    per_output = np.array([mae[a] for a in ANGLES])
+    return mae, per_output.reshape(net.groups, net.outputs_per_group).mean(axis=1)
+
+
+def _copy_net(src: StackedMLP, dst: StackedMLP, g: int) -> None:
+    """Copy net ``g``'s weights (only) from ``src`` to ``dst``."""
+    with torch.no_grad():
+        src_params, dst_params = dict(src.named_parameters()), dict(dst.named_parameters())
+        for name, index in src.group_slices(g).items():
+            dst_params[name][index] = src_params[name][index]
+
+
+def mirrored(patterns: np.ndarray, targets: np.ndarray, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Patterns plus their left-right mirror images, with normalised targets of pan and roll negated.
+
+    ``targets`` are the angles normalised over ``ranges`` ((3, 2) rows of low, high);
+    the mirrored targets are the normalised values of ``(-pan, tilt, -roll)``.
+    """
+    lo, hi = ranges[:, 0], ranges[:, 1]
+    angles = lo + targets * (hi - lo)
+    flipped = angles * np.array([-1.0, 1.0, -1.0])
+    return (np.concatenate([patterns, np.ascontiguousarray(patterns[..., ::-1])]),
+            np.concatenate([targets, (flipped - lo) / (hi - lo)]))
+
+
+def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.ndarray,
+                     config: TrainConfig = TrainConfig(), *, sources: list[dict] | None = None,
+                     progress: bool = False) -> PoseModel:
+    """Train the pan, tilt and roll networks.
+
+    Parameters
+    ----------
+    patterns : (N, C, 32, 24) float array
+        Patterns of kind ``config.inputs`` in [0, 1] (detected heads only).
+    poses : (N, 3) array
+        Pan, tilt, roll in degrees.
+    identities : (N,) int array
+        Identity of each pattern; the validation split holds out whole identities.
+    config : TrainConfig
+    sources : list of dict, optional
+        Provenance of the data (path, manifest SHA-256, patterns used), stored in
+        the metadata as given.
+    progress : bool
+        tqdm bar over the epochs with the training loss and validation MAE.
+
+    Returns
+    -------
+    PoseModel
+        ``metadata["training"]`` holds the config, split, history (loss, learning
+        rate and validation MAE per epoch), epochs run, best epochs, validation
+        figures and seconds.
+    """
+    t0 = time.perf_counter()
+    patterns = check_patterns(patterns, config.inputs)
+    poses = np.asarray(poses, np.float64)
+    identities = np.asarray(identities)
+    if poses.shape != (len(patterns), 3) or identities.shape != (len(patterns),):
+        raise ValueError(f"need poses ({len(patterns)}, 3) and identities ({len(patterns)},) for "
+                         f"{len(patterns)} patterns, got {poses.shape} and {identities.shape}")
+    if len(patterns) == 0:
+        raise ValueError("no patterns to train on")
+    if not np.isfinite(poses).all():
+        raise ValueError("poses contain NaN or infinite values")
+    train_ids, val_ids = split_identities(identities, config.val_identities, config.seed)
+    is_val = np.isin(identities, val_ids)
+    ranges = config.ranges.as_array()
+    targets = (poses - ranges[:, 0]) / (ranges[:, 1] - ranges[:, 0])
+    clipped = int(np.sum((targets < 0) | (targets > 1)))
+    x_train, t_train = patterns[~is_val], targets[~is_val]
+    if config.mirror:
+        x_train, t_train = mirrored(x_train, t_train, ranges)
+    x_train = torch.from_numpy(x_train.reshape(len(x_train), -1))
+    t_train = torch.from_numpy(np.clip(t_train, 0, 1).astype(np.float32))
+    x_val = torch.from_numpy(patterns[is_val].reshape(int(np.sum(is_val)), int(np.prod(patterns.shape[1:]))))
+    pose_val = poses[is_val]
+
+    generator = torch.Generator().manual_seed(config.seed)
+    groups, outputs = (1, 3) if config.joint else (3, 1)
+    with _torch_threads(config.threads):
+        mean, std = _input_statistics(x_train, config.standardize)
+        net = StackedMLP(x_train.shape[1], config.hidden, groups, outputs, ranges, generator=generator,
+                         input_mean=mean, input_std=std)
+        opt, schedule = _optimizer(net, config)
+        best, best_mae, best_epoch = copy.deepcopy(net), np.full(groups, np.inf), np.zeros(groups, dtype=int)
+        history = []
+        bar = tqdm(range(config.epochs), desc="train", unit="epoch", disable=not progress, dynamic_ncols=True)
+        for epoch in bar:
+            row = {"epoch": epoch + 1, "lr": opt.param_groups[0]["lr"],
+                   "train_loss": _run_epoch(net, opt, x_train, t_train, config.batch_size, generator)}
+            if schedule is not None:
+                schedule.step()
+            postfix = f"loss {row['train_loss']:.4f}"
+            if len(x_val):
+                row["val_mae"], monitored = _validation_mae(net, x_val, pose_val)
+                for g in np.flatnonzero(monitored < best_mae):
+                    best_mae[g], best_epoch[g] = monitored[g], epoch + 1
+                    _copy_net(net, best, g)
+                postfix += " val MAE " + " ".join(f"{a} {v:.2f}" for a, v in row["val_mae"].items())
+            bar.set_postfix_str(postfix)
+            history.append(row)
+            if config.early_stopping and np.all(epoch + 1 - best_epoch >= config.early_stopping):
+                break
+        bar.close()
+    metadata = describe_network(net, config.inputs)
+    metadata["training"] = {
+        "config": config.to_dict(), "seed": config.seed, "data": list(sources or []),
+        "n_train": int(len(x_train)), "n_val": int(len(x_val)), "train_identities": train_ids.tolist(),
+        "validation": None, "targets_clipped": clipped, "epochs_run": len(history),
+        "best_epoch": (dict(zip(["all"] if config.joint else ANGLES, best_epoch.tolist()))
+                       if config.early_stopping else None),
+        "history": history,
+    }
+    metadata["versions"] = {**storage.package_versions("safetensors"), "torch": torch.__version__}
+    model = PoseModel(best if config.early_stopping else net, metadata)
+    if len(x_val):
+        metadata["training"]["validation"] = {"identities": val_ids.tolist(),
+                                              **evaluate(model, patterns[is_val], pose_val)}
+    metadata["training"]["seconds"] = round(time.perf_counter() - t0, 3)
+    return model

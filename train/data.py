@@ -1,0 +1,51 @@
+"""Training data from pattern datasets: detected patterns of several folders, with provenance."""
+
+from __future__ import annotations
+
+import os
+from typing import Sequence
+
+import numpy as np
+
+from stereohead import storage
+from stereohead.patterns import open_patterns
+
+__all__ = ["load_pattern_sets"]
+
+_KEEP = ("patterns", "pose", "identity")
+
+
+def load_pattern_sets(paths: Sequence[str | os.PathLike], kind: str) -> tuple[dict[str, np.ndarray], list[dict]]:
+    """The detected patterns of one or more pattern datasets, concatenated.
+
+    Identity ids are taken as they are: the renderer's ids name the same head in
+    every dataset, so a held-out identity stays held out across datasets.
+
+    Parameters
+    ----------
+    paths : sequence of path-like
+        Pattern dataset folders.
+    kind : {"gray", "depth", "depth+gray"}
+
+    Returns
+    -------
+    arrays : dict
+        ``patterns`` (N, C, 32, 24) float32, ``pose`` (N, 3), ``identity`` (N,).
+    sources : list of dict
+        Per dataset: ``path``, ``manifest_sha256`` (of its manifest.json), ``n``
+        (patterns in it) and ``n_used`` (detected ones).
+    """
+    if not paths:
+        raise ValueError("no pattern dataset given")
+    parts, sources = [], []
+    for path in paths:
+        ds = open_patterns(path, kind=kind)
+        a = ds.arrays(detected_only=True)
+        parts.append({k: a[k] for k in _KEEP})
+        sources.append({"path": str(ds.path.resolve()),
+                        "manifest_sha256": storage.sha256_file(ds.path / storage.MANIFEST_NAME),
+                        "n": len(ds), "n_used": int(len(a["patterns"]))})
+    arrays = {k: np.concatenate([p[k] for p in parts]) for k in _KEEP}
+    if len(arrays["patterns"]) == 0:
+        raise ValueError(f"no detected patterns in {', '.join(map(str, paths))}")
+    return arrays, sources

@@ -1,0 +1,50 @@
+"""Learning-curve figure of a training run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only, never a window
+import matplotlib.pyplot as plt  # noqa: E402
+
+from stereohead.pose import ANGLES  # noqa: E402
+
+__all__ = ["plot_learning_curve"]
+
+
+def plot_learning_curve(history: list[dict], out_png: str | Path, title: str = "") -> Path:
+    """PNG of the training loss and the validation MAE per angle against the epoch.
+
+    Parameters
+    ----------
+    history : list of dict
+        One row per epoch with ``epoch``, ``train_loss`` and, when there was a
+        validation split, ``val_mae`` ({angle: degrees}).
+    out_png : path
+    title : str
+
+    Returns
+    -------
+    Path
+    """
+    epochs = [row["epoch"] for row in history]
+    fig, (ax_loss, ax_mae) = plt.subplots(1, 2, figsize=(10, 4))
+    ax_loss.semilogy(epochs, [row["train_loss"] for row in history], color="k")
+    ax_loss.set(xlabel="epoch", ylabel="training loss (MSE, normalised angles, summed)")
+    validated = [row for row in history if "val_mae" in row]
+    for angle in ANGLES:
+        ax_mae.plot([row["epoch"] for row in validated], [row["val_mae"][angle] for row in validated], label=angle)
+    ax_mae.set(xlabel="epoch", ylabel="validation MAE (deg)")
+    if validated:
+        ax_mae.legend()
+        ax_mae.grid(alpha=0.3)
+    else:
+        ax_mae.text(0.5, 0.5, "no validation split", ha="center", va="center", transform=ax_mae.transAxes)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    out_png = Path(out_png)
+    fig.savefig(out_png, dpi=100)
+    plt.close(fig)
+    return out_png
