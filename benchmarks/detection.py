@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/detection.py /tmp/bench/daylight /tmp/bench/neon /tmp/bench/side-lamp \\
+    python benchmarks/detection.py data/newuser data/robot data/studio \\
         [--methods disparity,skin] [--n N]
 
 For every sample the pair goes through :func:`stereohead.stereo.compute_disparity`
