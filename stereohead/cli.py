@@ -140,8 +140,12 @@ def _add_patterns(sub) -> None:
 
 
 def _cmd_patterns(args) -> int:
+    from .detect import DETECTORS
     from .patterns import build_patterns
     from .stereo import StereoSettings
+
+    if args.detector not in DETECTORS:
+        raise ValueError(f"unknown detector {args.detector!r}; choose one of {', '.join(DETECTORS)}")
 
     given = {name: getattr(args, f"stereo_{name}") for name, _k, _h in STEREO_FLAGS.values()
              if hasattr(args, f"stereo_{name}")}

@@ -371,3 +371,12 @@ def test_cli(source, reference, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["patterns", str(source), "--crop", "sideways"])
     assert exit_info.value.code == 2
+
+
+def test_cli_refuses_an_unknown_detector_before_reading_anything(tmp_path, capsys):
+    from stereohead.cli import main
+
+    out = tmp_path / "patterns"
+    assert main(["patterns", str(tmp_path / "missing"), "--out", str(out), "--detector", "foo"]) == 2
+    assert "unknown detector 'foo'" in capsys.readouterr().err
+    assert not out.exists()
