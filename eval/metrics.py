@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-ANGLES = ("pan", "tilt", "roll")
+from stereohead.pose import ANGLES
 
 
 def angle_errors(predicted: np.ndarray, truth: np.ndarray) -> np.ndarray:

@@ -12,20 +12,20 @@ import numpy as np
 from .metrics import ANGLES, angle_errors, error_table
 
 GROUPS = ("lighting", "lux", "scenario")
+LABELS = (*GROUPS, "identity")
 
 
-def evaluate_patterns(model, pattern_dirs: Sequence[str | os.PathLike], detected_only: bool = True) -> dict:
-    """Predict the poses of every pattern of ``pattern_dirs`` and score them.
+def evaluate_patterns(model, pattern_dirs: Sequence[str | os.PathLike]) -> dict:
+    """Predict the poses of the detected patterns of ``pattern_dirs`` and score them.
 
     Parameters
     ----------
     model : PoseModel
         From :func:`stereohead.train.load_model`; its input kind selects the channels read.
     pattern_dirs : sequence of path-like
-        Pattern datasets (:func:`stereohead.patterns.open_patterns`).
-    detected_only : bool
-        Score only patterns where a head was found (as the estimator would);
-        the share found is reported either way.
+        Pattern datasets (:func:`stereohead.patterns.open_patterns`). Only patterns
+        where a head was found are scored, as the estimator would; the share found
+        is reported.
 
     Returns
     -------
@@ -34,29 +34,18 @@ def evaluate_patterns(model, pattern_dirs: Sequence[str | os.PathLike], detected
         lux, scenario, identity per pattern), ``rows`` (:func:`error_table`),
         ``detected_share`` and ``datasets``.
     """
-    from stereohead.patterns import open_patterns
+    from stereohead.train import load_pattern_sets
 
     if isinstance(pattern_dirs, (str, os.PathLike)):
         pattern_dirs = [pattern_dirs]
-    predicted, truth, labels, found, total = [], [], {g: [] for g in (*GROUPS, "identity")}, 0, 0
-    for path in pattern_dirs:
-        ds = open_patterns(path, kind=model.inputs)
-        a = ds.arrays(detected_only=detected_only)
-        total += len(ds)
-        found += int(np.count_nonzero(a["detected"]))
-        if not len(a["pose"]):
-            continue
-        predicted.append(model.predict(a["patterns"]))
-        truth.append(a["pose"].astype(np.float64))
-        for g in labels:
-            labels[g].extend(np.asarray(a[g]).tolist())
-    if not predicted:
-        raise ValueError(f"no detected patterns in {', '.join(map(str, pattern_dirs))}")
-    predicted, truth = np.concatenate(predicted), np.concatenate(truth)
+    a, sources = load_pattern_sets(pattern_dirs, model.inputs, fields=("patterns", "pose", *LABELS))
+    predicted, truth = model.predict(a["patterns"]), a["pose"].astype(np.float64)
     errors = angle_errors(predicted, truth)
+    labels = {g: a[g].tolist() for g in LABELS}
     return {"predicted": predicted, "truth": truth, "errors": errors, "labels": labels,
             "rows": error_table(errors, {g: labels[g] for g in GROUPS}),
-            "detected_share": found / max(total, 1), "datasets": [str(p) for p in pattern_dirs]}
+            "detected_share": sum(s["n_used"] for s in sources) / max(sum(s["n"] for s in sources), 1),
+            "datasets": [str(p) for p in pattern_dirs]}
 
 
 def format_report(rows: list[dict]) -> str:

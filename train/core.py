@@ -20,6 +20,7 @@ import torch
 from tqdm.auto import tqdm
 
 from stereohead import storage
+from stereohead.eval.metrics import angle_errors, summarize_errors
 from stereohead.pose import ANGLES
 
 from .config import MIN_INPUT_STD, TrainConfig
@@ -63,10 +64,10 @@ def split_identities(identities: np.ndarray, val: float | Sequence[int], seed: i
 
 
 def _errors(predicted: np.ndarray, poses: np.ndarray) -> dict:
-    err = np.asarray(predicted, np.float64) - np.asarray(poses, np.float64)
-    return {"n": int(len(err)),
-            "mae": {a: float(np.mean(np.abs(err[:, k]))) for k, a in enumerate(ANGLES)},
-            "rmse": {a: float(np.sqrt(np.mean(err[:, k] ** 2))) for k, a in enumerate(ANGLES)}}
+    summary = summarize_errors(angle_errors(predicted, poses))
+    return {"n": summary["n"],
+            "mae": {a: summary[f"{a}_mae"] for a in ANGLES},
+            "rmse": {a: summary[f"{a}_rmse"] for a in ANGLES}}
 
 
 def evaluate(model: PoseModel, patterns: np.ndarray, poses: np.ndarray) -> dict:

@@ -15,7 +15,8 @@ __all__ = ["load_pattern_sets"]
 _KEEP = ("patterns", "pose", "identity")
 
 
-def load_pattern_sets(paths: Sequence[str | os.PathLike], kind: str) -> tuple[dict[str, np.ndarray], list[dict]]:
+def load_pattern_sets(paths: Sequence[str | os.PathLike], kind: str,
+                      fields: Sequence[str] = _KEEP) -> tuple[dict[str, np.ndarray], list[dict]]:
     """The detected patterns of one or more pattern datasets, concatenated.
 
     Identity ids are taken as they are: the renderer's ids name the same head in
@@ -26,11 +27,13 @@ def load_pattern_sets(paths: Sequence[str | os.PathLike], kind: str) -> tuple[di
     paths : sequence of path-like
         Pattern dataset folders.
     kind : {"gray", "depth", "depth+gray"}
+    fields : sequence of str
+        Columns of :meth:`PatternDataset.arrays` to keep (default patterns, pose, identity).
 
     Returns
     -------
     arrays : dict
-        ``patterns`` (N, C, 32, 24) float32, ``pose`` (N, 3), ``identity`` (N,).
+        The ``fields``, e.g. ``patterns`` (N, C, 32, 24) float32, ``pose`` (N, 3), ``identity`` (N,).
     sources : list of dict
         Per dataset: ``path``, ``manifest_sha256`` (of its manifest.json), ``n``
         (patterns in it) and ``n_used`` (detected ones).
@@ -41,11 +44,11 @@ def load_pattern_sets(paths: Sequence[str | os.PathLike], kind: str) -> tuple[di
     for path in paths:
         ds = open_patterns(path, kind=kind)
         a = ds.arrays(detected_only=True)
-        parts.append({k: a[k] for k in _KEEP})
+        parts.append({k: a[k] for k in fields})
         sources.append({"path": str(ds.path.resolve()),
                         "manifest_sha256": storage.sha256_file(ds.path / storage.MANIFEST_NAME),
                         "n": len(ds), "n_used": int(len(a["patterns"]))})
-    arrays = {k: np.concatenate([p[k] for p in parts]) for k in _KEEP}
+    arrays = {k: np.concatenate([p[k] for p in parts]) for k in fields}
     if len(arrays["patterns"]) == 0:
         raise ValueError(f"no detected patterns in {', '.join(map(str, paths))}")
     return arrays, sources

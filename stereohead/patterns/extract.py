@@ -129,10 +129,10 @@ def extract_pattern(image_rgb: np.ndarray, depth: np.ndarray, box: np.ndarray,
     z = np.where(inside, depth[rows[:, None], cols[None, :]], np.nan).astype(np.float64)
     out = np.zeros((len(channels), PATTERN_HEIGHT, PATTERN_WIDTH), np.float32)
     valid = np.isfinite(z) & (z > 0)
-    centre = valid[PATTERN_HEIGHT // 4: 3 * PATTERN_HEIGHT // 4, PATTERN_WIDTH // 4: 3 * PATTERN_WIDTH // 4]
-    if not centre.any():
+    centre = (slice(PATTERN_HEIGHT // 4, 3 * PATTERN_HEIGHT // 4), slice(PATTERN_WIDTH // 4, 3 * PATTERN_WIDTH // 4))
+    if not valid[centre].any():
         return out
-    z_head = np.median(z[PATTERN_HEIGHT // 4: 3 * PATTERN_HEIGHT // 4, PATTERN_WIDTH // 4: 3 * PATTERN_WIDTH // 4][centre])
+    z_head = np.median(z[centre][valid[centre]])
     near_enough = valid & (z > z_head - _NEAR_LIMIT_M)
     z_nose = np.percentile(z[near_enough & (z < z_head + HEAD_DEPTH_RANGE_M)], _NOSE_PERCENTILE)
     head = near_enough & (z < z_nose + HEAD_DEPTH_RANGE_M)
