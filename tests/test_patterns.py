@@ -95,3 +95,16 @@ def test_box_outside_the_image_and_missing_depth_are_background():
     assert not extract_pattern(image, no_depth, box).any()
     with pytest.raises(ValueError, match="must be"):
         extract_pattern(image[:10], depth, box)
+
+
+def test_each_pattern_pixel_averages_the_image_pixels_it_covers():
+    image, depth, box = _scene()  # box 60 px wide: 3 x 3 image pixels per pattern pixel
+    clean = extract_pattern(image, depth, box, "depth")[0]
+    rng = np.random.default_rng(2)
+    sigma = 0.01
+    noisy = extract_pattern(image, depth + rng.normal(0, sigma, depth.shape).astype(np.float32), box, "depth")[0]
+    both = (clean > 0) & (noisy > 0)
+    error = (noisy[both] - clean[both]) * HEAD_DEPTH_RANGE_M   # metres
+    # Averaging 9 samples divides the stereo noise by 3 (one image pixel per pattern pixel
+    # would keep sigma). The noise also moves the nose tip, a common offset: std, not RMS.
+    assert np.std(error) < sigma / 2

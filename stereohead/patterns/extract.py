@@ -1,8 +1,7 @@
 """Network input patterns from a head crop (Seemann et al. 2004, section 2.1.2).
 
 A pattern is the head box of the left image and its stereo depth, scaled to
-:data:`PATTERN_WIDTH` x :data:`PATTERN_HEIGHT` by plain decimation (each pattern
-pixel takes the nearest image pixel), with two channels:
+:data:`PATTERN_WIDTH` x :data:`PATTERN_HEIGHT` by area averaging, with two channels:
 
 ``depth``
     1 at the nose tip (the nearest head point), falling linearly to 0 at
@@ -12,9 +11,17 @@ pixel takes the nearest image pixel), with two channels:
     matching to a uniform distribution, the Heeger-Bergen variant the paper
     uses); 0 outside the head.
 
-The head pixels of a pattern are the crop's pixels with a valid stereo depth
-within the head's depth range, so the mask contour, which tells the networks a lot
-about the pose, comes from the same stereo data at training and at run time.
+Scaling: each pattern pixel covers ``s x s`` samples of the image (the nearest
+image pixel to each), ``s`` the smallest integer that makes the samples at most
+one image pixel apart. A sample is *head* if it has a valid stereo depth within
+the head's depth range; a pattern pixel is head if at least half its samples are,
+and then holds the mean depth and gray of its head samples. Averaging, rather than
+taking one image pixel per pattern pixel, keeps the hair's fine texture from
+aliasing into the gray channel and averages the stereo noise of the depth channel
+(on 320x240 renders of people at 2 m it lowered the new-user error of every input
+kind by 1-2 degrees; see the README). The head pixels come from the same stereo
+data at training and at run time, so the mask contour, which tells the networks a
+lot about the pose, is the one the robot will see.
 
 Layout: ``(channels, rows, columns) = (C, 32, 24)`` float32, channels in the order
 of :data:`KINDS` (``depth`` first for ``depth+gray``); flattened (C-order) it is the
@@ -73,13 +80,23 @@ def pattern_box(box: np.ndarray) -> np.ndarray:
     return np.array([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2])
 
 
-def _decimation_grid(box: np.ndarray, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Nearest image pixel (row, column) of every pattern pixel centre, and which lie inside the image."""
+def _sample_grid(box: np.ndarray, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Nearest image pixel (row, column) of the ``s x s`` samples in every pattern pixel.
+
+    Returns the sample rows (32 s,), columns (24 s,), which samples lie inside the
+    image ((32 s, 24 s) bool) and ``s``.
+    """
     x0, y0, x1, y1 = pattern_box(box)
-    cols = np.floor(x0 + (np.arange(PATTERN_WIDTH) + 0.5) * (x1 - x0) / PATTERN_WIDTH).astype(np.intp)
-    rows = np.floor(y0 + (np.arange(PATTERN_HEIGHT) + 0.5) * (y1 - y0) / PATTERN_HEIGHT).astype(np.intp)
+    s = max(1, int(np.ceil((x1 - x0) / PATTERN_WIDTH - 1e-9)))
+    cols = np.floor(x0 + (np.arange(PATTERN_WIDTH * s) + 0.5) * (x1 - x0) / (PATTERN_WIDTH * s)).astype(np.intp)
+    rows = np.floor(y0 + (np.arange(PATTERN_HEIGHT * s) + 0.5) * (y1 - y0) / (PATTERN_HEIGHT * s)).astype(np.intp)
     inside = (rows[:, None] >= 0) & (rows[:, None] < shape[0]) & (cols[None, :] >= 0) & (cols[None, :] < shape[1])
-    return np.clip(rows, 0, shape[0] - 1), np.clip(cols, 0, shape[1] - 1), inside
+    return np.clip(rows, 0, shape[0] - 1), np.clip(cols, 0, shape[1] - 1), inside, s
+
+
+def _pattern_sums(values: np.ndarray, s: int) -> np.ndarray:
+    """Sum of the ``s x s`` samples of each pattern pixel: (32 s, 24 s) -> (32, 24)."""
+    return values.reshape(PATTERN_HEIGHT, s, PATTERN_WIDTH, s).sum(axis=(1, 3))
 
 
 def equalize_histogram(values: np.ndarray) -> np.ndarray:
@@ -125,24 +142,31 @@ def extract_pattern(image_rgb: np.ndarray, depth: np.ndarray, box: np.ndarray,
     depth = np.asarray(depth)
     if image.ndim not in (2, 3) or image.shape[:2] != depth.shape:
         raise ValueError(f"image {image.shape} and depth {depth.shape} must be (H, W[, 3]) and (H, W)")
-    rows, cols, inside = _decimation_grid(np.asarray(box), depth.shape)
+    rows, cols, inside, s = _sample_grid(np.asarray(box), depth.shape)
     z = np.where(inside, depth[rows[:, None], cols[None, :]], np.nan).astype(np.float64)
     out = np.zeros((len(channels), PATTERN_HEIGHT, PATTERN_WIDTH), np.float32)
     valid = np.isfinite(z) & (z > 0)
-    centre = (slice(PATTERN_HEIGHT // 4, 3 * PATTERN_HEIGHT // 4), slice(PATTERN_WIDTH // 4, 3 * PATTERN_WIDTH // 4))
+    h, w = z.shape
+    centre = (slice(h // 4, 3 * h // 4), slice(w // 4, 3 * w // 4))
     if not valid[centre].any():
         return out
     z_head = np.median(z[centre][valid[centre]])
     near_enough = valid & (z > z_head - _NEAR_LIMIT_M)
     z_nose = np.percentile(z[near_enough & (z < z_head + HEAD_DEPTH_RANGE_M)], _NOSE_PERCENTILE)
-    head = near_enough & (z < z_nose + HEAD_DEPTH_RANGE_M)
+    head_samples = near_enough & (z < z_nose + HEAD_DEPTH_RANGE_M)
+    count = _pattern_sums(head_samples.astype(np.float64), s)
+    head = count >= 0.5 * s * s
+    count = np.maximum(count, 1.0)
     for c, name in enumerate(channels):
         if name == "depth":
-            out[c][head] = np.clip(1.0 - (z[head] - z_nose) / HEAD_DEPTH_RANGE_M, 0.0, 1.0)
+            mean_z = _pattern_sums(np.where(head_samples, z, 0.0), s) / count
+            out[c][head] = np.clip(1.0 - (mean_z[head] - z_nose) / HEAD_DEPTH_RANGE_M, 0.0, 1.0)
         else:
             pixels = image[rows[:, None], cols[None, :]]
             gray = pixels if pixels.ndim == 2 else pixels @ np.array([0.299, 0.587, 0.114])
-            out[c][head] = equalize_histogram(np.round(gray[head]))
+            mean_gray = _pattern_sums(np.where(head_samples, gray, 0.0), s) / count
+            # Rounded to 1/16 gray level: equal means stay ties whatever the summation order.
+            out[c][head] = equalize_histogram(np.round(mean_gray[head] * 16))
     return out
 
 
