@@ -181,7 +181,8 @@ def _angle_range(text: str) -> tuple[float, float]:
 
 TRAIN_FLAGS = {
     # flag: (TrainConfig field, type, help); the defaults shown are TrainConfig's
-    "--hidden": ("hidden", int, "hidden units per net"),
+    "--network": ("network", str, "mlp: the paper's three-layer perceptrons; cnn: a small CNN to compare (one joint net)"),
+    "--hidden": ("hidden", int, "hidden units per net (cnn: its fully connected layer)"),
     "--epochs": ("epochs", int, "training epochs (the most, with --early-stopping)"),
     "--batch-size": ("batch_size", int, "patterns per gradient step"),
     "--optimizer": ("optimizer", str, "sgd: back-propagation with momentum; adam"),
@@ -193,6 +194,7 @@ TRAIN_FLAGS = {
                          "patience in epochs: each net keeps its best validation epoch; stop when none improves"),
     "--val-identities": ("val_identities", _share_or_ids,
                          "validation identities, held out whole: a share like 0.2 (0: none) or ids like 3,17,42"),
+    "--shift": ("shift", int, "augmentation: move training patterns by up to N pattern pixels per axis (0: off)"),
     "--seed": ("seed", int, "seed of the weights, split and batch order: same seed, same weights"),
     "--threads": ("threads", int, "torch threads (results are reproducible for a fixed count)"),
 }
@@ -202,10 +204,10 @@ def _add_train(sub) -> None:
     from dataclasses import fields
 
     from .patterns import KINDS
-    from .train.config import OPTIMIZERS, SCHEDULES, TrainConfig
+    from .train.config import NETWORKS, OPTIMIZERS, SCHEDULES, TrainConfig
 
     defaults = {f.name: f.default for f in fields(TrainConfig)}
-    choices = {"optimizer": OPTIMIZERS, "schedule": SCHEDULES}
+    choices = {"optimizer": OPTIMIZERS, "schedule": SCHEDULES, "network": NETWORKS}
     metavars = {int: "N", float: "X", _share_or_ids: "SHARE|IDS"}
     p = sub.add_parser(
         "train", help="train the pan, tilt and roll networks on pattern datasets",

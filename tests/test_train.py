@@ -263,3 +263,44 @@ def test_mirror_augmentation_flips_columns_and_negates_pan_and_roll():
     np.testing.assert_array_equal(x[2:, :, :, 0], patterns[:, :, :, -1])
     back = ranges[:, 0] + t[2:] * (ranges[:, 1] - ranges[:, 0])
     np.testing.assert_allclose(back, poses * [-1, 1, -1])
+
+
+def test_shift_moves_each_pattern_by_whole_pixels_with_a_background_border():
+    from stereohead.train.core import shifted
+
+    patterns = torch.rand(64, 2, 32, 24) + 0.5                    # no zero inside
+    out = shifted(patterns.flatten(1), 2, torch.Generator().manual_seed(0)).reshape(64, 2, 32, 24)
+    moves = set()
+    for before, after in zip(patterns, out):
+        found = [(dy, dx) for dy in range(-2, 3) for dx in range(-2, 3)
+                 if torch.equal(after[:, max(dy, 0):32 + min(dy, 0), max(dx, 0):24 + min(dx, 0)],
+                                before[:, max(-dy, 0):32 - max(dy, 0), max(-dx, 0):24 - max(dx, 0)])]
+        assert len(found) == 1                                       # a pure translation, both channels alike
+        dy, dx = found[0]
+        assert (after > 0).sum() == 2 * (32 - abs(dy)) * (24 - abs(dx))   # the vacated border is background
+        moves.add(found[0])
+    assert len(moves) > 10                                           # drawn per pattern
+    with pytest.raises(ValueError, match="shift"):
+        TrainConfig(shift=-1)
+
+
+def test_cnn_option_learns_saves_and_exports(data, tmp_path):
+    config = TrainConfig(network="cnn", hidden=32, epochs=3, batch_size=64, optimizer="adam", lr=2e-3,
+                         shift=1, val_identities=0.25)
+    assert config.joint                                              # a CNN is one joint net
+    cnn = train_pose_model(data["patterns"], data["pose"], data["identity"], config)
+    again = train_pose_model(data["patterns"], data["pose"], data["identity"], config)
+    np.testing.assert_array_equal(cnn.predict(data["patterns"][:20]), again.predict(data["patterns"][:20]))
+    unseen = synthetic_patterns(400, n_identities=8, seed=7)
+    result = evaluate(cnn, unseen["patterns"], unseen["pose"])
+    assert result["mae"]["pan"] < 20 and result["mae"]["tilt"] < 9, result   # guessing: 45 and 20 deg
+    assert cnn.metadata["network"]["type"] == "cnn" and "cnn" in repr(cnn)
+    save_model(cnn, tmp_path / "cnn")
+    loaded = load_model(tmp_path / "cnn")
+    np.testing.assert_array_equal(loaded.predict(unseen["patterns"][:50]), cnn.predict(unseen["patterns"][:50]))
+    with pytest.raises(ValueError, match="1 channel"):
+        loaded.predict(unseen["patterns"][:5, :1])
+    if importlib.util.find_spec("onnxruntime") is not None:
+        assert export_onnx(loaded, tmp_path / "cnn.onnx")["max_abs_diff_deg"] <= 1e-3
+    with pytest.raises(ValueError, match="unknown network 'rnn'"):
+        TrainConfig(network="rnn")

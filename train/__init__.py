@@ -1,7 +1,8 @@
 """Pose networks (Seemann, Nickel and Stiefelhagen 2004): training, storage, evaluation, ONNX.
 
 Three-layer perceptrons from 32x24 gray, depth or depth+gray patterns to the head
-angles, one net per angle (or one joint net), trained by back-propagation::
+angles, one net per angle (or one joint net), trained by back-propagation, and a
+small CNN to compare against (``network="cnn"``)::
 
     from stereohead.train import TrainConfig, train_pose_model, save_model, load_model, evaluate
 
@@ -22,9 +23,9 @@ from __future__ import annotations
 import importlib
 
 _EXPORTS = {
-    ".config": ("TrainConfig", "OPTIMIZERS", "SCHEDULES"),
+    ".config": ("TrainConfig", "OPTIMIZERS", "SCHEDULES", "NETWORKS"),
     ".core": ("train_pose_model", "split_identities", "evaluate"),
-    ".model": ("PoseModel", "StackedMLP", "check_patterns"),
+    ".model": ("PoseModel", "StackedMLP", "PoseCNN", "check_patterns"),
     ".io": ("save_model", "load_model", "ModelFormatError"),
     ".export": ("export_onnx", "OnnxMismatchError"),
     ".data": ("load_pattern_sets",),

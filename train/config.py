@@ -8,9 +8,11 @@ from stereohead.patterns import check_kind
 from stereohead.pose import ANGLES
 from stereohead.scenes import PoseRanges
 
-__all__ = ["TrainConfig", "OPTIMIZERS", "SCHEDULES", "MIN_INPUT_STD"]
+__all__ = ["TrainConfig", "OPTIMIZERS", "SCHEDULES", "NETWORKS", "MIN_INPUT_STD"]
 
 OPTIMIZERS = ("sgd", "adam")
+#: The paper's perceptrons and a small CNN to compare against (see train/model.py).
+NETWORKS = ("mlp", "cnn")
 SCHEDULES = ("none", "cosine", "step")
 #: Floor of the input standard deviations: pixels that are (nearly) always background
 #: are not blown up into noise.
@@ -32,6 +34,11 @@ class TrainConfig:
         Pattern kind (768 or 1536 input units).
     hidden : int
         Hidden units per net (the paper used 60 to 80).
+    network : {"mlp", "cnn"}
+        ``mlp``: the paper's three-layer perceptrons. ``cnn``: the small
+        convolutional net of :class:`~stereohead.train.model.PoseCNN` to compare
+        against, always one joint net (``joint`` is set); ``hidden`` is then the
+        width of its fully connected layer.
     joint : bool
         One net with three outputs instead of one net per angle.
     epochs, batch_size : int
@@ -57,6 +64,11 @@ class TrainConfig:
         pan and roll negated (a mirrored head at pan p, tilt t, roll r is a head at
         -p, t, -r). Doubles the training set for free; validation patterns are not
         mirrored.
+    shift : int
+        Augmentation: each training pattern, in every epoch, is moved by a random
+        whole number of pattern pixels in [-shift, shift] along each axis (the
+        empty border is background), drawn with the seed. Teaches the nets that
+        a detector's box is not exact; 0 (default) is off.
     standardize : bool
         Standardise each input unit with the training patterns' mean and standard
         deviation (floored at :data:`MIN_INPUT_STD`), stored in the model. Plain
@@ -65,6 +77,7 @@ class TrainConfig:
     """
 
     inputs: str = "depth+gray"
+    network: str = "mlp"
     hidden: int = 80
     joint: bool = False
     epochs: int = 30
@@ -82,10 +95,17 @@ class TrainConfig:
     threads: int = 1
     ranges: PoseRanges = field(default_factory=PoseRanges)
     mirror: bool = False
+    shift: int = 0
     standardize: bool = True
 
     def __post_init__(self) -> None:
         check_kind(self.inputs)
+        if self.network not in NETWORKS:
+            raise ValueError(f"unknown network {self.network!r}; choose one of {', '.join(NETWORKS)}")
+        if self.network == "cnn":
+            object.__setattr__(self, "joint", True)
+        if isinstance(self.shift, bool) or not isinstance(self.shift, int) or not 0 <= self.shift <= 8:
+            raise ValueError(f"TrainConfig.shift must be a whole number of pattern pixels in [0, 8], got {self.shift!r}")
         positive = {"hidden": self.hidden, "epochs": self.epochs, "batch_size": self.batch_size,
                     "threads": self.threads, "lr": self.lr}
         for name, value in positive.items():

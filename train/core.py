@@ -21,12 +21,13 @@ from tqdm.auto import tqdm
 
 from stereohead import storage
 from stereohead.eval.metrics import angle_errors, summarize_errors
+from stereohead.patterns import PATTERN_HEIGHT, PATTERN_WIDTH
 from stereohead.pose import ANGLES
 
 from .config import MIN_INPUT_STD, TrainConfig
-from .model import PoseModel, StackedMLP, check_patterns, describe_network
+from .model import PoseCNN, PoseModel, StackedMLP, check_patterns, describe_network
 
-__all__ = ["split_identities", "train_pose_model", "evaluate"]
+__all__ = ["split_identities", "train_pose_model", "evaluate", "mirrored", "shifted"]
 
 
 def split_identities(identities: np.ndarray, val: float | Sequence[int], seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -134,16 +135,32 @@ def _optimizer(net: StackedMLP, config: TrainConfig) -> tuple[torch.optim.Optimi
     return opt, schedule
 
 
-def _run_epoch(net: StackedMLP, opt: torch.optim.Optimizer, x: torch.Tensor, targets: torch.Tensor,
-               batch_size: int, generator: torch.Generator) -> float:
+def shifted(x: torch.Tensor, shift: int, generator: torch.Generator) -> torch.Tensor:
+    """Flattened patterns each moved by random whole pattern pixels in [-shift, shift] per axis.
+
+    The vacated border is background (0); ``x`` is (N, C * 32 * 24).
+    """
+    n = len(x)
+    images = x.reshape(n, -1, PATTERN_HEIGHT, PATTERN_WIDTH)
+    padded = torch.nn.functional.pad(images, (shift, shift, shift, shift))
+    dy, dx = torch.randint(0, 2 * shift + 1, (2, n), generator=generator)
+    rows = (dy[:, None] + torch.arange(PATTERN_HEIGHT))[:, :, None]       # (N, 32, 1)
+    cols = (dx[:, None] + torch.arange(PATTERN_WIDTH))[:, None, :]        # (N, 1, 24)
+    moved = padded[torch.arange(n)[:, None, None], :, rows, cols]         # (N, 32, 24, C)
+    return moved.permute(0, 3, 1, 2).reshape(n, -1)
+
+
+def _run_epoch(net: StackedMLP | PoseCNN, opt: torch.optim.Optimizer, x: torch.Tensor, targets: torch.Tensor,
+               batch_size: int, generator: torch.Generator, shift: int = 0) -> float:
     """One pass of back-propagation over the shuffled training set; the mean loss."""
     net.train()
     order = torch.randperm(len(x), generator=generator)
     total = 0.0
     for start in range(0, len(order), batch_size):
         batch = order[start:start + batch_size]
+        inputs = shifted(x[batch], shift, generator) if shift else x[batch]
         # One MSE per output unit, summed: each net's gradient comes from its own loss only.
-        loss = ((net.normalized(x[batch]) - targets[batch]) ** 2).mean(dim=0).sum()
+        loss = ((net.normalized(inputs) - targets[batch]) ** 2).mean(dim=0).sum()
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -161,8 +178,11 @@ def _validation_mae(net: StackedMLP, x: torch.Tensor, poses: np.ndarray) -> tupl
     return mae, per_output.reshape(net.groups, net.outputs_per_group).mean(axis=1)
 
 
-def _copy_net(src: StackedMLP, dst: StackedMLP, g: int) -> None:
+def _copy_net(src: StackedMLP | PoseCNN, dst: StackedMLP | PoseCNN, g: int) -> None:
     """Copy net ``g``'s weights (only) from ``src`` to ``dst``."""
+    if src.groups == 1:  # the one net: everything, batch-norm statistics included
+        dst.load_state_dict(src.state_dict())
+        return
     with torch.no_grad():
         src_params, dst_params = dict(src.named_parameters()), dict(dst.named_parameters())
         for name, index in src.group_slices(g).items():
@@ -237,15 +257,20 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
     groups, outputs = (1, 3) if config.joint else (3, 1)
     with _torch_threads(config.threads):
         mean, std = _input_statistics(x_train, config.standardize)
-        net = StackedMLP(x_train.shape[1], config.hidden, groups, outputs, ranges, generator=generator,
-                         input_mean=mean, input_std=std)
+        if config.network == "cnn":
+            net = PoseCNN(patterns.shape[1], config.hidden, ranges, generator=generator,
+                          input_mean=mean, input_std=std)
+        else:
+            net = StackedMLP(x_train.shape[1], config.hidden, groups, outputs, ranges, generator=generator,
+                             input_mean=mean, input_std=std)
         opt, schedule = _optimizer(net, config)
         best, best_mae, best_epoch = copy.deepcopy(net), np.full(groups, np.inf), np.zeros(groups, dtype=int)
         history = []
         bar = tqdm(range(config.epochs), desc="train", unit="epoch", disable=not progress, dynamic_ncols=True)
         for epoch in bar:
             row = {"epoch": epoch + 1, "lr": opt.param_groups[0]["lr"],
-                   "train_loss": _run_epoch(net, opt, x_train, t_train, config.batch_size, generator)}
+                   "train_loss": _run_epoch(net, opt, x_train, t_train, config.batch_size, generator,
+                                             config.shift)}
             if schedule is not None:
                 schedule.step()
             postfix = f"loss {row['train_loss']:.4f}"

@@ -16,10 +16,13 @@ from stereohead.pose import ANGLES
 
 from .model import PoseModel
 
-__all__ = ["OnnxMismatchError", "export_onnx", "TOLERANCE_DEG"]
+__all__ = ["OnnxMismatchError", "export_onnx", "TOLERANCE_DEG", "TOLERANCE_FLOAT32_DEG"]
 
-#: Largest accepted difference between onnxruntime and PyTorch predictions.
+#: Largest accepted difference between onnxruntime and PyTorch predictions (float64 graph).
 TOLERANCE_DEG = 1e-4
+#: The same for float32 graphs (the CNN: onnxruntime has no float64 convolution), whose
+#: summation-order differences reach ~5e-5 deg.
+TOLERANCE_FLOAT32_DEG = 1e-3
 INPUT_NAME, OUTPUT_NAME = "patterns", "pose_deg"
 
 
@@ -28,18 +31,18 @@ class OnnxMismatchError(ValueError):
 
 
 class _Graph(torch.nn.Module):
-    """float32 patterns in, float32 degrees out, float64 inside (as :meth:`PoseModel.predict`)."""
+    """float32 patterns in, float32 degrees out, computed in ``dtype`` (as :meth:`PoseModel.predict`)."""
 
-    def __init__(self, net64: torch.nn.Module):
+    def __init__(self, net: torch.nn.Module, dtype: torch.dtype):
         super().__init__()
-        self.net = net64
+        self.net, self.dtype = net, dtype
 
     def forward(self, patterns: torch.Tensor) -> torch.Tensor:
-        return self.net(patterns.double()).float()
+        return self.net(patterns.to(self.dtype)).float()
 
 
 def _onnx_bytes(model: PoseModel, opset: int) -> bytes:
-    net = _Graph(model.inference_net).eval()
+    net = _Graph(model.inference_net, model.dtype).eval()
     example = torch.zeros(2, len(model.channels), PATTERN_HEIGHT, PATTERN_WIDTH)
     buffer = io.BytesIO()
     with warnings.catch_warnings():
@@ -93,7 +96,8 @@ def export_onnx(model: PoseModel, out: str | os.PathLike, *, check: bool = True,
     check : bool
         Run the graph with onnxruntime on ``n_check`` random patterns (seeded by
         ``seed``) and compare with :meth:`PoseModel.predict`; nothing is written
-        if they differ by more than :data:`TOLERANCE_DEG`.
+        if they differ by more than :data:`TOLERANCE_DEG` (perceptrons) or
+        :data:`TOLERANCE_FLOAT32_DEG` (the CNN).
     opset : int
         ONNX opset.
 
@@ -111,9 +115,10 @@ def export_onnx(model: PoseModel, out: str | os.PathLike, *, check: bool = True,
     """
     raw = _with_metadata(_onnx_bytes(model, opset), model)
     difference = _max_difference(raw, model, n_check, seed) if check else None
-    if difference is not None and not difference <= TOLERANCE_DEG:
+    tolerance = TOLERANCE_DEG if model.dtype == torch.float64 else TOLERANCE_FLOAT32_DEG
+    if difference is not None and not difference <= tolerance:
         raise OnnxMismatchError(f"onnxruntime and PyTorch predictions differ by up to {difference:.3g} deg "
-                                f"(tolerance {TOLERANCE_DEG} deg); nothing written")
+                                f"(tolerance {tolerance} deg); nothing written")
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     storage.atomic_write(out, raw, prefix=f".{out.name}.")

@@ -1,4 +1,4 @@
-"""The pose networks: three-layer perceptrons (Seemann et al. 2004, section 2.2) and PoseModel.
+"""The pose networks: three-layer perceptrons (Seemann et al. 2004, section 2.2), a small CNN, PoseModel.
 
 A :class:`StackedMLP` holds ``G`` independent perceptrons with the same input:
 ``G = 3`` one-output nets (pan, tilt, roll; the paper's best) or ``G = 1`` joint net
@@ -12,6 +12,10 @@ standard deviation (stored with the weights), has a tanh hidden layer and sigmoi
 output units: the angle normalised to [0, 1] over its configured range. The
 module's ``forward`` maps that back to degrees, so an exported graph returns
 degrees too.
+
+:class:`PoseCNN` is the option to compare against (``network="cnn"``): the same
+inputs, standardisation and sigmoid outputs, with three convolution blocks in
+place of the single hidden layer. It is one joint net with three outputs.
 """
 
 from __future__ import annotations
@@ -26,7 +30,13 @@ from torch import nn
 from stereohead.patterns import PATTERN_HEIGHT, PATTERN_WIDTH, check_kind
 from stereohead.pose import ANGLES
 
-__all__ = ["StackedMLP", "PoseModel", "check_patterns", "describe_network", "network_from_metadata"]
+from .config import NETWORKS
+
+__all__ = ["StackedMLP", "PoseCNN", "PoseModel", "check_patterns", "describe_network", "network_from_metadata",
+           "NETWORKS"]
+
+#: Channels of PoseCNN's three convolution blocks.
+CNN_WIDTHS = (32, 64, 128)
 
 FORMAT = "stereohead-pose-model"
 FORMAT_VERSION = 1
@@ -131,33 +141,101 @@ class StackedMLP(nn.Module):
         return {"w1": (slice(None), block), "b1": (block,), "w2": (g,), "b2": (g,)}
 
 
+class PoseCNN(nn.Module):
+    """Three convolution blocks and a hidden layer: one joint net for pan, tilt and roll.
+
+    Each block is a 3x3 convolution (padding 1), batch normalisation, ReLU and 2x2
+    max-pooling, so the 32x24 pattern becomes ``widths[-1]`` maps of 4x3; a ReLU
+    layer of ``hidden`` units and three sigmoid outputs follow.
+
+    Parameters
+    ----------
+    channels : int
+        Pattern channels (1, or 2 for depth+gray).
+    hidden : int
+        Units of the fully connected hidden layer.
+    ranges : (3, 2) array
+        ``[low, high]`` degrees of pan, tilt and roll: the sigmoid's 0 and 1.
+    generator : torch.Generator, optional
+        Source of the initial weights (PyTorch's default initialisation, drawn
+        under a seed taken from it); PyTorch's global generator if omitted.
+    input_mean, input_std : (channels * 768,) arrays, optional
+        Per-unit input standardisation, as for :class:`StackedMLP`.
+    widths : tuple of 3 int
+        Channels of the convolution blocks.
+    """
+
+    groups, outputs_per_group = 1, len(ANGLES)
+
+    def __init__(self, channels: int, hidden: int, ranges: np.ndarray, generator: torch.Generator | None = None,
+                 input_mean: np.ndarray | None = None, input_std: np.ndarray | None = None,
+                 widths: tuple[int, ...] = CNN_WIDTHS):
+        super().__init__()
+        if channels < 1 or hidden < 1 or len(widths) != 3 or min(widths) < 1:
+            raise ValueError(f"need channels >= 1, hidden >= 1 and three positive widths, got {channels}, {hidden}, {widths}")
+        self.channels, self.hidden, self.widths = channels, hidden, tuple(int(w) for w in widths)
+        self.n_inputs = channels * PATTERN_HEIGHT * PATTERN_WIDTH
+        seed = None if generator is None else int(torch.randint(0, 2 ** 62, (1,), generator=generator))
+        with torch.random.fork_rng(devices=[]):
+            if seed is not None:
+                torch.manual_seed(seed)
+            blocks, previous = [], channels
+            for width in self.widths:
+                blocks += [nn.Conv2d(previous, width, 3, padding=1), nn.BatchNorm2d(width), nn.ReLU(), nn.MaxPool2d(2)]
+                previous = width
+            self.features = nn.Sequential(*blocks)
+            cells = (PATTERN_HEIGHT // 8) * (PATTERN_WIDTH // 8)
+            self.head = nn.Sequential(nn.Flatten(), nn.Linear(previous * cells, hidden), nn.ReLU(),
+                                      nn.Linear(hidden, len(ANGLES)))
+        mean = np.zeros(self.n_inputs) if input_mean is None else np.asarray(input_mean, np.float64)
+        std = np.ones(self.n_inputs) if input_std is None else np.asarray(input_std, np.float64)
+        if mean.shape != (self.n_inputs,) or std.shape != (self.n_inputs,) or not np.all(std > 0):
+            raise ValueError(f"input_mean and input_std must be ({self.n_inputs},) with std > 0")
+        self.register_buffer("input_mean", torch.tensor(mean, dtype=torch.float32))
+        self.register_buffer("input_scale", torch.tensor(1.0 / std, dtype=torch.float32))
+        ranges = torch.as_tensor(np.asarray(ranges, np.float64), dtype=torch.float32)
+        self.register_buffer("angle_low", ranges[:, 0].clone(), persistent=False)
+        self.register_buffer("angle_span", (ranges[:, 1] - ranges[:, 0]).clone(), persistent=False)
+
+    def normalized(self, x: torch.Tensor) -> torch.Tensor:
+        """(N, n_inputs) flattened patterns -> (N, 3) sigmoid outputs in [0, 1]."""
+        z = ((x - self.input_mean) * self.input_scale).reshape(-1, self.channels, PATTERN_HEIGHT, PATTERN_WIDTH)
+        return torch.sigmoid(self.head(self.features(z)))
+
+    def forward(self, patterns: torch.Tensor) -> torch.Tensor:
+        """(N, C, 32, 24) patterns -> (N, 3) pan, tilt, roll in degrees."""
+        return self.angle_low + self.angle_span * self.normalized(patterns.flatten(1))
+
+
 class PoseModel:
     """Trained pose networks with the metadata needed to use them.
 
     Parameters
     ----------
-    net : StackedMLP
+    net : StackedMLP or PoseCNN
     metadata : dict
         The ``model.json`` content (see :mod:`stereohead.train.io`); ``inputs.kind``
         tells the pattern kind the nets were trained on.
 
     Attributes
     ----------
-    net : StackedMLP
+    net : StackedMLP or PoseCNN
         The trained float32 networks (what is saved).
-    inference_net : StackedMLP
-        Their float64 copy that :meth:`predict` runs.
+    inference_net : StackedMLP or PoseCNN
+        The copy that :meth:`predict` runs: float64 for perceptrons, float32 for
+        the CNN (as its ONNX graph: onnxruntime has no float64 convolution).
     inputs : str
         The input kind: "gray", "depth" or "depth+gray".
     channels : tuple of str
         Pattern channels in input order.
     """
 
-    def __init__(self, net: StackedMLP, metadata: dict):
+    def __init__(self, net: StackedMLP | PoseCNN, metadata: dict):
         self.net = net.eval()
-        # Predictions run in float64 so that they do not depend on the summation order of
-        # the float32 matrix products (PyTorch and onnxruntime then agree to ~1e-6 deg).
-        self.inference_net = copy.deepcopy(net).double().eval()
+        # Perceptron predictions run in float64 so that they do not depend on the summation
+        # order of the float32 matrix products (PyTorch and onnxruntime then agree to ~1e-6 deg).
+        self.dtype = torch.float32 if isinstance(net, PoseCNN) else torch.float64
+        self.inference_net = copy.deepcopy(net).to(self.dtype).eval()
         self.metadata = metadata
         self.inputs = metadata["inputs"]["kind"]
         self.channels = check_kind(self.inputs)
@@ -167,6 +245,8 @@ class PoseModel:
 
     def __repr__(self) -> str:
         net = self.net
+        if isinstance(net, PoseCNN):
+            return f"PoseModel(inputs={self.inputs!r}, cnn {net.channels}x32x24-{'-'.join(map(str, net.widths))}-{net.hidden}-3)"
         layout = "joint" if net.groups == 1 else "per-angle"
         return f"PoseModel(inputs={self.inputs!r}, {layout}, {net.n_inputs}-{net.hidden}-{net.outputs_per_group} x {net.groups})"
 
@@ -187,11 +267,11 @@ class PoseModel:
         """
         x = torch.from_numpy(np.ascontiguousarray(check_patterns(patterns, self.inputs)))
         with torch.inference_mode():
-            out = [self.inference_net(x[i:i + batch_size].double()) for i in range(0, len(x), batch_size)]
-        return torch.cat(out).numpy() if out else np.zeros((0, len(ANGLES)))
+            out = [self.inference_net(x[i:i + batch_size].to(self.dtype)) for i in range(0, len(x), batch_size)]
+        return torch.cat(out).double().numpy() if out else np.zeros((0, len(ANGLES)))
 
 
-def describe_network(net: StackedMLP, kind: str) -> dict:
+def describe_network(net: StackedMLP | PoseCNN, kind: str) -> dict:
     """The ``inputs``, ``outputs`` and ``network`` sections of ``model.json`` for ``net``."""
     low = net.angle_low.double().numpy()
     high = low + net.angle_span.double().numpy()
@@ -203,15 +283,29 @@ def describe_network(net: StackedMLP, kind: str) -> dict:
         "outputs": {"angles": list(ANGLES), "unit": "deg",
                     "ranges": {a: [float(lo), float(hi)] for a, lo, hi in zip(ANGLES, low, high)},
                     "normalisation": "angle = low + (high - low) * sigmoid output"},
-        "network": {"layout": "joint" if net.groups == 1 else "per-angle", "n_inputs": net.n_inputs,
-                    "hidden": net.hidden, "groups": net.groups, "outputs_per_group": net.outputs_per_group,
-                    "input_standardisation": "(x - input_mean) * input_scale, per input unit",
-                    "hidden_activation": "tanh", "output_activation": "sigmoid"},
+        "network": _network_section(net),
     }
 
 
-def network_from_metadata(metadata: dict) -> StackedMLP:
-    """An untrained (zero) :class:`StackedMLP` shaped as ``metadata`` describes."""
+def _network_section(net: StackedMLP | PoseCNN) -> dict:
+    common = {"layout": "joint" if net.groups == 1 else "per-angle", "n_inputs": net.n_inputs,
+              "hidden": net.hidden, "groups": net.groups, "outputs_per_group": net.outputs_per_group,
+              "input_standardisation": "(x - input_mean) * input_scale, per input unit"}
+    if isinstance(net, PoseCNN):
+        return {"type": "cnn", **common, "channels": net.channels, "conv_widths": list(net.widths),
+                "blocks": "conv 3x3 (padding 1), batch norm, ReLU, max-pool 2x2",
+                "hidden_activation": "relu", "output_activation": "sigmoid"}
+    return {"type": "mlp", **common, "hidden_activation": "tanh", "output_activation": "sigmoid"}
+
+
+def network_from_metadata(metadata: dict) -> StackedMLP | PoseCNN:
+    """An untrained network shaped as ``metadata`` describes (weights to be loaded)."""
     network, ranges = metadata["network"], metadata["outputs"]["ranges"]
+    kind = network.get("type", "mlp")  # models saved before the CNN option are perceptrons
+    if kind not in NETWORKS:
+        raise ValueError(f"unknown network type {kind!r}; this package knows {', '.join(NETWORKS)}")
+    if kind == "cnn":
+        return PoseCNN(int(network["channels"]), int(network["hidden"]),
+                       np.array([ranges[a] for a in ANGLES], np.float64), widths=tuple(network["conv_widths"]))
     return StackedMLP(int(network["n_inputs"]), int(network["hidden"]), int(network["groups"]),
                       int(network["outputs_per_group"]), np.array([ranges[a] for a in ANGLES], np.float64))
