@@ -71,6 +71,21 @@ def check_patterns(patterns: np.ndarray, kind: str) -> np.ndarray:
     return patterns
 
 
+def _register_scaling(module: nn.Module, n_inputs: int, input_mean: np.ndarray | None,
+                      input_std: np.ndarray | None, ranges: np.ndarray) -> None:
+    """Buffers of a net's input standardisation (saved) and angle normalisation (not saved)."""
+    mean = np.zeros(n_inputs) if input_mean is None else np.asarray(input_mean, np.float64)
+    std = np.ones(n_inputs) if input_std is None else np.asarray(input_std, np.float64)
+    if mean.shape != (n_inputs,) or std.shape != (n_inputs,) or not np.all(std > 0):
+        raise ValueError(f"input_mean and input_std must be ({n_inputs},) with std > 0")
+    module.register_buffer("input_mean", torch.tensor(mean, dtype=torch.float32))
+    module.register_buffer("input_scale", torch.tensor(1.0 / std, dtype=torch.float32))
+    # The angle ranges live in model.json (the normalisation), not in the weights file.
+    ranges = torch.as_tensor(np.asarray(ranges, np.float64), dtype=torch.float32)
+    module.register_buffer("angle_low", ranges[:, 0].clone(), persistent=False)
+    module.register_buffer("angle_span", (ranges[:, 1] - ranges[:, 0]).clone(), persistent=False)
+
+
 class StackedMLP(nn.Module):
     """``groups`` independent tanh-hidden, sigmoid-output perceptrons evaluated together.
 
@@ -107,16 +122,7 @@ class StackedMLP(nn.Module):
         self.b1 = nn.Parameter(torch.zeros(groups * hidden))
         self.w2 = nn.Parameter(torch.zeros(groups, hidden, outputs_per_group))
         self.b2 = nn.Parameter(torch.zeros(groups, outputs_per_group))
-        mean = np.zeros(n_inputs) if input_mean is None else np.asarray(input_mean, np.float64)
-        std = np.ones(n_inputs) if input_std is None else np.asarray(input_std, np.float64)
-        if mean.shape != (n_inputs,) or std.shape != (n_inputs,) or not np.all(std > 0):
-            raise ValueError(f"input_mean and input_std must be ({n_inputs},) with std > 0")
-        self.register_buffer("input_mean", torch.tensor(mean, dtype=torch.float32))
-        self.register_buffer("input_scale", torch.tensor(1.0 / std, dtype=torch.float32))
-        # The angle ranges live in model.json (the normalisation), not in the weights file.
-        ranges = torch.as_tensor(np.asarray(ranges, np.float64), dtype=torch.float32)
-        self.register_buffer("angle_low", ranges[:, 0].clone(), persistent=False)
-        self.register_buffer("angle_span", (ranges[:, 1] - ranges[:, 0]).clone(), persistent=False)
+        _register_scaling(self, n_inputs, input_mean, input_std, ranges)
         if generator is not None:
             with torch.no_grad():
                 for tensor, fan_in in ((self.w1, n_inputs), (self.b1, n_inputs), (self.w2, hidden), (self.b2, hidden)):
@@ -187,15 +193,7 @@ class PoseCNN(nn.Module):
             cells = (PATTERN_HEIGHT // 8) * (PATTERN_WIDTH // 8)
             self.head = nn.Sequential(nn.Flatten(), nn.Linear(previous * cells, hidden), nn.ReLU(),
                                       nn.Linear(hidden, len(ANGLES)))
-        mean = np.zeros(self.n_inputs) if input_mean is None else np.asarray(input_mean, np.float64)
-        std = np.ones(self.n_inputs) if input_std is None else np.asarray(input_std, np.float64)
-        if mean.shape != (self.n_inputs,) or std.shape != (self.n_inputs,) or not np.all(std > 0):
-            raise ValueError(f"input_mean and input_std must be ({self.n_inputs},) with std > 0")
-        self.register_buffer("input_mean", torch.tensor(mean, dtype=torch.float32))
-        self.register_buffer("input_scale", torch.tensor(1.0 / std, dtype=torch.float32))
-        ranges = torch.as_tensor(np.asarray(ranges, np.float64), dtype=torch.float32)
-        self.register_buffer("angle_low", ranges[:, 0].clone(), persistent=False)
-        self.register_buffer("angle_span", (ranges[:, 1] - ranges[:, 0]).clone(), persistent=False)
+        _register_scaling(self, self.n_inputs, input_mean, input_std, ranges)
 
     def normalized(self, x: torch.Tensor) -> torch.Tensor:
         """(N, n_inputs) flattened patterns -> (N, 3) sigmoid outputs in [0, 1]."""
