@@ -53,7 +53,7 @@ from stereohead import storage
 from stereohead.render.dataset import SAMPLE_FIELDS
 from stereohead.rig import StereoRig
 
-from .extract import (CHANNELS, HEAD_DEPTH_RANGE_M, PATTERN_HEIGHT, PATTERN_WIDTH, check_kind,
+from .extract import (CHANNELS, HEAD_DEPTH_RANGE_M, PATTERN_HEIGHT, PATTERN_SCALING, PATTERN_WIDTH, check_kind,
                       extract_pattern, select_channels)
 
 __all__ = [
@@ -69,7 +69,7 @@ CROPS = ("truth", "detector")
 
 #: The pattern layout every pattern dataset stores (checked on resume and by readers).
 PATTERN_SPEC = {"height": PATTERN_HEIGHT, "width": PATTERN_WIDTH, "channels": list(CHANNELS),
-                "head_depth_range_m": HEAD_DEPTH_RANGE_M}
+                "head_depth_range_m": HEAD_DEPTH_RANGE_M, "scaling": PATTERN_SCALING}
 
 #: Labels carried over from the source samples.
 _LABELS = ("pose", "identity", "lighting", "lux", "scenario", "sequence", "frame")

@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
-    "PATTERN_HEIGHT", "PATTERN_WIDTH", "PATTERN_ASPECT", "CHANNELS", "KINDS", "HEAD_DEPTH_RANGE_M",
+    "PATTERN_HEIGHT", "PATTERN_WIDTH", "PATTERN_ASPECT", "PATTERN_SCALING", "CHANNELS", "KINDS", "HEAD_DEPTH_RANGE_M",
     "check_kind", "pattern_box", "extract_pattern", "select_channels", "equalize_histogram",
 ]
 
@@ -45,6 +45,9 @@ PATTERN_ASPECT = PATTERN_WIDTH / PATTERN_HEIGHT
 CHANNELS = ("depth", "gray")
 #: Network input kinds and the channels each uses, in order.
 KINDS = {"gray": ("gray",), "depth": ("depth",), "depth+gray": ("depth", "gray")}
+#: How the box is scaled to the pattern (recorded by pattern datasets: patterns scaled
+#: otherwise are other inputs).
+PATTERN_SCALING = "area-mean of head samples"
 #: Depth behind the nose tip mapped to 0: the visible head surface spans ~0.15 m.
 HEAD_DEPTH_RANGE_M = 0.25
 #: Points more than this in front of the head's median depth are occluders or stereo
