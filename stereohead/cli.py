@@ -271,7 +271,6 @@ def _cmd_export(args) -> int:
     from pathlib import Path
 
     from .train import export_onnx, load_model
-    from .train.export import TOLERANCE_DEG
 
     model = load_model(args.model_dir)
     out = Path(args.out) if args.out else Path(args.model_dir) / "model.onnx"
@@ -281,7 +280,7 @@ def _cmd_export(args) -> int:
         print(f"stereohead export: error: {exc}; pip install onnx onnxruntime", file=sys.stderr)
         return 2
     print(f"{out}: {model!r}; onnxruntime vs PyTorch max difference {result['max_abs_diff_deg']:.2e} deg "
-          f"(tolerance {TOLERANCE_DEG:g})")
+          f"(tolerance {result['tolerance_deg']:g})")
     return 0
 
 

@@ -104,7 +104,8 @@ def export_onnx(model: PoseModel, out: str | os.PathLike, *, check: bool = True,
     Returns
     -------
     dict
-        ``path`` and ``max_abs_diff_deg`` (None without the check).
+        ``path``, ``max_abs_diff_deg`` (None without the check) and the
+        ``tolerance_deg`` it was held to.
 
     Raises
     ------
@@ -122,4 +123,4 @@ def export_onnx(model: PoseModel, out: str | os.PathLike, *, check: bool = True,
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     storage.atomic_write(out, raw, prefix=f".{out.name}.")
-    return {"path": out, "max_abs_diff_deg": difference}
+    return {"path": out, "max_abs_diff_deg": difference, "tolerance_deg": tolerance}

@@ -1,0 +1,88 @@
+"""New-user error against the amount of training data: how far more renders would go.
+
+Usage::
+
+    python benchmarks/data_size.py --train T-truth --new-users N-truth --sizes 1250,2500,5000
+    python benchmarks/data_size.py --train T-truth --new-users N-truth --kind gray --network cnn \\
+        --optimizer adam --lr 0.002 --shift 2
+
+For each size N, trains on the first N patterns of ``--train`` (renders are drawn
+independently, so the first N are a fair sample of people, poses and lights) with
+the default validation split (20 % of the identities held out) and ``--mirror``,
+and prints the MAE per angle on ``--new-users``. The figures go to
+``OUT/data_size.json`` and a log-log plot of pan and tilt MAE against N to
+``OUT/data_size.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from stereohead.train import TrainConfig, evaluate, load_pattern_sets, train_pose_model
+
+
+def plot(rows: list[dict], path: Path, title: str) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    n = [r["n_patterns"] for r in rows]
+    for angle in ("pan", "tilt"):
+        ax.plot(n, [r["mae"][angle] for r in rows], marker="o", label=angle)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("training renders")
+    ax.set_ylabel("new-user MAE (deg)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--train", nargs="+", required=True, metavar="PATTERNS")
+    ap.add_argument("--new-users", nargs="+", required=True, metavar="PATTERNS")
+    ap.add_argument("--sizes", default="1250,2500,5000")
+    ap.add_argument("--kind", default="depth+gray")
+    ap.add_argument("--network", default="mlp")
+    ap.add_argument("--optimizer", default="sgd")
+    ap.add_argument("--lr", type=float, default=None)
+    ap.add_argument("--shift", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="results/data-size")
+    args = ap.parse_args()
+
+    sizes = sorted(int(v) for v in args.sizes.split(",") if v)
+    train, _ = load_pattern_sets(args.train, args.kind)
+    new, _ = load_pattern_sets(args.new_users, args.kind)
+    if sizes[-1] > len(train["pose"]):
+        ap.error(f"--sizes asks for {sizes[-1]} patterns; --train has {len(train['pose'])} detected ones")
+    given = {"lr": args.lr} if args.lr is not None else {}
+    config = TrainConfig(inputs=args.kind, network=args.network, optimizer=args.optimizer, shift=args.shift,
+                         mirror=True, seed=args.seed, **given)
+    rows = []
+    for n in sizes:
+        model = train_pose_model(train["patterns"][:n], train["pose"][:n], train["identity"][:n], config)
+        result = evaluate(model, new["patterns"], new["pose"])
+        rows.append({"n_patterns": n, "n_identities": int(len(np.unique(train["identity"][:n]))),
+                     "mae": result["mae"], "seconds": model.metadata["training"]["seconds"]})
+        print(f"{n} renders: new-user MAE " + ", ".join(f"{a} {v:.1f}" for a, v in result["mae"].items())
+              + f" deg ({rows[-1]['seconds']:.0f} s)", flush=True)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "data_size.json").write_text(json.dumps({"config": config.to_dict(), "train": args.train,
+                                                    "new_users": args.new_users, "rows": rows}, indent=1))
+    plot(rows, out / "data_size.png", f"{args.network}, {args.kind}")
+    print(f"written: {out / 'data_size.json'}, {out / 'data_size.png'}")
+
+
+if __name__ == "__main__":
+    main()
