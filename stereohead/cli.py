@@ -253,7 +253,9 @@ def _cmd_train(args) -> int:
           f"{info['epochs_run']} epochs in {info['seconds']:.1f} s")
     if info["validation"]:
         v = info["validation"]
-        print(f"validation ({v['n']} patterns of identities {v['identities']}): MAE "
+        ids = v["identities"]
+        shown = ", ".join(map(str, ids[:10])) + (f", ... ({len(ids)} in all; see model.json)" if len(ids) > 10 else "")
+        print(f"validation ({v['n']} patterns of identities {shown}): MAE "
               + ", ".join(f"{a} {v['mae'][a]:.2f}" for a in ("pan", "tilt", "roll")) + " deg")
     return 0
 
