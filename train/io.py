@@ -12,6 +12,7 @@ Layout
                            # split, validation MAE/RMSE, history, epochs, seconds), versions
       model.safetensors    # w1 (n_inputs, groups*hidden), b1, w2 (groups, hidden, outputs), b2,
                            # input_mean, input_scale (n_inputs,): the input standardisation
+                           # (a CNN: its features.* and head.* layers and the same two)
       learning_curve.png   # train loss and validation MAE per angle vs epoch
 
 A folder is written complete into a temporary sibling and renamed into place, so
