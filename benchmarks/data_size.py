@@ -8,7 +8,8 @@ Usage::
 
 For each size N, trains on the first N patterns of ``--train`` (renders are drawn
 independently, so the first N are a fair sample of people, poses and lights) with
-the default validation split (20 % of the identities held out) and ``--mirror``,
+the flags of ``stereohead train`` (default validation split: 20 % of the
+identities held out; ``--mirror`` on unless ``--no-mirror``),
 and prints the MAE per angle on ``--new-users``. The figures go to
 ``OUT/data_size.json`` and a log-log plot of pan and tilt MAE against N to
 ``OUT/data_size.png``.
@@ -22,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from stereohead.train import TrainConfig, evaluate, load_pattern_sets, train_pose_model
+from stereohead.cli import add_train_config_flags, train_config_from_args
+from stereohead.train import evaluate, load_pattern_sets, train_pose_model
 
 
 def plot(rows: list[dict], path: Path, title: str) -> None:
@@ -52,12 +54,10 @@ def main() -> None:
     ap.add_argument("--new-users", nargs="+", required=True, metavar="PATTERNS")
     ap.add_argument("--sizes", default="1250,2500,5000")
     ap.add_argument("--kind", default="depth+gray")
-    ap.add_argument("--network", default="mlp")
-    ap.add_argument("--optimizer", default="sgd")
-    ap.add_argument("--lr", type=float, default=None)
-    ap.add_argument("--shift", type=int, default=0)
-    ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="results/data-size")
+    add_train_config_flags(ap)
+    ap.add_argument("--no-mirror", dest="mirror", action="store_false", help="do not add mirrored patterns")
+    ap.set_defaults(mirror=True)
     args = ap.parse_args()
 
     sizes = sorted(int(v) for v in args.sizes.split(",") if v)
@@ -65,9 +65,7 @@ def main() -> None:
     new, _ = load_pattern_sets(args.new_users, args.kind)
     if sizes[-1] > len(train["pose"]):
         ap.error(f"--sizes asks for {sizes[-1]} patterns; --train has {len(train['pose'])} detected ones")
-    given = {"lr": args.lr} if args.lr is not None else {}
-    config = TrainConfig(inputs=args.kind, network=args.network, optimizer=args.optimizer, shift=args.shift,
-                         mirror=True, seed=args.seed, **given)
+    config = train_config_from_args(args, inputs=args.kind)
     rows = []
     for n in sizes:
         model = train_pose_model(train["patterns"][:n], train["pose"][:n], train["identity"][:n], config)

@@ -7,7 +7,8 @@ Usage::
         --optimizer adam --lr 0.002 --shift 2 --out results/cnn
 
 For each input kind (gray, depth, depth+gray) two models are trained with the
-same :class:`TrainConfig` (the flags; ``--mirror`` on by default):
+same :class:`TrainConfig` (the flags of ``stereohead train``; ``--mirror`` on by
+default, ``--no-mirror`` turns it off; no validation split):
 
 * **multi-user** (the paper's "multi-user" test): trained on a random 80 % of the
   frames of every identity of ``--train``, tested on the other 20 % of those
@@ -36,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stereohead.cli import add_train_config_flags, train_config_from_args
 from stereohead.eval.metrics import angle_errors
 from stereohead.train import TrainConfig, load_pattern_sets, train_pose_model
 
@@ -127,14 +129,9 @@ def main() -> None:
     ap.add_argument("--new-users", nargs="+", required=True, metavar="PATTERNS")
     ap.add_argument("--out", default="results/paper-tables")
     ap.add_argument("--kinds", default=",".join(KINDS))
-    ap.add_argument("--network", default="mlp")
-    ap.add_argument("--optimizer", default="sgd")
-    ap.add_argument("--lr", type=float, default=None)
-    ap.add_argument("--epochs", type=int, default=None)
-    ap.add_argument("--shift", type=int, default=0)
-    ap.add_argument("--no-mirror", action="store_true")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--threads", type=int, default=1)
+    add_train_config_flags(ap)
+    ap.add_argument("--no-mirror", dest="mirror", action="store_false", help="do not add mirrored patterns")
+    ap.set_defaults(mirror=True)
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args()
 
@@ -146,10 +143,7 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     results, curves = {}, {}
     for kind in kinds:
-        given = {k: v for k, v in {"lr": args.lr, "epochs": args.epochs}.items() if v is not None}
-        config = TrainConfig(inputs=kind, network=args.network, optimizer=args.optimizer, shift=args.shift,
-                             mirror=not args.no_mirror, val_identities=0, seed=args.seed, threads=args.threads,
-                             **given)
+        config = train_config_from_args(args, inputs=kind, val_identities=0)
         results[kind], pan, err = run_kind(kind, args.train, args.new_users, config, args.seed, not args.quiet)
         results[kind]["config"] = config.to_dict()
         curves[kind] = (pan, err)

@@ -200,24 +200,18 @@ TRAIN_FLAGS = {
 }
 
 
-def _add_train(sub) -> None:
+def add_train_config_flags(p: argparse.ArgumentParser) -> None:
+    """The training hyper-parameter flags of ``stereohead train`` (TrainConfig's defaults) on ``p``.
+
+    Benchmarks that train take the same flags; read them back with :func:`train_config_from_args`.
+    """
     from dataclasses import fields
 
-    from .patterns import KINDS
     from .train.config import NETWORKS, OPTIMIZERS, SCHEDULES, TrainConfig
 
     defaults = {f.name: f.default for f in fields(TrainConfig)}
     choices = {"optimizer": OPTIMIZERS, "schedule": SCHEDULES, "network": NETWORKS}
     metavars = {int: "N", float: "X", _share_or_ids: "SHARE|IDS"}
-    p = sub.add_parser(
-        "train", help="train the pan, tilt and roll networks on pattern datasets",
-        description="Train three-layer pose networks (one per angle, or --joint) on the detected patterns of "
-                    "one or more pattern datasets; writes weights, model.json and learning_curve.png.")
-    p.add_argument("--inputs", choices=tuple(KINDS), default=defaults["inputs"],
-                   help=f"pattern channels the nets see (default {defaults['inputs']})")
-    p.add_argument("--data", nargs="+", required=True, metavar="PATTERNS", help="pattern dataset folder(s)")
-    p.add_argument("--out", required=True, metavar="MODEL_DIR", help="model folder (new or empty)")
-    p.add_argument("--overwrite", action="store_true", help="replace the model already in MODEL_DIR")
     p.add_argument("--joint", action="store_true", help="one net with three outputs instead of one per angle")
     p.add_argument("--mirror", action="store_true",
                    help="also train on left-right mirrored patterns (pan and roll negated)")
@@ -229,18 +223,43 @@ def _add_train(sub) -> None:
         lo, hi = getattr(TrainConfig().ranges, angle)
         p.add_argument(f"--{angle}", type=_angle_range, default=None, metavar="LO:HI",
                        help=f"{angle} range in degrees mapped to the output unit (default {lo:g}:{hi:g})")
+
+
+def train_config_from_args(args: argparse.Namespace, **fields):
+    """The TrainConfig that :func:`add_train_config_flags`' flags in ``args`` describe; ``fields`` override."""
+    from .scenes import PoseRanges
+    from .train import TrainConfig
+
+    ranges = {a: getattr(args, a) for a in ("pan", "tilt", "roll") if getattr(args, a) is not None}
+    given = {"joint": args.joint, "mirror": args.mirror, "ranges": PoseRanges(**ranges),
+             **{name: getattr(args, name) for name, _k, _h in TRAIN_FLAGS.values()}}
+    return TrainConfig(**{**given, **fields})
+
+
+def _add_train(sub) -> None:
+    from .patterns import KINDS
+    from .train.config import TrainConfig
+
+    p = sub.add_parser(
+        "train", help="train the pan, tilt and roll networks on pattern datasets",
+        description="Train three-layer pose networks (one per angle, or --joint) on the detected patterns of "
+                    "one or more pattern datasets; writes weights, model.json and learning_curve.png.")
+    default_inputs = TrainConfig.inputs
+    p.add_argument("--inputs", choices=tuple(KINDS), default=default_inputs,
+                   help=f"pattern channels the nets see (default {default_inputs})")
+    p.add_argument("--data", nargs="+", required=True, metavar="PATTERNS", help="pattern dataset folder(s)")
+    p.add_argument("--out", required=True, metavar="MODEL_DIR", help="model folder (new or empty)")
+    p.add_argument("--overwrite", action="store_true", help="replace the model already in MODEL_DIR")
+    add_train_config_flags(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_train)
 
 
 def _cmd_train(args) -> int:
-    from .scenes import PoseRanges
-    from .train import TrainConfig, load_pattern_sets, save_model, train_pose_model
+    from .train import load_pattern_sets, save_model, train_pose_model
     from .train.io import check_model_dir
 
-    ranges = {a: getattr(args, a) for a in ("pan", "tilt", "roll") if getattr(args, a) is not None}
-    config = TrainConfig(inputs=args.inputs, joint=args.joint, mirror=args.mirror, ranges=PoseRanges(**ranges),
-                         **{name: getattr(args, name) for name, _k, _h in TRAIN_FLAGS.values()})
+    config = train_config_from_args(args, inputs=args.inputs)
     check_model_dir(args.out, args.overwrite)  # before the work, not after it
     arrays, sources = load_pattern_sets(args.data, args.inputs)
     for source in sources:
