@@ -171,6 +171,14 @@ def _share_or_ids(text: str) -> float | tuple[int, ...]:
         raise argparse.ArgumentTypeError(f"expected a share like 0.2 or identity ids like 3,17,42, not {text!r}") from None
 
 
+def _widths(text: str) -> tuple[int, ...]:
+    try:
+        widths = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected three channel counts like 32,64,128, not {text!r}") from None
+    return widths
+
+
 def _angle_range(text: str) -> tuple[float, float]:
     try:
         lo, hi = (float(v) for v in text.split(":"))
@@ -183,10 +191,15 @@ TRAIN_FLAGS = {
     # flag: (TrainConfig field, type, help); the defaults shown are TrainConfig's
     "--network": ("network", str, "mlp: the paper's three-layer perceptrons; cnn: a small CNN to compare (one joint net)"),
     "--hidden": ("hidden", int, "hidden units per net (cnn: its fully connected layer)"),
+    "--conv-widths": ("conv_widths", _widths, "channels of the CNN's three convolution blocks"),
     "--epochs": ("epochs", int, "training epochs (the most, with --early-stopping)"),
     "--batch-size": ("batch_size", int, "patterns per gradient step"),
     "--optimizer": ("optimizer", str, "sgd: back-propagation with momentum; adam"),
     "--lr": ("lr", float, "learning rate"),
+    "--loss": ("loss", str, "mse: squared error of the normalised angles (back-propagation's); "
+                            "l1: their absolute error, the measure the MAE reports"),
+    "--loss-units": ("loss_units", str, "each angle's error in the loss as its normalised angle, or in degrees "
+                                        "(over the mean range): every degree of pan, tilt and roll alike"),
     "--momentum": ("momentum", float, "SGD momentum"),
     "--weight-decay": ("weight_decay", float, "L2 weight decay"),
     "--schedule": ("schedule", str, "learning rate per epoch: constant, cosine decay, or x0.1 every epochs/3"),
@@ -207,16 +220,21 @@ def add_train_config_flags(p: argparse.ArgumentParser) -> None:
     """
     from dataclasses import fields
 
-    from .train.config import NETWORKS, OPTIMIZERS, SCHEDULES, TrainConfig
+    from .train.config import LOSS_UNITS, LOSSES, NETWORKS, OPTIMIZERS, SCHEDULES, TrainConfig
 
     defaults = {f.name: f.default for f in fields(TrainConfig)}
-    choices = {"optimizer": OPTIMIZERS, "schedule": SCHEDULES, "network": NETWORKS}
-    metavars = {int: "N", float: "X", _share_or_ids: "SHARE|IDS"}
+    choices = {"optimizer": OPTIMIZERS, "schedule": SCHEDULES, "network": NETWORKS, "loss": LOSSES,
+               "loss_units": LOSS_UNITS}
+    metavars = {int: "N", float: "X", _share_or_ids: "SHARE|IDS", _widths: "A,B,C"}
     p.add_argument("--joint", action="store_true", help="one net with three outputs instead of one per angle")
     p.add_argument("--mirror", action="store_true",
                    help="also train on left-right mirrored patterns (pan and roll negated)")
+    p.add_argument("--mirror-average", action="store_true",
+                   help="the model predicts the mean of each pattern's angles and its mirror image's "
+                        "(pan and roll negated): exactly symmetric, twice the inference cost")
     for flag, (name, kind, help_text) in TRAIN_FLAGS.items():
-        shown = "off" if defaults[name] is None else defaults[name]
+        shown = defaults[name]
+        shown = "off" if shown is None else ",".join(map(str, shown)) if isinstance(shown, tuple) else shown
         p.add_argument(flag, dest=name, type=kind, default=defaults[name], choices=choices.get(name),
                        metavar=None if name in choices else metavars[kind], help=f"{help_text} (default {shown})")
     for angle in ("pan", "tilt", "roll"):
@@ -231,7 +249,7 @@ def train_config_from_args(args: argparse.Namespace, **fields):
     from .train import TrainConfig
 
     ranges = {a: getattr(args, a) for a in ("pan", "tilt", "roll") if getattr(args, a) is not None}
-    given = {"joint": args.joint, "mirror": args.mirror, "ranges": PoseRanges(**ranges),
+    given = {"joint": args.joint, "mirror": args.mirror, "mirror_average": args.mirror_average, "ranges": PoseRanges(**ranges),
              **{name: getattr(args, name) for name, _k, _h in TRAIN_FLAGS.values()}}
     return TrainConfig(**{**given, **fields})
 

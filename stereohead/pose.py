@@ -31,6 +31,9 @@ ANGLES = ("pan", "tilt", "roll")
 #: Head-frame directions used to state (and test) the convention.
 NOSE_DIRECTION = np.array([0.0, 0.0, -1.0])
 UP_DIRECTION = np.array([0.0, -1.0, 0.0])
+#: Signs of (pan, tilt, roll) under a left-right mirror of the image (camera x -> -x):
+#: the mirror image of a head at (pan, tilt, roll) is a head at (-pan, tilt, -roll).
+MIRROR_SIGNS = np.array([-1.0, 1.0, -1.0])
 
 
 @dataclass(frozen=True)

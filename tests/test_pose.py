@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from stereohead.pose import NOSE_DIRECTION, UP_DIRECTION, Pose, check_pose, matrix_to_pose, pose_to_matrix
+from stereohead.pose import MIRROR_SIGNS, NOSE_DIRECTION, UP_DIRECTION, Pose, check_pose, matrix_to_pose, pose_to_matrix
 
 
 def test_zero_pose_faces_the_camera():
@@ -41,6 +41,15 @@ def test_matrix_to_pose_round_trip():
         assert np.linalg.det(R) == pytest.approx(1.0)
         q = matrix_to_pose(R)
         np.testing.assert_allclose(q.as_array(), p.as_array(), atol=1e-9)
+
+
+def test_mirror_signs_describe_the_mirrored_head():
+    # Mirroring the image (camera x -> -x) turns a head at R into M R M; that is the pose MIRROR_SIGNS gives.
+    M = np.diag([-1.0, 1.0, 1.0])
+    rng = np.random.default_rng(3)
+    for pan, tilt, roll in rng.uniform([-170, -80, -170], [170, 80, 170], (20, 3)):
+        mirrored = M @ pose_to_matrix(pan, tilt, roll) @ M
+        np.testing.assert_allclose(mirrored, pose_to_matrix(*(MIRROR_SIGNS * [pan, tilt, roll])), atol=1e-12)
 
 
 def test_check_pose_names_the_angle():

@@ -2,6 +2,7 @@
 
 import importlib.util
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -265,6 +266,75 @@ def test_mirror_augmentation_flips_columns_and_negates_pan_and_roll():
     np.testing.assert_allclose(back, poses * [-1, 1, -1])
 
 
+def test_l1_loss_resists_patterns_whose_label_is_wrong(data):
+    # A fifth of the training labels replaced by random poses: the absolute error's pull
+    # does not grow with the size of the error, so the nets stay nearer the true poses.
+    rng = np.random.default_rng(0)
+    poses = data["pose"].copy()
+    wrong = rng.random(len(poses)) < 0.2
+    poses[wrong] = rng.uniform([-90, -40, -20], [90, 40, 20], (int(wrong.sum()), 3))
+    unseen = synthetic_patterns(600, n_identities=10, seed=7)
+    mae = {}
+    for loss in ("mse", "l1"):
+        config = TrainConfig(hidden=32, epochs=12, batch_size=32, lr=0.05, val_identities=0, loss=loss)
+        m = train_pose_model(data["patterns"], poses, data["identity"], config)
+        assert m.metadata["training"]["config"]["loss"] == loss
+        mae[loss] = evaluate(m, unseen["patterns"], unseen["pose"])["mae"]
+    assert mae["l1"]["pan"] < 0.9 * mae["mse"]["pan"] and mae["l1"]["tilt"] < mae["mse"]["tilt"], mae
+    with pytest.raises(ValueError, match="unknown loss 'huber'"):
+        TrainConfig(loss="huber")
+
+
+@pytest.mark.parametrize("loss", ["mse", "l1"])
+def test_loss_units_degrees_count_every_degree_alike(loss):
+    # With a learning rate of ~0 the first epoch's loss is that of the initial weights.
+    d = tiny()
+    config = fast(joint=True, epochs=1, lr=1e-12, val_identities=0, loss=loss)
+    losses = {}
+    for units in ("normalised", "degrees"):
+        m = train_pose_model(d["patterns"], d["pose"], d["identity"], replace(config, loss_units=units))
+        losses[units] = m.metadata["training"]["history"][0]["train_loss"]
+    ranges = config.ranges.as_array()
+    span = ranges[:, 1] - ranges[:, 0]
+    with torch.no_grad():
+        predicted = m.net.normalized(torch.from_numpy(d["patterns"].reshape(len(d["patterns"]), -1))).double().numpy()
+    error = predicted - (d["pose"] - ranges[:, 0]) / span
+    power = 2 if loss == "mse" else 1
+    expected_degrees = (np.abs(error * span / span.mean()) ** power).sum(axis=1).mean()
+    assert losses["degrees"] == pytest.approx(expected_degrees, rel=1e-5)
+    assert losses["normalised"] == pytest.approx((np.abs(error) ** power).sum(axis=1).mean(), rel=1e-5)
+    with pytest.raises(ValueError, match="unknown loss units 'radians'"):
+        TrainConfig(loss_units="radians")
+
+
+def test_mirror_average_gives_exactly_symmetric_predictions(tmp_path):
+    from stereohead.pose import MIRROR_SIGNS
+    from stereohead.train import PoseModel
+
+    d = tiny(kind="depth+gray")
+    config = fast(mirror=True, mirror_average=True, val_identities=(0,))
+    m = train_pose_model(d["patterns"], d["pose"], d["identity"], config)
+    assert m.mirror_average and "mirror-averaged" in repr(m)
+    x, mirror_images = d["patterns"][:50], np.ascontiguousarray(d["patterns"][:50, ..., ::-1])
+    np.testing.assert_array_equal(m.predict(mirror_images), m.predict(x) * MIRROR_SIGNS)
+    # It is the mean of the plain net's angles for the pattern and for its mirror image.
+    plain = PoseModel(m.net, {**m.metadata, "inference": {"mirror_average": False}})
+    assert not np.allclose(plain.predict(mirror_images), plain.predict(x) * MIRROR_SIGNS, atol=1e-3)
+    np.testing.assert_allclose(m.predict(x), 0.5 * (plain.predict(x) + plain.predict(mirror_images) * MIRROR_SIGNS),
+                               rtol=0, atol=1e-9)
+    loaded = load_model(save_model(m, tmp_path / "m"))
+    assert loaded.mirror_average
+    np.testing.assert_array_equal(loaded.predict(x), m.predict(x))
+    if importlib.util.find_spec("onnxruntime") is not None:          # the graph averages too
+        assert export_onnx(loaded, tmp_path / "m.onnx")["max_abs_diff_deg"] <= 1e-4
+    meta_path = tmp_path / "m" / "model.json"
+    meta = json.loads(meta_path.read_text())
+    meta["inference"] = {"mirror_average": "yes"}
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(ModelFormatError, match="mirror_average"):
+        load_model(tmp_path / "m")
+
+
 def test_shift_moves_each_pattern_by_whole_pixels_with_a_background_border():
     from stereohead.train.core import shifted
 
@@ -304,3 +374,12 @@ def test_cnn_option_learns_saves_and_exports(data, tmp_path):
         assert export_onnx(loaded, tmp_path / "cnn.onnx")["max_abs_diff_deg"] <= 1e-3
     with pytest.raises(ValueError, match="unknown network 'rnn'"):
         TrainConfig(network="rnn")
+    # Other convolution widths are built, recorded and read back.
+    d = tiny(kind="depth+gray")
+    narrow = train_pose_model(d["patterns"], d["pose"], d["identity"],
+                              replace(config, conv_widths=(4, 8, 12), epochs=1))
+    assert narrow.metadata["network"]["conv_widths"] == [4, 8, 12] and "4-8-12" in repr(narrow)
+    reloaded = load_model(save_model(narrow, tmp_path / "narrow"))
+    np.testing.assert_array_equal(reloaded.predict(d["patterns"][:9]), narrow.predict(d["patterns"][:9]))
+    with pytest.raises(ValueError, match="conv_widths must be three positive"):
+        TrainConfig(network="cnn", conv_widths=(8, 16))

@@ -8,12 +8,20 @@ from stereohead.patterns import check_kind
 from stereohead.pose import ANGLES
 from stereohead.scenes import PoseRanges
 
-__all__ = ["TrainConfig", "OPTIMIZERS", "SCHEDULES", "NETWORKS", "MIN_INPUT_STD"]
+__all__ = ["TrainConfig", "OPTIMIZERS", "SCHEDULES", "NETWORKS", "LOSSES", "LOSS_UNITS", "CNN_WIDTHS",
+           "MIN_INPUT_STD"]
 
 OPTIMIZERS = ("sgd", "adam")
 #: The paper's perceptrons and a small CNN to compare against (see train/model.py).
 NETWORKS = ("mlp", "cnn")
+#: Default channels of the CNN's three convolution blocks.
+CNN_WIDTHS = (32, 64, 128)
 SCHEDULES = ("none", "cosine", "step")
+#: Per-output training losses on the normalised angles: squared error (the paper's
+#: back-propagation) or absolute error (what the reported MAE measures).
+LOSSES = ("mse", "l1")
+#: What an output's error is measured in before the loss (see TrainConfig.loss_units).
+LOSS_UNITS = ("normalised", "degrees")
 #: Floor of the input standard deviations: pixels that are (nearly) always background
 #: are not blown up into noise.
 MIN_INPUT_STD = 0.05
@@ -39,12 +47,26 @@ class TrainConfig:
         convolutional net of :class:`~stereohead.train.model.PoseCNN` to compare
         against, always one joint net (``joint`` is set); ``hidden`` is then the
         width of its fully connected layer.
+    conv_widths : tuple of 3 int
+        Channels of the CNN's three convolution blocks (``network="cnn"`` only).
     joint : bool
         One net with three outputs instead of one net per angle.
     epochs, batch_size : int
     optimizer : {"sgd", "adam"}
         SGD with ``momentum`` is standard back-propagation; Adam ignores ``momentum``.
     lr, momentum, weight_decay : float
+    loss : {"mse", "l1"}
+        Each output's loss on its normalised angle, averaged over the batch and
+        summed over the outputs: the squared error (standard back-propagation) or
+        the absolute error, which trains for the mean absolute error reported and
+        gives less pull to the few patterns whose pose the pattern cannot tell.
+    loss_units : {"normalised", "degrees"}
+        What each output's error is measured in: its normalised angle (a unit is
+        the angle's whole range), or degrees, divided by the mean range of the
+        three angles so that a learning rate means about the same. With degrees
+        every degree of every angle counts alike, so a joint net does not spend
+        its units on roll's narrow range at the cost of pan's wide one; for
+        per-angle nets it only scales each net's loss.
     schedule : {"none", "cosine", "step"}
         Learning rate per epoch: constant, cosine decay to 0 over ``epochs``, or
         times ``step_gamma`` every ``step_size`` epochs (default ``epochs // 3``).
@@ -64,6 +86,12 @@ class TrainConfig:
         pan and roll negated (a mirrored head at pan p, tilt t, roll r is a head at
         -p, t, -r). Doubles the training set for free; validation patterns are not
         mirrored.
+    mirror_average : bool
+        The model predicts with the mirror average (:class:`~stereohead.train.model.MirrorAveraged`):
+        the angles of each pattern and, pan and roll negated, of its mirror image,
+        averaged. Exactly left-right symmetric predictions for twice the inference
+        cost; recorded in ``model.json`` and built into the ONNX graph. Best with
+        ``mirror``, which teaches the net both halves.
     shift : int
         Augmentation: each training pattern, in every epoch, is moved by a random
         whole number of pattern pixels in [-shift, shift] along each axis (the
@@ -79,11 +107,14 @@ class TrainConfig:
     inputs: str = "depth+gray"
     network: str = "mlp"
     hidden: int = 80
+    conv_widths: tuple[int, ...] = CNN_WIDTHS
     joint: bool = False
     epochs: int = 30
     batch_size: int = 64
     optimizer: str = "sgd"
     lr: float = 0.1
+    loss: str = "mse"
+    loss_units: str = "normalised"
     momentum: float = 0.9
     weight_decay: float = 0.0
     schedule: str = "none"
@@ -95,6 +126,7 @@ class TrainConfig:
     threads: int = 1
     ranges: PoseRanges = field(default_factory=PoseRanges)
     mirror: bool = False
+    mirror_average: bool = False
     shift: int = 0
     standardize: bool = True
 
@@ -104,6 +136,10 @@ class TrainConfig:
             raise ValueError(f"unknown network {self.network!r}; choose one of {', '.join(NETWORKS)}")
         if self.network == "cnn":
             object.__setattr__(self, "joint", True)
+        widths = tuple(self.conv_widths)
+        if len(widths) != 3 or not all(isinstance(w, int) and not isinstance(w, bool) and w > 0 for w in widths):
+            raise ValueError(f"TrainConfig.conv_widths must be three positive whole numbers, got {self.conv_widths!r}")
+        object.__setattr__(self, "conv_widths", widths)
         if isinstance(self.shift, bool) or not isinstance(self.shift, int) or not 0 <= self.shift <= 8:
             raise ValueError(f"TrainConfig.shift must be a whole number of pattern pixels in [0, 8], got {self.shift!r}")
         positive = {"hidden": self.hidden, "epochs": self.epochs, "batch_size": self.batch_size,
@@ -113,6 +149,10 @@ class TrainConfig:
                 raise ValueError(f"TrainConfig.{name} must be > 0, got {value}")
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(f"unknown optimizer {self.optimizer!r}; choose one of {', '.join(OPTIMIZERS)}")
+        if self.loss not in LOSSES:
+            raise ValueError(f"unknown loss {self.loss!r}; choose one of {', '.join(LOSSES)}")
+        if self.loss_units not in LOSS_UNITS:
+            raise ValueError(f"unknown loss units {self.loss_units!r}; choose one of {', '.join(LOSS_UNITS)}")
         if self.schedule not in SCHEDULES:
             raise ValueError(f"unknown schedule {self.schedule!r}; choose one of {', '.join(SCHEDULES)}")
         if not 0 <= self.momentum < 1 or self.weight_decay < 0:

@@ -1,11 +1,11 @@
 """Training the pose networks on plain arrays: identity-wise split, loop, evaluation.
 
-The loop is plain back-propagation on the mean squared error of the normalised
-angles, one loss per net, summed (each net's gradient comes from its own loss
-only). Everything random (initial weights, validation identities, batch order)
-comes from generators seeded by ``config.seed``, and torch runs on
-``config.threads`` threads during training, so a seed gives the same weights on
-every run.
+The loop is plain back-propagation on the mean squared (or, as an option,
+absolute) error of the angles, one loss per net, summed (each net's gradient
+comes from its own loss only). Everything random (initial weights, validation
+identities, batch order) comes from generators seeded by ``config.seed``, and
+torch runs on ``config.threads`` threads during training, so a seed gives the
+same weights on every run.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from tqdm.auto import tqdm
 from stereohead import storage
 from stereohead.eval.metrics import angle_errors, summarize_errors
 from stereohead.patterns import PATTERN_HEIGHT, PATTERN_WIDTH
-from stereohead.pose import ANGLES
+from stereohead.pose import ANGLES, MIRROR_SIGNS
 
 from .config import MIN_INPUT_STD, TrainConfig
 from .model import PoseCNN, PoseModel, StackedMLP, check_patterns, describe_network
@@ -151,16 +151,20 @@ def shifted(x: torch.Tensor, shift: int, generator: torch.Generator) -> torch.Te
 
 
 def _run_epoch(net: StackedMLP | PoseCNN, opt: torch.optim.Optimizer, x: torch.Tensor, targets: torch.Tensor,
-               batch_size: int, generator: torch.Generator, shift: int = 0) -> float:
+               batch_size: int, generator: torch.Generator, shift: int = 0, loss_name: str = "mse",
+               loss_units: str = "normalised") -> float:
     """One pass of back-propagation over the shuffled training set; the mean loss."""
+    span = net.angle_span.detach()
+    scale = span / span.mean() if loss_units == "degrees" else torch.ones_like(span)
     net.train()
     order = torch.randperm(len(x), generator=generator)
     total = 0.0
     for start in range(0, len(order), batch_size):
         batch = order[start:start + batch_size]
         inputs = shifted(x[batch], shift, generator) if shift else x[batch]
-        # One MSE per output unit, summed: each net's gradient comes from its own loss only.
-        loss = ((net.normalized(inputs) - targets[batch]) ** 2).mean(dim=0).sum()
+        # One loss per output unit, summed: each net's gradient comes from its own loss only.
+        error = (net.normalized(inputs) - targets[batch]) * scale
+        loss = (error.abs() if loss_name == "l1" else error ** 2).mean(dim=0).sum()
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -197,7 +201,7 @@ def mirrored(patterns: np.ndarray, targets: np.ndarray, ranges: np.ndarray) -> t
     """
     lo, hi = ranges[:, 0], ranges[:, 1]
     angles = lo + targets * (hi - lo)
-    flipped = angles * np.array([-1.0, 1.0, -1.0])
+    flipped = angles * MIRROR_SIGNS
     return (np.concatenate([patterns, np.ascontiguousarray(patterns[..., ::-1])]),
             np.concatenate([targets, (flipped - lo) / (hi - lo)]))
 
@@ -259,7 +263,7 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
         mean, std = _input_statistics(x_train, config.standardize)
         if config.network == "cnn":
             net = PoseCNN(patterns.shape[1], config.hidden, ranges, generator=generator,
-                          input_mean=mean, input_std=std)
+                          input_mean=mean, input_std=std, widths=config.conv_widths)
         else:
             net = StackedMLP(x_train.shape[1], config.hidden, groups, outputs, ranges, generator=generator,
                              input_mean=mean, input_std=std)
@@ -270,7 +274,7 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
         for epoch in bar:
             row = {"epoch": epoch + 1, "lr": opt.param_groups[0]["lr"],
                    "train_loss": _run_epoch(net, opt, x_train, t_train, config.batch_size, generator,
-                                             config.shift)}
+                                             config.shift, config.loss, config.loss_units)}
             if schedule is not None:
                 schedule.step()
             postfix = f"loss {row['train_loss']:.4f}"
@@ -286,6 +290,7 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
                 break
         bar.close()
     metadata = describe_network(net, config.inputs)
+    metadata["inference"] = {"mirror_average": config.mirror_average}
     metadata["training"] = {
         "config": config.to_dict(), "seed": config.seed, "data": list(sources or []),
         "n_train": int(len(x_train)), "n_val": int(len(x_val)), "train_identities": train_ids.tolist(),

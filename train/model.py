@@ -28,15 +28,12 @@ import torch
 from torch import nn
 
 from stereohead.patterns import PATTERN_HEIGHT, PATTERN_WIDTH, check_kind
-from stereohead.pose import ANGLES
+from stereohead.pose import ANGLES, MIRROR_SIGNS
 
-from .config import NETWORKS
+from .config import CNN_WIDTHS, NETWORKS
 
-__all__ = ["StackedMLP", "PoseCNN", "PoseModel", "check_patterns", "describe_network", "network_from_metadata",
-           "NETWORKS"]
-
-#: Channels of PoseCNN's three convolution blocks.
-CNN_WIDTHS = (32, 64, 128)
+__all__ = ["StackedMLP", "PoseCNN", "MirrorAveraged", "PoseModel", "check_patterns", "describe_network",
+           "network_from_metadata", "NETWORKS"]
 
 FORMAT = "stereohead-pose-model"
 FORMAT_VERSION = 1
@@ -205,6 +202,28 @@ class PoseCNN(nn.Module):
         return self.angle_low + self.angle_span * self.normalized(patterns.flatten(1))
 
 
+class MirrorAveraged(nn.Module):
+    """A pose net made exactly left-right symmetric.
+
+    Its angles for a pattern are the mean of the net's angles for the pattern and,
+    pan and roll negated (:data:`~stereohead.pose.MIRROR_SIGNS`), for the pattern's
+    mirror image. A net trained with mirrored patterns is only nearly symmetric;
+    averaging removes the asymmetric part of its error at the cost of a second
+    forward pass. It is a module, so the exported ONNX graph averages too.
+    """
+
+    def __init__(self, net: nn.Module):
+        super().__init__()
+        self.net = net
+        self.register_buffer("columns", torch.arange(PATTERN_WIDTH - 1, -1, -1), persistent=False)
+        self.register_buffer("signs", torch.tensor(MIRROR_SIGNS, dtype=torch.float32), persistent=False)
+
+    def forward(self, patterns: torch.Tensor) -> torch.Tensor:
+        """(N, C, 32, 24) patterns -> (N, 3) pan, tilt, roll in degrees."""
+        mirror_images = patterns.index_select(3, self.columns)
+        return 0.5 * (self.net(patterns) + self.signs * self.net(mirror_images))
+
+
 class PoseModel:
     """Trained pose networks with the metadata needed to use them.
 
@@ -219,9 +238,13 @@ class PoseModel:
     ----------
     net : StackedMLP or PoseCNN
         The trained float32 networks (what is saved).
-    inference_net : StackedMLP or PoseCNN
+    inference_net : StackedMLP, PoseCNN or MirrorAveraged
         The copy that :meth:`predict` runs: float64 for perceptrons, float32 for
-        the CNN (as its ONNX graph: onnxruntime has no float64 convolution).
+        the CNN (as its ONNX graph: onnxruntime has no float64 convolution),
+        wrapped in :class:`MirrorAveraged` when :attr:`mirror_average` is set.
+    mirror_average : bool
+        Predictions average each pattern with its mirror image (``model.json``'s
+        ``inference.mirror_average``, set by ``TrainConfig.mirror_average``).
     inputs : str
         The input kind: "gray", "depth" or "depth+gray".
     channels : tuple of str
@@ -233,8 +256,12 @@ class PoseModel:
         # Perceptron predictions run in float64 so that they do not depend on the summation
         # order of the float32 matrix products (PyTorch and onnxruntime then agree to ~1e-6 deg).
         self.dtype = torch.float32 if isinstance(net, PoseCNN) else torch.float64
-        self.inference_net = copy.deepcopy(net).to(self.dtype).eval()
         self.metadata = metadata
+        self.mirror_average = bool(metadata.get("inference", {}).get("mirror_average", False))
+        inference_net = copy.deepcopy(net)
+        if self.mirror_average:
+            inference_net = MirrorAveraged(inference_net)
+        self.inference_net = inference_net.to(self.dtype).eval()
         self.inputs = metadata["inputs"]["kind"]
         self.channels = check_kind(self.inputs)
         if net.n_inputs != len(self.channels) * PATTERN_HEIGHT * PATTERN_WIDTH:
@@ -244,9 +271,11 @@ class PoseModel:
     def __repr__(self) -> str:
         net = self.net
         if isinstance(net, PoseCNN):
-            return f"PoseModel(inputs={self.inputs!r}, cnn {net.channels}x32x24-{'-'.join(map(str, net.widths))}-{net.hidden}-3)"
-        layout = "joint" if net.groups == 1 else "per-angle"
-        return f"PoseModel(inputs={self.inputs!r}, {layout}, {net.n_inputs}-{net.hidden}-{net.outputs_per_group} x {net.groups})"
+            shape = f"cnn {net.channels}x32x24-{'-'.join(map(str, net.widths))}-{net.hidden}-3"
+        else:
+            layout = "joint" if net.groups == 1 else "per-angle"
+            shape = f"{layout}, {net.n_inputs}-{net.hidden}-{net.outputs_per_group} x {net.groups}"
+        return f"PoseModel(inputs={self.inputs!r}, {shape}{', mirror-averaged' if self.mirror_average else ''})"
 
     def predict(self, patterns: np.ndarray, batch_size: int = 8192) -> np.ndarray:
         """Head pose of each pattern.
