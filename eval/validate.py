@@ -45,7 +45,8 @@ def evaluate_patterns(model, pattern_dirs: Sequence[str | os.PathLike]) -> dict:
     return {"predicted": predicted, "truth": truth, "errors": errors, "labels": labels,
             "rows": error_table(errors, {g: labels[g] for g in GROUPS}),
             "detected_share": sum(s["n_used"] for s in sources) / max(sum(s["n"] for s in sources), 1),
-            "datasets": [str(p) for p in pattern_dirs]}
+            "datasets": [str(p) for p in pattern_dirs],
+            "inference": {"mirror_average": model.mirror_average, "shift_average": model.shift_average}}
 
 
 def format_report(rows: list[dict]) -> str:
@@ -98,7 +99,8 @@ def write_report(result: dict, out_dir: str | os.PathLike, model_dir: str | os.P
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     report = {"model": str(model_dir), "datasets": result["datasets"],
-              "detected_share": result["detected_share"], "rows": result["rows"]}
+              "detected_share": result["detected_share"], "inference": result.get("inference"),
+              "rows": result["rows"]}
     (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
     plot_errors(result, out / "errors.png", title=f"{model_dir} on {', '.join(result['datasets'])}")
     return out

@@ -208,6 +208,8 @@ TRAIN_FLAGS = {
     "--val-identities": ("val_identities", _share_or_ids,
                          "validation identities, held out whole: a share like 0.2 (0: none) or ids like 3,17,42"),
     "--shift": ("shift", int, "augmentation: move training patterns by up to N pattern pixels per axis (0: off)"),
+    "--shift-average": ("shift_average", int, "the model predicts the mean over each pattern moved by up to N "
+                                              "pattern pixels per axis: (2N+1)^2 forward passes (0: off)"),
     "--seed": ("seed", int, "seed of the weights, split and batch order: same seed, same weights"),
     "--threads": ("threads", int, "torch threads (results are reproducible for a fixed count)"),
 }
@@ -249,7 +251,8 @@ def train_config_from_args(args: argparse.Namespace, **fields):
     from .train import TrainConfig
 
     ranges = {a: getattr(args, a) for a in ("pan", "tilt", "roll") if getattr(args, a) is not None}
-    given = {"joint": args.joint, "mirror": args.mirror, "mirror_average": args.mirror_average, "ranges": PoseRanges(**ranges),
+    given = {"joint": args.joint, "mirror": args.mirror, "mirror_average": args.mirror_average,
+             "ranges": PoseRanges(**ranges),
              **{name: getattr(args, name) for name, _k, _h in TRAIN_FLAGS.values()}}
     return TrainConfig(**{**given, **fields})
 
@@ -331,6 +334,10 @@ def _add_evaluate(sub) -> None:
     p.add_argument("model_dir", help="model folder written by stereohead train")
     p.add_argument("--data", nargs="+", required=True, metavar="PATTERNS", help="pattern dataset folder(s)")
     p.add_argument("--out", default=None, metavar="DIR", help="report folder (default MODEL_DIR/eval)")
+    p.add_argument("--mirror-average", choices=("on", "off"), default=None,
+                   help="average each pattern with its mirror image, or not (default: as the model was trained)")
+    p.add_argument("--shift-average", type=int, default=None, metavar="N",
+                   help="average over the pattern moved by up to N pattern pixels (default: as trained)")
     p.set_defaults(func=_cmd_evaluate)
 
 
@@ -342,6 +349,10 @@ def _cmd_evaluate(args) -> int:
     from .train import load_model
 
     model = load_model(args.model_dir)
+    if args.mirror_average is not None or args.shift_average is not None:
+        model = model.with_inference(None if args.mirror_average is None else args.mirror_average == "on",
+                                     args.shift_average)
+    print(model)
     result = evaluate_patterns(model, args.data)
     print(format_report(result["rows"]))
     print(f"head detected in {result['detected_share']:.1%} of the patterns")

@@ -222,7 +222,8 @@ def write_pattern_dataset(path, n=240, seed=5):
 
 
 def test_cli_train_and_export(tmp_path, capsys):
-    detected = write_pattern_dataset(tmp_path / "a") + write_pattern_dataset(tmp_path / "b", seed=6)
+    detected_b = write_pattern_dataset(tmp_path / "b", seed=6)
+    detected = write_pattern_dataset(tmp_path / "a") + detected_b
     out = tmp_path / "model"
     argv = ["train", "--data", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out), "--inputs", "depth+gray",
             "--epochs", "2", "--hidden", "8", "--seed", "3", "--val-identities", "2,5", "--quiet"]
@@ -241,6 +242,20 @@ def test_cli_train_and_export(tmp_path, capsys):
     else:
         assert main(["export", str(out)]) == 0
         assert (out / "model.onnx").is_file() and "max difference" in capsys.readouterr().out
+    # Evaluation, with the model's test-time averaging or another.
+    assert main(["evaluate", str(out), "--data", str(tmp_path / "b"), "--out", str(tmp_path / "ev")]) == 0
+    plain = json.loads((tmp_path / "ev" / "report.json").read_text())
+    assert plain["inference"] == {"mirror_average": False, "shift_average": 0}
+    assert plain["rows"][0]["n"] == detected_b
+    assert main(["evaluate", str(out), "--data", str(tmp_path / "b"), "--out", str(tmp_path / "ev2"),
+                 "--mirror-average", "on", "--shift-average", "1"]) == 0
+    averaged = json.loads((tmp_path / "ev2" / "report.json").read_text())
+    assert averaged["inference"] == {"mirror_average": True, "shift_average": 1}
+    assert averaged["rows"][0]["pan_mae"] != plain["rows"][0]["pan_mae"]
+    assert (tmp_path / "ev2" / "errors.png").is_file()
+    capsys.readouterr()
+    assert main(["evaluate", str(out), "--data", str(tmp_path / "b"), "--shift-average", "9"]) == 2
+    assert "shift_average must be" in capsys.readouterr().err
     # A model trained for gray refuses depth+gray patterns of the same dataset.
     assert main(["train", "--data", str(tmp_path / "a"), "--out", str(tmp_path / "g"), "--inputs", "gray",
                  "--epochs", "1", "--hidden", "4", "--quiet"]) == 0
@@ -307,6 +322,15 @@ def test_loss_units_degrees_count_every_degree_alike(loss):
         TrainConfig(loss_units="radians")
 
 
+def moved(patterns, dy, dx):
+    """Patterns moved down by dy and right by dx pattern pixels, background (0) behind."""
+    out = np.zeros_like(patterns)
+    h, w = patterns.shape[-2:]
+    out[..., max(dy, 0):h + min(dy, 0), max(dx, 0):w + min(dx, 0)] = \
+        patterns[..., max(-dy, 0):h - max(dy, 0), max(-dx, 0):w - max(dx, 0)]
+    return out
+
+
 def test_mirror_average_gives_exactly_symmetric_predictions(tmp_path):
     from stereohead.pose import MIRROR_SIGNS
     from stereohead.train import PoseModel
@@ -314,7 +338,7 @@ def test_mirror_average_gives_exactly_symmetric_predictions(tmp_path):
     d = tiny(kind="depth+gray")
     config = fast(mirror=True, mirror_average=True, val_identities=(0,))
     m = train_pose_model(d["patterns"], d["pose"], d["identity"], config)
-    assert m.mirror_average and "mirror-averaged" in repr(m)
+    assert m.mirror_average and "averaged over mirror" in repr(m)
     x, mirror_images = d["patterns"][:50], np.ascontiguousarray(d["patterns"][:50, ..., ::-1])
     np.testing.assert_array_equal(m.predict(mirror_images), m.predict(x) * MIRROR_SIGNS)
     # It is the mean of the plain net's angles for the pattern and for its mirror image.
@@ -329,10 +353,37 @@ def test_mirror_average_gives_exactly_symmetric_predictions(tmp_path):
         assert export_onnx(loaded, tmp_path / "m.onnx")["max_abs_diff_deg"] <= 1e-4
     meta_path = tmp_path / "m" / "model.json"
     meta = json.loads(meta_path.read_text())
-    meta["inference"] = {"mirror_average": "yes"}
-    meta_path.write_text(json.dumps(meta))
-    with pytest.raises(ModelFormatError, match="mirror_average"):
-        load_model(tmp_path / "m")
+    for bad in ({"mirror_average": "yes"}, {"shift_average": 9}, []):
+        meta["inference"] = bad
+        meta_path.write_text(json.dumps(meta))
+        with pytest.raises(ModelFormatError, match="inference section"):
+            load_model(tmp_path / "m")
+
+
+def test_shift_average_is_the_mean_over_moved_patterns(tmp_path):
+    from stereohead.pose import MIRROR_SIGNS
+    from stereohead.train import PoseModel
+
+    d = tiny(kind="gray")
+    config = fast(inputs="gray", network="cnn", hidden=8, conv_widths=(4, 4, 8), epochs=1, optimizer="adam",
+                  lr=1e-3, mirror=True, shift=1, mirror_average=True, shift_average=1, val_identities=(0,))
+    m = train_pose_model(d["patterns"], d["pose"], d["identity"], config)
+    assert m.shift_average == 1 and "shifts +-1" in repr(m)
+    x = d["patterns"][:40]
+    plain = PoseModel(m.net, {**m.metadata, "inference": {}})
+    expected = np.mean([plain.predict(moved(x, dy, dx)) for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
+                       + [plain.predict(np.ascontiguousarray(moved(x, dy, dx)[..., ::-1])) * MIRROR_SIGNS
+                          for dy in (-1, 0, 1) for dx in (-1, 0, 1)], axis=0)
+    np.testing.assert_allclose(m.predict(x), expected, rtol=0, atol=1e-4)
+    np.testing.assert_allclose(m.predict(np.ascontiguousarray(x[..., ::-1])), m.predict(x) * MIRROR_SIGNS,
+                               rtol=0, atol=1e-4)
+    np.testing.assert_allclose(m.predict(x, batch_size=7), m.predict(x), rtol=0, atol=1e-5)  # nor the chunks
+    loaded = load_model(save_model(m, tmp_path / "m"))
+    np.testing.assert_array_equal(loaded.predict(x), m.predict(x))
+    if importlib.util.find_spec("onnxruntime") is not None:
+        assert export_onnx(loaded, tmp_path / "m.onnx")["max_abs_diff_deg"] <= 1e-3
+    with pytest.raises(ValueError, match="shift_average must be"):
+        TrainConfig(shift_average=9)
 
 
 def test_shift_moves_each_pattern_by_whole_pixels_with_a_background_border():

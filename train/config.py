@@ -87,11 +87,17 @@ class TrainConfig:
         -p, t, -r). Doubles the training set for free; validation patterns are not
         mirrored.
     mirror_average : bool
-        The model predicts with the mirror average (:class:`~stereohead.train.model.MirrorAveraged`):
-        the angles of each pattern and, pan and roll negated, of its mirror image,
-        averaged. Exactly left-right symmetric predictions for twice the inference
-        cost; recorded in ``model.json`` and built into the ONNX graph. Best with
-        ``mirror``, which teaches the net both halves.
+        The model predicts with the mirror average: the angles of each pattern
+        and, pan and roll negated, of its mirror image, averaged
+        (:class:`~stereohead.train.model.TestTimeAverage`). Exactly left-right
+        symmetric predictions for twice the inference cost; recorded in
+        ``model.json`` and built into the ONNX graph. Best with ``mirror``, which
+        teaches the net both halves.
+    shift_average : int
+        The model also averages its angles over the pattern moved by every whole
+        number of pattern pixels in [-shift_average, shift_average] along each
+        axis ((2 n + 1)**2 forward passes, twice that with ``mirror_average``).
+        Best with a ``shift`` augmentation at least as large. 0 (default) is off.
     shift : int
         Augmentation: each training pattern, in every epoch, is moved by a random
         whole number of pattern pixels in [-shift, shift] along each axis (the
@@ -127,6 +133,7 @@ class TrainConfig:
     ranges: PoseRanges = field(default_factory=PoseRanges)
     mirror: bool = False
     mirror_average: bool = False
+    shift_average: int = 0
     shift: int = 0
     standardize: bool = True
 
@@ -140,8 +147,10 @@ class TrainConfig:
         if len(widths) != 3 or not all(isinstance(w, int) and not isinstance(w, bool) and w > 0 for w in widths):
             raise ValueError(f"TrainConfig.conv_widths must be three positive whole numbers, got {self.conv_widths!r}")
         object.__setattr__(self, "conv_widths", widths)
-        if isinstance(self.shift, bool) or not isinstance(self.shift, int) or not 0 <= self.shift <= 8:
-            raise ValueError(f"TrainConfig.shift must be a whole number of pattern pixels in [0, 8], got {self.shift!r}")
+        for name in ("shift", "shift_average"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 8:
+                raise ValueError(f"TrainConfig.{name} must be a whole number of pattern pixels in [0, 8], got {value!r}")
         positive = {"hidden": self.hidden, "epochs": self.epochs, "batch_size": self.batch_size,
                     "threads": self.threads, "lr": self.lr}
         for name, value in positive.items():

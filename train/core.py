@@ -290,7 +290,7 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
                 break
         bar.close()
     metadata = describe_network(net, config.inputs)
-    metadata["inference"] = {"mirror_average": config.mirror_average}
+    metadata["inference"] = {"mirror_average": config.mirror_average, "shift_average": config.shift_average}
     metadata["training"] = {
         "config": config.to_dict(), "seed": config.seed, "data": list(sources or []),
         "n_train": int(len(x_train)), "n_val": int(len(x_val)), "train_identities": train_ids.tolist(),

@@ -49,6 +49,8 @@ def _onnx_bytes(model: PoseModel, opset: int) -> bytes:
         # The TorchScript exporter announces its own deprecation; it needs no onnxscript.
         warnings.simplefilter("ignore", category=DeprecationWarning)
         warnings.simplefilter("ignore", category=FutureWarning)
+        # The test-time average's slices cannot all be folded into constants; harmless.
+        warnings.filterwarnings("ignore", message="Constant folding", category=UserWarning)
         torch.onnx.export(net, (example,), buffer, dynamo=False, input_names=[INPUT_NAME],
                           output_names=[OUTPUT_NAME], opset_version=opset,
                           dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}})

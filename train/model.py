@@ -32,7 +32,7 @@ from stereohead.pose import ANGLES, MIRROR_SIGNS
 
 from .config import CNN_WIDTHS, NETWORKS
 
-__all__ = ["StackedMLP", "PoseCNN", "MirrorAveraged", "PoseModel", "check_patterns", "describe_network",
+__all__ = ["StackedMLP", "PoseCNN", "TestTimeAverage", "PoseModel", "check_patterns", "describe_network",
            "network_from_metadata", "NETWORKS"]
 
 FORMAT = "stereohead-pose-model"
@@ -202,26 +202,53 @@ class PoseCNN(nn.Module):
         return self.angle_low + self.angle_span * self.normalized(patterns.flatten(1))
 
 
-class MirrorAveraged(nn.Module):
-    """A pose net made exactly left-right symmetric.
+class TestTimeAverage(nn.Module):
+    """A pose net's angles averaged over mirror images and small moves of each pattern.
 
-    Its angles for a pattern are the mean of the net's angles for the pattern and,
-    pan and roll negated (:data:`~stereohead.pose.MIRROR_SIGNS`), for the pattern's
-    mirror image. A net trained with mirrored patterns is only nearly symmetric;
-    averaging removes the asymmetric part of its error at the cost of a second
-    forward pass. It is a module, so the exported ONNX graph averages too.
+    For every pattern the net sees the pattern moved by each whole number of
+    pattern pixels ``(dy, dx)`` in ``[-shift, shift]`` (the vacated border is
+    background, as in the ``shift`` augmentation) and, with ``mirror``, each of
+    those mirrored left-right, its angles then turned back with pan and roll
+    negated (:data:`~stereohead.pose.MIRROR_SIGNS`); the angles are averaged.
+    Mirroring makes the predictions left-right symmetric; the moves average out
+    the net's sensitivity to where the box puts the head. The cost is one forward
+    pass per variant, ``(2 shift + 1)**2`` times 2 with ``mirror``. It is a module,
+    so the exported ONNX graph averages too.
+
+    Parameters
+    ----------
+    net : nn.Module
+        (N, C, 32, 24) patterns -> (N, 3) degrees.
+    mirror : bool
+    shift : int
+        Largest move in pattern pixels along each axis (0: none).
     """
 
-    def __init__(self, net: nn.Module):
+    def __init__(self, net: nn.Module, mirror: bool, shift: int):
         super().__init__()
-        self.net = net
+        self.net, self.mirror, self.shift = net, bool(mirror), int(shift)
+        self.moves = [(dy, dx) for dy in range(-self.shift, self.shift + 1) for dx in range(-self.shift, self.shift + 1)]
         self.register_buffer("columns", torch.arange(PATTERN_WIDTH - 1, -1, -1), persistent=False)
         self.register_buffer("signs", torch.tensor(MIRROR_SIGNS, dtype=torch.float32), persistent=False)
 
+    @property
+    def variants(self) -> int:
+        """Forward passes per pattern."""
+        return len(self.moves) * (2 if self.mirror else 1)
+
     def forward(self, patterns: torch.Tensor) -> torch.Tensor:
         """(N, C, 32, 24) patterns -> (N, 3) pan, tilt, roll in degrees."""
-        mirror_images = patterns.index_select(3, self.columns)
-        return 0.5 * (self.net(patterns) + self.signs * self.net(mirror_images))
+        s = self.shift
+        padded = nn.functional.pad(patterns, (s, s, s, s)) if s else patterns
+        # Moved by (dy, dx): row r of the result is row r - dy of the pattern.
+        views = [padded[:, :, s - dy:s - dy + PATTERN_HEIGHT, s - dx:s - dx + PATTERN_WIDTH] for dy, dx in self.moves]
+        if self.mirror:
+            views += [v.index_select(3, self.columns) for v in views]
+        angles = self.net(torch.cat(views)).reshape(len(views), -1, len(ANGLES))
+        if self.mirror:
+            half = len(self.moves)
+            angles = torch.cat([angles[:half], angles[half:] * self.signs])
+        return angles.mean(dim=0)
 
 
 class PoseModel:
@@ -238,13 +265,17 @@ class PoseModel:
     ----------
     net : StackedMLP or PoseCNN
         The trained float32 networks (what is saved).
-    inference_net : StackedMLP, PoseCNN or MirrorAveraged
+    inference_net : StackedMLP, PoseCNN or TestTimeAverage
         The copy that :meth:`predict` runs: float64 for perceptrons, float32 for
         the CNN (as its ONNX graph: onnxruntime has no float64 convolution),
-        wrapped in :class:`MirrorAveraged` when :attr:`mirror_average` is set.
+        wrapped in :class:`TestTimeAverage` when :attr:`mirror_average` or
+        :attr:`shift_average` asks for it.
     mirror_average : bool
-        Predictions average each pattern with its mirror image (``model.json``'s
-        ``inference.mirror_average``, set by ``TrainConfig.mirror_average``).
+        Predictions average each pattern with its mirror image.
+    shift_average : int
+        Predictions average each pattern moved by up to this many pattern pixels.
+        Both are ``model.json``'s ``inference`` section, set by the TrainConfig
+        fields of the same names.
     inputs : str
         The input kind: "gray", "depth" or "depth+gray".
     channels : tuple of str
@@ -257,10 +288,12 @@ class PoseModel:
         # order of the float32 matrix products (PyTorch and onnxruntime then agree to ~1e-6 deg).
         self.dtype = torch.float32 if isinstance(net, PoseCNN) else torch.float64
         self.metadata = metadata
-        self.mirror_average = bool(metadata.get("inference", {}).get("mirror_average", False))
+        inference = metadata.get("inference", {})
+        self.mirror_average = bool(inference.get("mirror_average", False))
+        self.shift_average = int(inference.get("shift_average", 0))
         inference_net = copy.deepcopy(net)
-        if self.mirror_average:
-            inference_net = MirrorAveraged(inference_net)
+        if self.mirror_average or self.shift_average:
+            inference_net = TestTimeAverage(inference_net, self.mirror_average, self.shift_average)
         self.inference_net = inference_net.to(self.dtype).eval()
         self.inputs = metadata["inputs"]["kind"]
         self.channels = check_kind(self.inputs)
@@ -275,7 +308,22 @@ class PoseModel:
         else:
             layout = "joint" if net.groups == 1 else "per-angle"
             shape = f"{layout}, {net.n_inputs}-{net.hidden}-{net.outputs_per_group} x {net.groups}"
-        return f"PoseModel(inputs={self.inputs!r}, {shape}{', mirror-averaged' if self.mirror_average else ''})"
+        averaged = (["mirror"] if self.mirror_average else []) + ([f"shifts +-{self.shift_average}"]
+                                                                   if self.shift_average else [])
+        return f"PoseModel(inputs={self.inputs!r}, {shape}{', averaged over ' + ' and '.join(averaged) if averaged else ''})"
+
+    def with_inference(self, mirror_average: bool | None = None, shift_average: int | None = None) -> "PoseModel":
+        """The same trained nets with other test-time averaging (None: keep the model's).
+
+        Test-time averaging does not touch the weights, so it can be tried on (and
+        saved with :func:`~stereohead.train.save_model` for) a trained model.
+        """
+        inference = {"mirror_average": self.mirror_average if mirror_average is None else bool(mirror_average),
+                     "shift_average": self.shift_average if shift_average is None else shift_average}
+        if isinstance(inference["shift_average"], bool) or not isinstance(inference["shift_average"], int) \
+                or not 0 <= inference["shift_average"] <= 8:
+            raise ValueError(f"shift_average must be a whole number of pattern pixels in [0, 8], got {shift_average!r}")
+        return PoseModel(self.net, {**self.metadata, "inference": inference})
 
     def predict(self, patterns: np.ndarray, batch_size: int = 8192) -> np.ndarray:
         """Head pose of each pattern.
@@ -285,7 +333,8 @@ class PoseModel:
         patterns : (N, C, 32, 24) or (C, 32, 24) float array
             As :meth:`PatternDataset.arrays` gives them, with the model's channels.
         batch_size : int
-            Patterns per forward pass (bounds the memory).
+            Net inputs per forward pass (bounds the memory); a test-time average
+            counts each of its variants.
 
         Returns
         -------
@@ -293,6 +342,7 @@ class PoseModel:
             Pan, tilt, roll in degrees (one row for a single pattern).
         """
         x = torch.from_numpy(np.ascontiguousarray(check_patterns(patterns, self.inputs)))
+        batch_size = max(1, batch_size // getattr(self.inference_net, "variants", 1))
         with torch.inference_mode():
             out = [self.inference_net(x[i:i + batch_size].to(self.dtype)) for i in range(0, len(x), batch_size)]
         return torch.cat(out).double().numpy() if out else np.zeros((0, len(ANGLES)))
