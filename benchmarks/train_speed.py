@@ -5,6 +5,7 @@ Usage::
     python benchmarks/train_speed.py                          # 50,000 synthetic depth+gray patterns
     python benchmarks/train_speed.py --data data/train-patterns-truth
     python benchmarks/train_speed.py --n 10000 --epochs 10 --joint
+    python benchmarks/train_speed.py --model models/cnn --data data/newuser-patterns   # time a trained model
 
 Trains all three angle networks with the default :class:`TrainConfig` (or the
 flags) on ``--data`` pattern datasets, or else on ``--n`` synthetic patterns of
@@ -13,7 +14,8 @@ identities, 20% of them held out), and reports the wall time (target: < 3 min fo
 50,000 patterns on two cores), patterns per second, and the validation MAE on the
 held-out identities. Then times :meth:`PoseModel.predict` on one pattern and on a
 batch of 1000 (median of repeated calls, ms), and the exported ONNX graph in
-onnxruntime if it is installed. The load average is printed: other jobs on the
+onnxruntime if it is installed. With ``--model`` it trains nothing and times that
+model (its test-time averaging included). The load average is printed: other jobs on the
 machine slow every figure down.
 """
 
@@ -27,13 +29,15 @@ import time
 import numpy as np
 import torch
 
-from stereohead.train import TrainConfig, export_onnx, load_pattern_sets, synthetic_patterns, train_pose_model
+from stereohead.train import (TrainConfig, export_onnx, load_model, load_pattern_sets, synthetic_patterns,
+                              train_pose_model)
 
 
-def median_ms(fn, repeats: int) -> float:
+def median_ms(fn, repeats: int, budget_s: float = 20.0) -> float:
+    """Median wall time of ``fn`` over ``repeats`` calls, fewer (at least 3) past ``budget_s`` seconds."""
     fn()  # warm-up: first-call allocations
     times = []
-    for _ in range(repeats):
+    while len(times) < repeats and (len(times) < 3 or sum(times) < budget_s):
         t = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t)
@@ -53,20 +57,27 @@ def main(argv=None) -> None:
     ap.add_argument("--epochs", type=int, default=None, help="default: TrainConfig's")
     ap.add_argument("--joint", action="store_true")
     ap.add_argument("--threads", type=int, default=None, help="default: TrainConfig's")
+    ap.add_argument("--model", default=None, metavar="MODEL_DIR", help="time this trained model; train nothing")
     args = ap.parse_args(argv)
     given = {k: v for k, v in (("epochs", args.epochs), ("threads", args.threads)) if v is not None}
-    config = TrainConfig(inputs=args.inputs, joint=args.joint, **given)
+    trained = load_model(args.model) if args.model else None
+    inputs = trained.inputs if trained else args.inputs
+    config = TrainConfig(inputs=inputs, joint=args.joint, **given)
     print(f"cores {os.cpu_count()}, load average {load_average()}; torch {torch.__version__}")
 
     t = time.perf_counter()
     if args.data:
-        arrays, _ = load_pattern_sets(args.data, args.inputs)
+        arrays, _ = load_pattern_sets(args.data, inputs)
         what = f"{len(arrays['patterns'])} detected patterns of {', '.join(args.data)}"
     else:
-        arrays = synthetic_patterns(args.n, kind=args.inputs, n_identities=args.identities, seed=1)
+        arrays = synthetic_patterns(args.n, kind=inputs, n_identities=args.identities, seed=1)
         what = f"{args.n} synthetic patterns, {args.identities} identities"
     print(f"data: {what} ({time.perf_counter() - t:.1f} s to make/load)")
 
+    if trained:
+        print(f"model: {trained!r} from {args.model}")
+        time_inference(trained, arrays["patterns"], config.threads)
+        return
     model = train_pose_model(arrays["patterns"], arrays["pose"], arrays["identity"], config, progress=True)
     info = model.metadata["training"]
     seconds = info["seconds"]
@@ -82,9 +93,14 @@ def main(argv=None) -> None:
     if curve:
         print("pan MAE by epoch: " + " ".join(f"{m:.1f}" for m in curve[::max(1, len(curve) // 10)]))
 
-    one, batch = arrays["patterns"][:1], arrays["patterns"][:1000]
-    torch.set_num_threads(config.threads)
-    print(f"inference (PyTorch, {config.threads} thread(s)): one pattern {median_ms(lambda: model.predict(one), 500):.3f} ms, "
+    time_inference(model, arrays["patterns"], config.threads)
+
+
+def time_inference(model, patterns: np.ndarray, threads: int) -> None:
+    """Median PyTorch (and onnxruntime) times of one pattern and of a batch of 1000."""
+    one, batch = patterns[:1], patterns[:1000]
+    torch.set_num_threads(threads)
+    print(f"inference (PyTorch, {threads} thread(s)): one pattern {median_ms(lambda: model.predict(one), 500):.3f} ms, "
           f"batch of {len(batch)} {median_ms(lambda: model.predict(batch), 30):.2f} ms")
     try:
         import onnxruntime
@@ -94,10 +110,10 @@ def main(argv=None) -> None:
         with tempfile.TemporaryDirectory() as tmp:
             result = export_onnx(model, os.path.join(tmp, "model.onnx"))
             options = onnxruntime.SessionOptions()
-            options.intra_op_num_threads = config.threads
+            options.intra_op_num_threads = threads
             session = onnxruntime.InferenceSession(str(result["path"]), options, providers=["CPUExecutionProvider"])
         run = lambda x: session.run(None, {"patterns": x})  # noqa: E731
-        print(f"inference (onnxruntime, {config.threads} thread(s)): one pattern {median_ms(lambda: run(one), 500):.3f} ms, "
+        print(f"inference (onnxruntime, {threads} thread(s)): one pattern {median_ms(lambda: run(one), 500):.3f} ms, "
               f"batch of {len(batch)} {median_ms(lambda: run(batch), 30):.2f} ms; "
               f"max difference to PyTorch {result['max_abs_diff_deg']:.1e} deg")
     print(f"load average at the end {load_average()}")
