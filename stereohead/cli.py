@@ -326,6 +326,45 @@ def _cmd_export(args) -> int:
     return 0
 
 
+def _add_inference_flags(p: argparse.ArgumentParser, default: str) -> None:
+    p.add_argument("--mirror-average", choices=("on", "off"), default=None,
+                   help=f"average each pattern with its mirror image, or not (default: {default})")
+    p.add_argument("--shift-average", type=int, default=None, metavar="N",
+                   help=f"average over the pattern moved by up to N pattern pixels (default: {default})")
+
+
+def _mirror_average(args) -> bool | None:
+    return None if args.mirror_average is None else args.mirror_average == "on"
+
+
+def _add_ensemble(sub) -> None:
+    p = sub.add_parser("ensemble", help="combine trained models into one that averages their angles",
+                       description="Write one model folder whose prediction is the mean of the given models' "
+                                   "(trained for the same input kind and angle ranges, e.g. with other seeds).")
+    p.add_argument("model_dirs", nargs="+", metavar="MODEL_DIR", help="two or more model folders")
+    p.add_argument("--out", required=True, metavar="MODEL_DIR", help="ensemble model folder (new or empty)")
+    p.add_argument("--overwrite", action="store_true", help="replace the model already in --out")
+    _add_inference_flags(p, "the members', which must agree")
+    p.set_defaults(func=_cmd_ensemble)
+
+
+def _cmd_ensemble(args) -> int:
+    from pathlib import Path
+
+    from .train import ensemble_models, load_model, save_model
+    from .train.io import check_model_dir
+
+    check_model_dir(args.out, args.overwrite)
+    sources = [str(Path(d).resolve()) for d in args.model_dirs]
+    if len(set(sources)) != len(sources):
+        raise ValueError("a model folder is given twice; an ensemble of copies averages nothing")
+    model = ensemble_models([load_model(d) for d in args.model_dirs], mirror_average=_mirror_average(args),
+                            shift_average=args.shift_average, sources=sources)
+    out = save_model(model, args.out, overwrite=args.overwrite)
+    print(f"{out}: {model!r}")
+    return 0
+
+
 def _add_evaluate(sub) -> None:
     p = sub.add_parser("evaluate", help="score a trained model on held-out pattern datasets",
                        description="Predict the poses of the detected patterns of held-out pattern datasets "
@@ -334,10 +373,7 @@ def _add_evaluate(sub) -> None:
     p.add_argument("model_dir", help="model folder written by stereohead train")
     p.add_argument("--data", nargs="+", required=True, metavar="PATTERNS", help="pattern dataset folder(s)")
     p.add_argument("--out", default=None, metavar="DIR", help="report folder (default MODEL_DIR/eval)")
-    p.add_argument("--mirror-average", choices=("on", "off"), default=None,
-                   help="average each pattern with its mirror image, or not (default: as the model was trained)")
-    p.add_argument("--shift-average", type=int, default=None, metavar="N",
-                   help="average over the pattern moved by up to N pattern pixels (default: as trained)")
+    _add_inference_flags(p, "as the model was trained")
     p.set_defaults(func=_cmd_evaluate)
 
 
@@ -350,8 +386,7 @@ def _cmd_evaluate(args) -> int:
 
     model = load_model(args.model_dir)
     if args.mirror_average is not None or args.shift_average is not None:
-        model = model.with_inference(None if args.mirror_average is None else args.mirror_average == "on",
-                                     args.shift_average)
+        model = model.with_inference(_mirror_average(args), args.shift_average)
     print(model)
     result = evaluate_patterns(model, args.data)
     print(format_report(result["rows"]))
@@ -369,6 +404,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_patterns(sub)
     _add_train(sub)
     _add_export(sub)
+    _add_ensemble(sub)
     _add_evaluate(sub)
     return parser
 

@@ -386,6 +386,48 @@ def test_shift_average_is_the_mean_over_moved_patterns(tmp_path):
         TrainConfig(shift_average=9)
 
 
+def test_ensemble_predicts_the_mean_of_its_members(tmp_path, capsys):
+    from stereohead.scenes import PoseRanges
+    from stereohead.train import ensemble_models
+
+    d = tiny(kind="depth+gray")
+    a = train_pose_model(d["patterns"], d["pose"], d["identity"], fast(seed=1))
+    b = train_pose_model(d["patterns"], d["pose"], d["identity"], fast(seed=2, joint=True, hidden=16))
+    both = ensemble_models([a, b], sources=["a", "b"])
+    assert "ensemble of 2" in repr(both) and both.dtype == torch.float64
+    x = d["patterns"][:30]
+    np.testing.assert_allclose(both.predict(x), 0.5 * (a.predict(x) + b.predict(x)), rtol=0, atol=1e-9)
+    members = both.metadata["training"]["members"]
+    assert [m["source"] for m in members] == ["a", "b"] and members[1]["config"]["joint"]
+    loaded = load_model(save_model(both, tmp_path / "e"))
+    np.testing.assert_array_equal(loaded.predict(x), both.predict(x))
+    if importlib.util.find_spec("onnxruntime") is not None:
+        assert export_onnx(loaded, tmp_path / "e.onnx")["max_abs_diff_deg"] <= 1e-4
+    # Test-time averaging applies to the mean.
+    symmetric = ensemble_models([a, b], mirror_average=True)
+    mirror_images = np.ascontiguousarray(x[..., ::-1])
+    np.testing.assert_allclose(symmetric.predict(x), 0.5 * (both.predict(x) + both.predict(mirror_images)
+                                                            * [-1, 1, -1]), rtol=0, atol=1e-9)
+    with pytest.raises(ValueError, match="at least two"):
+        ensemble_models([a])
+    gray = train_pose_model(tiny(kind="gray")["patterns"], d["pose"], d["identity"], fast(inputs="gray"))
+    with pytest.raises(ValueError, match="different inputs"):
+        ensemble_models([a, gray])
+    narrow = train_pose_model(d["patterns"], d["pose"], d["identity"],
+                              fast(ranges=PoseRanges(pan=(-60.0, 60.0))))
+    with pytest.raises(ValueError, match="different angle ranges"):
+        ensemble_models([a, narrow])
+    with pytest.raises(ValueError, match="differ in mirror_average"):
+        ensemble_models([a, symmetric])
+    # The command line: folders in, one folder out; a folder twice is refused.
+    save_model(a, tmp_path / "a")
+    save_model(b, tmp_path / "b")
+    assert main(["ensemble", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "ab")]) == 0
+    np.testing.assert_array_equal(load_model(tmp_path / "ab").predict(x), both.predict(x))
+    assert main(["ensemble", str(tmp_path / "a"), str(tmp_path / "a"), "--out", str(tmp_path / "aa")]) == 2
+    assert "twice" in capsys.readouterr().err and not (tmp_path / "aa").exists()
+
+
 def test_shift_moves_each_pattern_by_whole_pixels_with_a_background_border():
     from stereohead.train.core import shifted
 

@@ -25,7 +25,7 @@ import importlib
 _EXPORTS = {
     ".config": ("TrainConfig", "OPTIMIZERS", "SCHEDULES", "NETWORKS"),
     ".core": ("train_pose_model", "split_identities", "evaluate"),
-    ".model": ("PoseModel", "StackedMLP", "PoseCNN", "check_patterns"),
+    ".model": ("PoseModel", "StackedMLP", "PoseCNN", "PoseEnsemble", "ensemble_models", "check_patterns"),
     ".io": ("save_model", "load_model", "ModelFormatError"),
     ".export": ("export_onnx", "OnnxMismatchError"),
     ".data": ("load_pattern_sets",),

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import copy
 import math
+from typing import Sequence
 
 import numpy as np
 import torch
@@ -32,7 +33,7 @@ from stereohead.pose import ANGLES, MIRROR_SIGNS
 
 from .config import CNN_WIDTHS, NETWORKS
 
-__all__ = ["StackedMLP", "PoseCNN", "TestTimeAverage", "PoseModel", "check_patterns", "describe_network",
+__all__ = ["StackedMLP", "PoseCNN", "PoseEnsemble", "TestTimeAverage", "PoseModel", "ensemble_models", "check_patterns", "describe_network",
            "network_from_metadata", "NETWORKS"]
 
 FORMAT = "stereohead-pose-model"
@@ -202,6 +203,39 @@ class PoseCNN(nn.Module):
         return self.angle_low + self.angle_span * self.normalized(patterns.flatten(1))
 
 
+class PoseEnsemble(nn.Module):
+    """Several trained pose nets for the same patterns and angle ranges, their angles averaged.
+
+    Nets trained with other seeds (or data, or settings) err differently; the mean
+    of their angles errs less than each of them (see the README's benchmarks).
+
+    Parameters
+    ----------
+    members : sequence of StackedMLP or PoseCNN
+        At least two, with equal input sizes and angle ranges.
+    """
+
+    groups, outputs_per_group = 1, len(ANGLES)
+
+    def __init__(self, members: Sequence[nn.Module]):
+        super().__init__()
+        if len(members) < 2:
+            raise ValueError(f"an ensemble needs at least two nets, got {len(members)}")
+        if len({m.n_inputs for m in members}) != 1:
+            raise ValueError(f"ensemble members take different inputs: {[m.n_inputs for m in members]} units")
+        low, span = members[0].angle_low, members[0].angle_span
+        if not all(torch.equal(m.angle_low, low) and torch.equal(m.angle_span, span) for m in members):
+            raise ValueError("ensemble members were trained for different angle ranges")
+        self.members = nn.ModuleList(members)
+        self.n_inputs = members[0].n_inputs
+        self.register_buffer("angle_low", low.clone(), persistent=False)
+        self.register_buffer("angle_span", span.clone(), persistent=False)
+
+    def forward(self, patterns: torch.Tensor) -> torch.Tensor:
+        """(N, C, 32, 24) patterns -> (N, 3) pan, tilt, roll in degrees: the members' mean."""
+        return torch.stack([m(patterns) for m in self.members]).mean(dim=0)
+
+
 class TestTimeAverage(nn.Module):
     """A pose net's angles averaged over mirror images and small moves of each pattern.
 
@@ -286,7 +320,7 @@ class PoseModel:
         self.net = net.eval()
         # Perceptron predictions run in float64 so that they do not depend on the summation
         # order of the float32 matrix products (PyTorch and onnxruntime then agree to ~1e-6 deg).
-        self.dtype = torch.float32 if isinstance(net, PoseCNN) else torch.float64
+        self.dtype = torch.float32 if any(isinstance(m, PoseCNN) for m in net.modules()) else torch.float64
         self.metadata = metadata
         inference = metadata.get("inference", {})
         self.mirror_average = bool(inference.get("mirror_average", False))
@@ -302,12 +336,7 @@ class PoseModel:
                              f"{len(self.channels) * PATTERN_HEIGHT * PATTERN_WIDTH}")
 
     def __repr__(self) -> str:
-        net = self.net
-        if isinstance(net, PoseCNN):
-            shape = f"cnn {net.channels}x32x24-{'-'.join(map(str, net.widths))}-{net.hidden}-3"
-        else:
-            layout = "joint" if net.groups == 1 else "per-angle"
-            shape = f"{layout}, {net.n_inputs}-{net.hidden}-{net.outputs_per_group} x {net.groups}"
+        shape = _shape(self.net)
         averaged = (["mirror"] if self.mirror_average else []) + ([f"shifts +-{self.shift_average}"]
                                                                    if self.shift_average else [])
         return f"PoseModel(inputs={self.inputs!r}, {shape}{', averaged over ' + ' and '.join(averaged) if averaged else ''})"
@@ -348,7 +377,16 @@ class PoseModel:
         return torch.cat(out).double().numpy() if out else np.zeros((0, len(ANGLES)))
 
 
-def describe_network(net: StackedMLP | PoseCNN, kind: str) -> dict:
+def _shape(net: nn.Module) -> str:
+    if isinstance(net, PoseEnsemble):
+        return f"ensemble of {len(net.members)} [" + "; ".join(_shape(m) for m in net.members) + "]"
+    if isinstance(net, PoseCNN):
+        return f"cnn {net.channels}x32x24-{'-'.join(map(str, net.widths))}-{net.hidden}-3"
+    layout = "joint" if net.groups == 1 else "per-angle"
+    return f"{layout}, {net.n_inputs}-{net.hidden}-{net.outputs_per_group} x {net.groups}"
+
+
+def describe_network(net: StackedMLP | PoseCNN | PoseEnsemble, kind: str) -> dict:
     """The ``inputs``, ``outputs`` and ``network`` sections of ``model.json`` for ``net``."""
     low = net.angle_low.double().numpy()
     high = low + net.angle_span.double().numpy()
@@ -364,7 +402,10 @@ def describe_network(net: StackedMLP | PoseCNN, kind: str) -> dict:
     }
 
 
-def _network_section(net: StackedMLP | PoseCNN) -> dict:
+def _network_section(net: StackedMLP | PoseCNN | PoseEnsemble) -> dict:
+    if isinstance(net, PoseEnsemble):
+        return {"type": "ensemble", "n_inputs": net.n_inputs, "combination": "mean of the members' angles",
+                "members": [_network_section(m) for m in net.members]}
     common = {"layout": "joint" if net.groups == 1 else "per-angle", "n_inputs": net.n_inputs,
               "hidden": net.hidden, "groups": net.groups, "outputs_per_group": net.outputs_per_group,
               "input_standardisation": "(x - input_mean) * input_scale, per input unit"}
@@ -375,14 +416,64 @@ def _network_section(net: StackedMLP | PoseCNN) -> dict:
     return {"type": "mlp", **common, "hidden_activation": "tanh", "output_activation": "sigmoid"}
 
 
-def network_from_metadata(metadata: dict) -> StackedMLP | PoseCNN:
+def network_from_metadata(metadata: dict) -> StackedMLP | PoseCNN | PoseEnsemble:
     """An untrained network shaped as ``metadata`` describes (weights to be loaded)."""
     network, ranges = metadata["network"], metadata["outputs"]["ranges"]
     kind = network.get("type", "mlp")  # models saved before the CNN option are perceptrons
-    if kind not in NETWORKS:
-        raise ValueError(f"unknown network type {kind!r}; this package knows {', '.join(NETWORKS)}")
+    if kind not in (*NETWORKS, "ensemble"):
+        raise ValueError(f"unknown network type {kind!r}; this package knows {', '.join(NETWORKS)} and ensemble")
+    if kind == "ensemble":
+        return PoseEnsemble([network_from_metadata({**metadata, "network": member}) for member in network["members"]])
     if kind == "cnn":
         return PoseCNN(int(network["channels"]), int(network["hidden"]),
                        np.array([ranges[a] for a in ANGLES], np.float64), widths=tuple(network["conv_widths"]))
     return StackedMLP(int(network["n_inputs"]), int(network["hidden"]), int(network["groups"]),
                       int(network["outputs_per_group"]), np.array([ranges[a] for a in ANGLES], np.float64))
+
+
+def ensemble_models(models: Sequence[PoseModel], *, mirror_average: bool | None = None,
+                    shift_average: int | None = None, sources: Sequence[str] | None = None) -> PoseModel:
+    """One model that averages the angles of several trained models.
+
+    Parameters
+    ----------
+    models : sequence of PoseModel
+        At least two, trained for the same input kind and angle ranges (their
+        nets may differ: seeds, data, sizes, perceptrons and CNNs).
+    mirror_average, shift_average : optional
+        Test-time averaging of the ensemble (:class:`TestTimeAverage`); by default
+        the members', which must then agree.
+    sources : sequence of str, optional
+        Where each member came from (model folders), recorded in the metadata.
+
+    Returns
+    -------
+    PoseModel
+        ``metadata["training"]["members"]`` holds each member's training section
+        (config, data, validation figures) and source.
+    """
+    models = list(models)
+    if len(models) < 2:
+        raise ValueError(f"an ensemble needs at least two models, got {len(models)}")
+    kinds = {m.inputs for m in models}
+    if len(kinds) != 1:
+        raise ValueError(f"the models take different inputs ({', '.join(sorted(kinds))}); an ensemble needs one kind")
+    ranges = [m.metadata["outputs"]["ranges"] for m in models]
+    if any(r != ranges[0] for r in ranges):
+        raise ValueError(f"the models were trained for different angle ranges: {ranges}")
+    settings = {}
+    for name, given in (("mirror_average", mirror_average), ("shift_average", shift_average)):
+        values = {getattr(m, name) for m in models}
+        if given is None and len(values) > 1:
+            raise ValueError(f"the models differ in {name} ({sorted(values)}); say which the ensemble uses")
+        settings[name] = values.pop() if given is None else given
+    sources = list(sources) if sources is not None else [None] * len(models)
+    if len(sources) != len(models):
+        raise ValueError(f"{len(sources)} sources for {len(models)} models")
+    net = PoseEnsemble([copy.deepcopy(m.net) for m in models])
+    metadata = describe_network(net, models[0].inputs)
+    metadata["inference"] = {"mirror_average": False, "shift_average": 0}
+    metadata["training"] = {"members": [{"source": src, "weights_sha256": m.metadata.get("weights", {}).get("sha256"),
+                                         **m.metadata.get("training", {})} for m, src in zip(models, sources)]}
+    metadata["versions"] = models[0].metadata.get("versions", {})
+    return PoseModel(net, metadata).with_inference(bool(settings["mirror_average"]), settings["shift_average"])
