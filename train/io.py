@@ -95,9 +95,13 @@ def save_model(model: PoseModel, out_dir: str | os.PathLike, *, overwrite: bool 
         metadata["weights"] = {"file": WEIGHTS_NAME, "sha256": storage.sha256_file(tmp / WEIGHTS_NAME),
                                "tensors": {k: list(v.shape) for k, v in tensors.items()}}
         (tmp / METADATA_NAME).write_text(json.dumps(metadata, indent=1, sort_keys=True) + "\n")
-        history = metadata.get("training", {}).get("history")
-        if history:
-            plot_learning_curve(history, tmp / CURVE_NAME, title=f"{model!r}")
+        training = metadata.get("training", {})
+        if training.get("history"):
+            config = training.get("config", {})
+            loss = {"mse": "MSE", "l1": "mean absolute error"}.get(config.get("loss", "mse"), config.get("loss"))
+            units = "degrees / mean range" if config.get("loss_units") == "degrees" else "normalised angles"
+            plot_learning_curve(training["history"], tmp / CURVE_NAME, title=f"{model!r}",
+                                loss_label=f"{loss}, {units}")
         for f in tmp.iterdir():
             _fsync(f)
         aside = None

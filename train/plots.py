@@ -14,7 +14,8 @@ from stereohead.pose import ANGLES  # noqa: E402
 __all__ = ["plot_learning_curve"]
 
 
-def plot_learning_curve(history: list[dict], out_png: str | Path, title: str = "") -> Path:
+def plot_learning_curve(history: list[dict], out_png: str | Path, title: str = "",
+                        loss_label: str = "MSE, normalised angles") -> Path:
     """PNG of the training loss and the validation MAE per angle against the epoch.
 
     Parameters
@@ -24,6 +25,8 @@ def plot_learning_curve(history: list[dict], out_png: str | Path, title: str = "
         validation split, ``val_mae`` ({angle: degrees}).
     out_png : path
     title : str
+    loss_label : str
+        What the training loss is, the left panel's title.
 
     Returns
     -------
@@ -32,11 +35,13 @@ def plot_learning_curve(history: list[dict], out_png: str | Path, title: str = "
     epochs = [row["epoch"] for row in history]
     fig, (ax_loss, ax_mae) = plt.subplots(1, 2, figsize=(10, 4))
     ax_loss.semilogy(epochs, [row["train_loss"] for row in history], color="k")
-    ax_loss.set(xlabel="epoch", ylabel="training loss (MSE, normalised angles, summed)")
+    ax_loss.set(xlabel="epoch", ylabel="training loss (summed over the outputs)")
+    ax_loss.set_title(loss_label, fontsize=9)
     validated = [row for row in history if "val_mae" in row]
     for angle in ANGLES:
         ax_mae.plot([row["epoch"] for row in validated], [row["val_mae"][angle] for row in validated], label=angle)
-    ax_mae.set(xlabel="epoch", ylabel="validation MAE (deg)")
+    # The nets as trained: test-time averaging (model.json's inference) is not applied here.
+    ax_mae.set(xlabel="epoch", ylabel="validation MAE (deg), plain net")
     if validated:
         ax_mae.legend()
         ax_mae.grid(alpha=0.3)
