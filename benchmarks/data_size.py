@@ -55,9 +55,7 @@ def main() -> None:
     ap.add_argument("--sizes", default="1250,2500,5000")
     ap.add_argument("--kind", default="depth+gray")
     ap.add_argument("--out", default="results/data-size")
-    add_train_config_flags(ap)
-    ap.add_argument("--no-mirror", dest="mirror", action="store_false", help="do not add mirrored patterns")
-    ap.set_defaults(mirror=True)
+    add_train_config_flags(ap, mirror_by_default=True)
     args = ap.parse_args()
 
     sizes = sorted(int(v) for v in args.sizes.split(",") if v)

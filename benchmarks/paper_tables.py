@@ -129,9 +129,7 @@ def main() -> None:
     ap.add_argument("--new-users", nargs="+", required=True, metavar="PATTERNS")
     ap.add_argument("--out", default="results/paper-tables")
     ap.add_argument("--kinds", default=",".join(KINDS))
-    add_train_config_flags(ap)
-    ap.add_argument("--no-mirror", dest="mirror", action="store_false", help="do not add mirrored patterns")
-    ap.set_defaults(mirror=True)
+    add_train_config_flags(ap, mirror_by_default=True)
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args()
 

@@ -215,10 +215,11 @@ TRAIN_FLAGS = {
 }
 
 
-def add_train_config_flags(p: argparse.ArgumentParser) -> None:
+def add_train_config_flags(p: argparse.ArgumentParser, mirror_by_default: bool = False) -> None:
     """The training hyper-parameter flags of ``stereohead train`` (TrainConfig's defaults) on ``p``.
 
     Benchmarks that train take the same flags; read them back with :func:`train_config_from_args`.
+    With ``mirror_by_default`` mirrored patterns are on unless ``--no-mirror`` is given.
     """
     from dataclasses import fields
 
@@ -229,8 +230,11 @@ def add_train_config_flags(p: argparse.ArgumentParser) -> None:
                "loss_units": LOSS_UNITS}
     metavars = {int: "N", float: "X", _share_or_ids: "SHARE|IDS", _widths: "A,B,C"}
     p.add_argument("--joint", action="store_true", help="one net with three outputs instead of one per angle")
-    p.add_argument("--mirror", action="store_true",
-                   help="also train on left-right mirrored patterns (pan and roll negated)")
+    if mirror_by_default:
+        p.add_argument("--no-mirror", dest="mirror", action="store_false", help="do not add mirrored patterns")
+    else:
+        p.add_argument("--mirror", action="store_true",
+                       help="also train on left-right mirrored patterns (pan and roll negated)")
     p.add_argument("--mirror-average", action="store_true",
                    help="the model predicts the mean of each pattern's angles and its mirror image's "
                         "(pan and roll negated): exactly symmetric, twice the inference cost")
