@@ -9,7 +9,7 @@ from stereohead.pose import ANGLES
 from stereohead.scenes import PoseRanges
 
 __all__ = ["TrainConfig", "OPTIMIZERS", "SCHEDULES", "NETWORKS", "LOSSES", "LOSS_UNITS", "CNN_WIDTHS",
-           "MIN_INPUT_STD"]
+           "MAX_SHIFT", "MIN_INPUT_STD", "check_shift"]
 
 OPTIMIZERS = ("sgd", "adam")
 #: The paper's perceptrons and a small CNN to compare against (see train/model.py).
@@ -22,9 +22,18 @@ SCHEDULES = ("none", "cosine", "step")
 LOSSES = ("mse", "l1")
 #: What an output's error is measured in before the loss (see TrainConfig.loss_units).
 LOSS_UNITS = ("normalised", "degrees")
+#: Largest shift augmentation or test-time move, in pattern pixels.
+MAX_SHIFT = 8
 #: Floor of the input standard deviations: pixels that are (nearly) always background
 #: are not blown up into noise.
 MIN_INPUT_STD = 0.05
+
+
+def check_shift(value, name: str) -> int:
+    """``value`` as a move in whole pattern pixels in [0, MAX_SHIFT]; ValueError naming ``name`` otherwise."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_SHIFT:
+        raise ValueError(f"{name} must be a whole number of pattern pixels in [0, {MAX_SHIFT}], got {value!r}")
+    return value
 
 
 @dataclass(frozen=True)
@@ -147,10 +156,8 @@ class TrainConfig:
         if len(widths) != 3 or not all(isinstance(w, int) and not isinstance(w, bool) and w > 0 for w in widths):
             raise ValueError(f"TrainConfig.conv_widths must be three positive whole numbers, got {self.conv_widths!r}")
         object.__setattr__(self, "conv_widths", widths)
-        for name in ("shift", "shift_average"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 8:
-                raise ValueError(f"TrainConfig.{name} must be a whole number of pattern pixels in [0, 8], got {value!r}")
+        check_shift(self.shift, "TrainConfig.shift")
+        check_shift(self.shift_average, "TrainConfig.shift_average")
         positive = {"hidden": self.hidden, "epochs": self.epochs, "batch_size": self.batch_size,
                     "threads": self.threads, "lr": self.lr}
         for name, value in positive.items():

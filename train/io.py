@@ -9,7 +9,8 @@ Layout
                            # outputs (angle ranges: the normalisation), network (sizes,
                            # per-angle or joint), inference (mirror_average, shift_average:
                            # whether predictions average each pattern with its mirror
-                           # image and over moves of up to N pixels; absent = no), weights (file, SHA-256, tensor shapes),
+                           # image and over moves of up to N pixels; absent = no),
+                           # weights (file, SHA-256, tensor shapes),
                            # training (config, seed, data sources with manifest SHA-256,
                            # split, validation MAE/RMSE, history, epochs, seconds), versions
       model.safetensors    # w1 (n_inputs, groups*hidden), b1, w2 (groups, hidden, outputs), b2,
@@ -35,6 +36,7 @@ from safetensors.torch import load_file, save_file
 from stereohead import storage
 from stereohead.patterns import PATTERN_HEIGHT, PATTERN_WIDTH, check_kind
 
+from .config import MAX_SHIFT, check_shift
 from .model import FORMAT, FORMAT_VERSION, PoseModel, network_from_metadata
 from .plots import plot_learning_curve
 
@@ -175,11 +177,14 @@ def load_model(model_dir: str | os.PathLike) -> PoseModel:
         raise ModelFormatError(f"{weights} does not match the SHA-256 recorded in {METADATA_NAME}: "
                                "the file is corrupt or was replaced")
     inference = metadata.get("inference", {})
-    shift_average = inference.get("shift_average", 0) if isinstance(inference, dict) else None
-    if (not isinstance(inference, dict) or not isinstance(inference.get("mirror_average", False), bool)
-            or isinstance(shift_average, bool) or not isinstance(shift_average, int) or not 0 <= shift_average <= 8):
+    try:
+        if not isinstance(inference, dict) or not isinstance(inference.get("mirror_average", False), bool):
+            raise ValueError("mirror_average must be true or false")
+        check_shift(inference.get("shift_average", 0), "shift_average")
+    except ValueError as exc:
         raise ModelFormatError(f"{folder / METADATA_NAME}: the inference section must be an object with a "
-                               f"true/false mirror_average and a shift_average of 0 to 8, got {inference!r}")
+                               f"true/false mirror_average and a shift_average of 0 to {MAX_SHIFT}, got "
+                               f"{inference!r} ({exc})") from None
     try:
         net = network_from_metadata(metadata)
     except (KeyError, TypeError, ValueError) as exc:

@@ -31,10 +31,10 @@ from torch import nn
 from stereohead.patterns import PATTERN_HEIGHT, PATTERN_WIDTH, check_kind
 from stereohead.pose import ANGLES, MIRROR_SIGNS
 
-from .config import CNN_WIDTHS, NETWORKS
+from .config import CNN_WIDTHS, NETWORKS, check_shift
 
-__all__ = ["StackedMLP", "PoseCNN", "PoseEnsemble", "TestTimeAverage", "PoseModel", "ensemble_models", "check_patterns", "describe_network",
-           "network_from_metadata", "NETWORKS"]
+__all__ = ["StackedMLP", "PoseCNN", "PoseEnsemble", "TestTimeAverage", "PoseModel", "ensemble_models",
+           "check_patterns", "describe_network", "network_from_metadata", "NETWORKS"]
 
 FORMAT = "stereohead-pose-model"
 FORMAT_VERSION = 1
@@ -348,10 +348,8 @@ class PoseModel:
         saved with :func:`~stereohead.train.save_model` for) a trained model.
         """
         inference = {"mirror_average": self.mirror_average if mirror_average is None else bool(mirror_average),
-                     "shift_average": self.shift_average if shift_average is None else shift_average}
-        if isinstance(inference["shift_average"], bool) or not isinstance(inference["shift_average"], int) \
-                or not 0 <= inference["shift_average"] <= 8:
-            raise ValueError(f"shift_average must be a whole number of pattern pixels in [0, 8], got {shift_average!r}")
+                     "shift_average": self.shift_average if shift_average is None
+                     else check_shift(shift_average, "shift_average")}
         return PoseModel(self.net, {**self.metadata, "inference": inference})
 
     def predict(self, patterns: np.ndarray, batch_size: int = 8192) -> np.ndarray:
@@ -472,8 +470,9 @@ def ensemble_models(models: Sequence[PoseModel], *, mirror_average: bool | None 
         raise ValueError(f"{len(sources)} sources for {len(models)} models")
     net = PoseEnsemble([copy.deepcopy(m.net) for m in models])
     metadata = describe_network(net, models[0].inputs)
-    metadata["inference"] = {"mirror_average": False, "shift_average": 0}
+    metadata["inference"] = {"mirror_average": bool(settings["mirror_average"]),
+                             "shift_average": check_shift(settings["shift_average"], "shift_average")}
     metadata["training"] = {"members": [{"source": src, "weights_sha256": m.metadata.get("weights", {}).get("sha256"),
                                          **m.metadata.get("training", {})} for m, src in zip(models, sources)]}
     metadata["versions"] = models[0].metadata.get("versions", {})
-    return PoseModel(net, metadata).with_inference(bool(settings["mirror_average"]), settings["shift_average"])
+    return PoseModel(net, metadata)
