@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
+from stereohead.modelformat import CNN_WIDTHS, MAX_SHIFT, NETWORKS, check_shift
 from stereohead.patterns import check_kind
 from stereohead.pose import ANGLES
 from stereohead.scenes import PoseRanges
@@ -12,28 +13,15 @@ __all__ = ["TrainConfig", "OPTIMIZERS", "SCHEDULES", "NETWORKS", "LOSSES", "LOSS
            "MAX_SHIFT", "MIN_INPUT_STD", "check_shift"]
 
 OPTIMIZERS = ("sgd", "adam")
-#: The paper's perceptrons and a small CNN to compare against (see train/model.py).
-NETWORKS = ("mlp", "cnn")
-#: Default channels of the CNN's three convolution blocks.
-CNN_WIDTHS = (32, 64, 128)
 SCHEDULES = ("none", "cosine", "step")
 #: Per-output training losses on the normalised angles: squared error (the paper's
 #: back-propagation) or absolute error (what the reported MAE measures).
 LOSSES = ("mse", "l1")
 #: What an output's error is measured in before the loss (see TrainConfig.loss_units).
 LOSS_UNITS = ("normalised", "degrees")
-#: Largest shift augmentation or test-time move, in pattern pixels.
-MAX_SHIFT = 8
 #: Floor of the input standard deviations: pixels that are (nearly) always background
 #: are not blown up into noise.
 MIN_INPUT_STD = 0.05
-
-
-def check_shift(value, name: str) -> int:
-    """``value`` as a move in whole pattern pixels in [0, MAX_SHIFT]; ValueError naming ``name`` otherwise."""
-    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_SHIFT:
-        raise ValueError(f"{name} must be a whole number of pattern pixels in [0, {MAX_SHIFT}], got {value!r}")
-    return value
 
 
 @dataclass(frozen=True)
