@@ -6,6 +6,7 @@ import argparse
 import os
 import sys
 import time
+from pathlib import Path
 
 RENDER_FLAGS = {
     # flag: (config field, help)
@@ -400,6 +401,111 @@ def _cmd_evaluate(args) -> int:
     return 0
 
 
+def _add_estimate(sub) -> None:
+    from .estimator import BACKENDS, METHODS
+
+    p = sub.add_parser("estimate", help="estimate head poses from stereo pairs (a CSV row per frame)",
+                       description="Run the full estimator (disparity, head detection, pattern, pose network, "
+                                   "Kalman filter) over rectified stereo pairs.")
+    p.add_argument("source", nargs="?", default=None, help="rendered dataset folder (its rig is used)")
+    p.add_argument("--left", default=None, help="glob of left images, e.g. 'cam/left*.png' (with --right, --rig)")
+    p.add_argument("--right", default=None, help="glob of right images, paired with --left in sorted order")
+    p.add_argument("--rig", default=None, help="rig file (stereohead rig JSON) or dataset folder whose rig to use")
+    p.add_argument("--model", default=None, help="model folder (default: the recommended model that ships)")
+    p.add_argument("--method", choices=METHODS, default="network",
+                   help="network: the pose network; cog: the second paper's centre-of-gravity yaw (pan only)")
+    p.add_argument("--filter", choices=("kalman", "none"), default="kalman", help="Kalman filter over time")
+    p.add_argument("--backend", choices=BACKENDS, default="auto", help="how the network runs (auto: onnxruntime)")
+    p.add_argument("--out", default="poses.csv", help="CSV file (default poses.csv)")
+    p.add_argument("--video", default=None, help="also write the annotated frames to this .mp4")
+    p.add_argument("--fps", type=float, default=25.0, help="frame rate of the sequence (filter and video)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_estimate)
+
+
+def _cmd_estimate(args) -> int:
+    from .estimator import Estimator, as_rig
+    from .outputs import run_estimator
+    from .sources import DatasetFrames, ImagePairFrames
+    from .tracking import FilterSettings
+
+    if (args.source is None) == (args.left is None and args.right is None):
+        raise ValueError("give either a dataset folder or --left GLOB --right GLOB --rig RIG")
+    if args.source is not None:
+        source = DatasetFrames(args.source)
+        rig = as_rig(args.rig) if args.rig else source.rig
+    else:
+        if args.left is None or args.right is None or args.rig is None:
+            raise ValueError("image pairs need all three of --left GLOB, --right GLOB and --rig RIG")
+        rig = as_rig(args.rig)
+        source = ImagePairFrames(args.left, args.right, rig)
+    filter_ = FilterSettings(fps=args.fps) if args.filter == "kalman" else False
+    est = Estimator.load(args.model, rig, method=args.method, filter=filter_, backend=args.backend)
+    stats = run_estimator(est, source, args.out, video=args.video, fps=args.fps, progress=not args.quiet)
+    done = f"{stats['frames']} frame(s) in {args.out}"
+    if args.video:
+        done += f" and {args.video}"
+    if stats["error"]:
+        raise ValueError(f"{stats['error']}; {done} (those before it)")
+    if stats["interrupted"]:
+        print(f"interrupted: {done}", file=sys.stderr)
+        return 130
+    rate = stats["frames"] / max(stats["seconds"], 1e-9)
+    print(f"{done}; head found in {stats['found']} ({stats['found'] / max(stats['frames'], 1):.1%}); "
+          f"{rate:.1f} frames/s ({est.method}, {est.backend})", file=sys.stderr)
+    return 0
+
+
+def _add_validate(sub) -> None:
+    from .estimator import BACKENDS, METHODS
+
+    p = sub.add_parser("validate", help="validate a model on the full estimator (the gate before a real camera)",
+                       description="Run the full estimator over rendered datasets of unseen people, score it "
+                                   "against their ground truth, and on a pass write MODEL/validation.json. "
+                                   "Exit 0: passed, 1: failed, 2: bad input.")
+    p.add_argument("model_dir", nargs="?", default=None, help="model folder (default: the recommended model)")
+    p.add_argument("--data", nargs="+", default=None,
+                   help="rendered datasets (default: the default suite, rendered once into --suite-dir)")
+    p.add_argument("--report", default=None, help="report folder (default MODEL/validation-report)")
+    p.add_argument("--suite-dir", default=None, help="where the default suite is cached "
+                                                    "(default $STEREOHEAD_CACHE or ~/.cache/stereohead)")
+    p.add_argument("--thresholds", default=None, help="TOML file with a [thresholds] table")
+    p.add_argument("--max-pan-mae", type=float, default=None, help="largest pan MAE to pass, deg (default 12)")
+    p.add_argument("--max-tilt-mae", type=float, default=None, help="largest tilt MAE to pass, deg (default 8)")
+    p.add_argument("--min-detection", type=float, default=None, help="smallest detection rate to pass (default 0.9)")
+    p.add_argument("--method", choices=METHODS, default="network")
+    p.add_argument("--backend", choices=BACKENDS, default="auto")
+    p.add_argument("--no-record", action="store_true", help="do not write MODEL/validation.json on a pass")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_validate)
+
+
+def _cmd_validate(args) -> int:
+    from .estimator import RECOMMENDED_MODEL, resolve_model_dir
+    from .eval.gate import Thresholds, validate_model
+    from .eval.suite import render_suite
+
+    folder = resolve_model_dir(args.model_dir)
+    given = {"max_pan_mae": args.max_pan_mae, "max_tilt_mae": args.max_tilt_mae, "min_detection": args.min_detection}
+    thresholds = (Thresholds.from_toml(args.thresholds, **given) if args.thresholds
+                  else Thresholds(**{k: v for k, v in given.items() if v is not None}))
+    data = args.data or render_suite(args.suite_dir, progress=not args.quiet)
+    report = Path(args.report) if args.report else (Path("validation-report") if folder == RECOMMENDED_MODEL
+                                                    else folder / "validation-report")
+    result = validate_model(folder, data, report, thresholds, method=args.method, backend=args.backend,
+                            write_record=not args.no_record, progress=not args.quiet)
+    m = result.metrics
+    print(f"{folder}: pan / tilt / roll MAE {m['pan_mae']:.2f} / {m['tilt_mae']:.2f} / {m['roll_mae']:.2f} deg, "
+          f"pan within 10 / 20 deg {m['drr10']:.1%} / {m['drr20']:.1%}, head found in {m['detection_rate']:.1%} "
+          f"of {m['n_frames']} frames; {m['speed']['frames_per_s']:.1f} frames/s")
+    print(f"report: {result.report_dir / 'report.md'}")
+    if result.passed:
+        print("PASSED" + (f"; recorded in {result.record_path}" if result.record_path else ""))
+        return 0
+    print("FAILED: " + "; ".join(result.failures))
+    return 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="stereohead", description="Synthetic stereo head-pose data and estimation.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -410,6 +516,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_export(sub)
     _add_ensemble(sub)
     _add_evaluate(sub)
+    _add_estimate(sub)
+    _add_validate(sub)
     return parser
 
 

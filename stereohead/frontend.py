@@ -8,6 +8,7 @@ ground truth.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,10 +88,20 @@ class FrontEnd:
                                  f"calibration is for {self.rig.width}x{self.rig.height}")
         return compute_disparity(left, right, settings=self.stereo, orientation=self.rig.orientation)
 
-    def process(self, left: np.ndarray, right: np.ndarray) -> FrontEndResult:
-        """Run the front end on one rectified pair (uint8 RGB or gray, the rig's size)."""
+    def process(self, left: np.ndarray, right: np.ndarray, timings: dict | None = None) -> FrontEndResult:
+        """Run the front end on one rectified pair (uint8 RGB or gray, the rig's size).
+
+        ``timings``, if given, receives the milliseconds spent in ``disparity``
+        (matching and depth), ``detection`` and ``pattern``.
+        """
+        t0 = time.perf_counter()
         dmap = self.disparity(left, right)
         depth = depth_from_disparity(dmap.disparity, self.rig)
+        t1 = time.perf_counter()
         detection = self.detector.detect(left, dmap)
+        t2 = time.perf_counter()
         pattern = extract_pattern(left, depth, detection.box, self.kind) if detection.found else None
+        if timings is not None:
+            timings.update(disparity=1e3 * (t1 - t0), detection=1e3 * (t2 - t1),
+                           pattern=1e3 * (time.perf_counter() - t2))
         return FrontEndResult(dmap, depth, detection, pattern)

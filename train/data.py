@@ -47,7 +47,9 @@ def load_pattern_sets(paths: Sequence[str | os.PathLike], kind: str,
         parts.append({k: a[k] for k in fields})
         sources.append({"path": str(ds.path.resolve()),
                         "manifest_sha256": storage.sha256_file(ds.path / storage.MANIFEST_NAME),
-                        "n": len(ds), "n_used": int(len(a["patterns"]))})
+                        "n": len(ds), "n_used": int(len(a["patterns"])),
+                        # crop, detector and stereo settings: the estimator runs the front end the model saw
+                        "settings": ds.manifest["settings"]})
     arrays = {k: np.concatenate([p[k] for p in parts]) for k in fields}
     if len(arrays["patterns"]) == 0:
         raise ValueError(f"no detected patterns in {', '.join(map(str, paths))}")

@@ -1,0 +1,297 @@
+"""The head-pose estimator: a rectified stereo pair in, smoothed head angles out.
+
+What runs on the robot, frame after frame: the front end (disparity, automatic
+head detection, the pattern; :mod:`stereohead.frontend`), the pose network
+(:mod:`stereohead.models`, onnxruntime or PyTorch) or the network-free ``cog``
+yaw (:mod:`stereohead.cog`), and a Kalman filter over time
+(:mod:`stereohead.tracking`). Nothing here reads ground truth: "no head" is an
+answer, not an exception.
+
+::
+
+    from stereohead import Estimator
+    est = Estimator.load("models/dg", rig)      # rig: a StereoRig, a dataset, a rig or dataset path
+    for left, right in frames:
+        r = est.process(left, right)
+        r.found, r.pan, r.tilt, r.roll, r.raw, r.box, r.depth, r.ms
+    est.reset()                                 # a new sequence
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .cog import cog_yaw
+from .detect import DEFAULT_DETECTOR
+from .frontend import FrontEnd, FrontEndResult
+from .rig import StereoRig
+from .storage import MANIFEST_NAME
+from .stereo import StereoSettings, morphological_feature
+from .tracking import FilterSettings, PoseFilter
+
+__all__ = ["Estimator", "EstimateResult", "METHODS", "BACKENDS", "CSV_COLUMNS", "RECOMMENDED_MODEL",
+           "as_rig", "model_stereo_settings"]
+
+#: ``network``: the pose network on the pattern; ``cog``: the second paper's centre-of-gravity yaw (pan only).
+METHODS = ("network", "cog")
+#: How the network runs: ``auto`` takes onnxruntime (faster here, see docs/benchmarks.md), checked
+#: against PyTorch when the model is loaded, and falls back to PyTorch without onnxruntime.
+BACKENDS = ("auto", "onnx", "torch")
+#: One row per frame of ``stereohead estimate``'s CSV.
+CSV_COLUMNS = ("frame", "found", "predicted", "pan", "tilt", "roll", "raw_pan", "raw_tilt", "raw_roll",
+               "x0", "y0", "x1", "y1", "depth_m", "ms")
+#: The model that ships with the package (trained on renders only; its validation.json beside it).
+RECOMMENDED_MODEL = Path(__file__).resolve().parent / "pretrained" / "recommended"
+
+_NAN3 = np.full(3, np.nan)
+
+
+@dataclass(frozen=True)
+class EstimateResult:
+    """The estimator's answer for one frame.
+
+    Attributes
+    ----------
+    found : bool
+        A head was detected in this frame.
+    predicted : bool
+        No head in this frame; the angles are the filter's prediction through a short dropout.
+    pan, tilt, roll : float
+        Degrees in the project's convention (:mod:`stereohead.pose`), filtered when
+        the filter is on; NaN when there is nothing to say (no head and no track;
+        ``cog`` gives pan only).
+    raw : (3,) float64
+        This frame's own angles before the filter (NaN when no head was found).
+    box : (4,) int or None
+        Head box ``x0, y0, x1, y1`` (exclusive ends) in the left image.
+    depth : float
+        Median head depth in metres (NaN when no head).
+    ms : float
+        Wall time spent on this frame.
+    timings : dict
+        Milliseconds in ``disparity``, ``detection``, ``pattern``, ``network`` and ``filter``.
+    frontend : FrontEndResult
+        Disparity, depth map, detection and pattern (for drawing and live views).
+    """
+
+    found: bool
+    predicted: bool
+    pan: float
+    tilt: float
+    roll: float
+    raw: np.ndarray
+    box: np.ndarray | None
+    depth: float
+    ms: float
+    timings: dict = field(default_factory=dict)
+    frontend: FrontEndResult | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def angles(self) -> np.ndarray:
+        """(3,) pan, tilt, roll in degrees."""
+        return np.array([self.pan, self.tilt, self.roll])
+
+    def row(self, frame: int) -> dict:
+        """This result as one CSV row (:data:`CSV_COLUMNS`; empty fields for what is unknown)."""
+        def num(v: float, digits: int = 3) -> str:
+            return "" if v is None or not math.isfinite(v) else f"{v:.{digits}f}"
+
+        box = [""] * 4 if self.box is None else [str(int(v)) for v in self.box]
+        values = [str(frame), str(int(self.found)), str(int(self.predicted)),
+                  num(self.pan), num(self.tilt), num(self.roll), *(num(v) for v in self.raw), *box,
+                  num(self.depth, 4), num(self.ms, 2)]
+        return dict(zip(CSV_COLUMNS, values))
+
+
+def as_rig(source) -> StereoRig:
+    """A :class:`StereoRig` from a rig, anything with a ``.rig`` (a dataset), a dataset folder or a rig file.
+
+    Raises
+    ------
+    FileNotFoundError
+        A path that does not exist.
+    ValueError
+        Anything else that holds no rig.
+    """
+    if isinstance(source, StereoRig):
+        return source
+    rig = getattr(source, "rig", None)
+    if isinstance(rig, StereoRig):
+        return rig
+    if isinstance(source, (str, os.PathLike)):
+        path = Path(source)
+        if not path.exists():
+            raise FileNotFoundError(f"no rig file or dataset folder {path}")
+        if path.is_dir():
+            return _dataset_rig(path)
+        from .rigfile import load_rig
+
+        return load_rig(path)
+    raise ValueError(f"cannot take a stereo rig from {type(source).__name__}; give a StereoRig, a dataset, "
+                     "a dataset folder or a rig file")
+
+
+def _dataset_rig(folder: Path) -> StereoRig:
+    """The rig recorded in a rendered (or pattern) dataset's manifest."""
+    manifest = folder / MANIFEST_NAME
+    try:
+        return StereoRig.from_dict(json.loads(manifest.read_text())["rig"])
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{folder} holds no {MANIFEST_NAME}: not a dataset folder") from None
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{manifest} records no usable rig ({exc})") from None
+
+
+def _stereo_dicts(training: dict) -> list:
+    found = [d.get("settings", {}).get("stereo") for d in training.get("data", []) if isinstance(d, dict)]
+    for member in training.get("members", []):
+        found += _stereo_dicts(member)
+    return found
+
+
+def model_stereo_settings(metadata: dict) -> StereoSettings | None:
+    """The matcher settings of the patterns a model was trained on, when they are recorded and agree.
+
+    The estimator matches with them, so that its depth patterns are made as the
+    model's training patterns were. None when unrecorded (older models) or mixed.
+    """
+    found = _stereo_dicts(metadata.get("training", {}) or {})
+    if not found or any(d is None or d != found[0] for d in found):
+        return None
+    return StereoSettings.from_dict(found[0])
+
+
+class Estimator:
+    """Head pose from rectified stereo pairs of one rig, frame after frame.
+
+    Parameters
+    ----------
+    rig : StereoRig (or a dataset, dataset folder or rig file, see :func:`as_rig`)
+        The camera the pairs come from; pairs of another size are refused.
+    model : PoseModel, optional
+        The pose network (:func:`stereohead.models.load_model`); required for
+        ``method="network"``, not used by ``cog``.
+    method : {"network", "cog"}
+    filter : bool or FilterSettings
+        Kalman filter over the angles (on by default: sequence use); False gives
+        each frame's own angles.
+    stereo : StereoSettings, optional
+        Matcher settings; default: those the model's training patterns were made
+        with (:func:`model_stereo_settings`), else :class:`StereoSettings()`.
+    detector : str
+        Head detector (``stereohead.detect.DETECTORS``).
+    backend : {"auto", "onnx", "torch"}
+        How the network runs (:data:`BACKENDS`).
+    threads : int
+        Threads for the network (onnxruntime intra-op, or PyTorch's).
+    """
+
+    def __init__(self, rig, model=None, *, method: str = "network", filter: bool | FilterSettings = True,
+                 stereo: StereoSettings | None = None, detector: str = DEFAULT_DETECTOR, backend: str = "auto",
+                 threads: int = 1):
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+        if method == "network" and model is None:
+            raise ValueError("method 'network' needs a model (or use method 'cog')")
+        self.rig = as_rig(rig)
+        self.method, self.model = method, model if method == "network" else None
+        if stereo is None and self.model is not None:
+            stereo = model_stereo_settings(self.model.metadata)
+        kind = self.model.inputs if self.model is not None else "gray"
+        self.frontend = FrontEnd(self.rig, stereo, detector=detector, kind=kind)
+        self.backend = "none" if self.model is None else self._choose_backend(backend, threads)
+        settings = filter if isinstance(filter, FilterSettings) else FilterSettings()
+        # cog thresholds the confidence as the detector does (the paper's one morphological feature)
+        self.cog_confidence = float(getattr(self.frontend.detector, "confidence_threshold", 0.5))
+        self.filter = PoseFilter(settings, n=3 if method == "network" else 1) if filter is not False else None
+
+    @classmethod
+    def load(cls, model_dir: str | os.PathLike | None, rig, **options) -> "Estimator":
+        """An estimator for the model folder ``model_dir`` (None: the recommended model) and ``rig``.
+
+        ``options`` are :class:`Estimator`'s keywords. With ``method="cog"`` no
+        model is read.
+        """
+        if options.get("method", "network") == "cog":
+            return cls(rig, None, **options)
+        from .models import load_model
+
+        return cls(rig, load_model(resolve_model_dir(model_dir)), **options)
+
+    def _choose_backend(self, backend: str, threads: int) -> str:
+        self._predict = None
+        if backend in ("auto", "onnx"):
+            try:
+                self._predict = self.model.onnx_predictor(threads=threads)
+                return "onnx"
+            except ModuleNotFoundError:
+                if backend == "onnx":
+                    raise ValueError("backend 'onnx' needs onnxruntime (pip install onnxruntime)") from None
+        import torch
+
+        torch.set_num_threads(threads)
+        self._predict = self.model.predict
+        return "torch"
+
+    def reset(self) -> None:
+        """Start a new sequence: the filter's track and the detector's adaptation are dropped."""
+        self.frontend.reset()
+        if self.filter is not None:
+            self.filter.reset()
+
+    def process(self, left: np.ndarray, right: np.ndarray) -> EstimateResult:
+        """Estimate the head pose in one rectified pair (uint8 RGB or gray, the rig's size).
+
+        Raises
+        ------
+        ValueError
+            Images of another size than the rig's, or a left and right of different sizes.
+        """
+        t0 = time.perf_counter()
+        timings: dict = {}
+        front = self.frontend.process(left, right, timings)
+        det = front.detection
+        t1 = time.perf_counter()
+        raw = _NAN3.copy()
+        if det.found:
+            if self.method == "network":
+                raw = self._predict(front.pattern[None])[0].astype(np.float64)
+            else:
+                feature = morphological_feature(front.dmap, self.cog_confidence)
+                raw[0] = cog_yaw(feature, det.box, head_mask=det.mask)
+        t2 = time.perf_counter()
+        timings["network"] = 1e3 * (t2 - t1)
+        measured = raw if self.method == "network" else raw[:1]
+        predicted = False
+        if self.filter is None:
+            angles = raw
+        else:
+            out = self.filter.update(measured if np.isfinite(measured).all() else None)
+            predicted = out.predicted
+            angles = _NAN3.copy()
+            if out.angles is not None:
+                angles[:len(out.angles)] = out.angles
+        timings["filter"] = 1e3 * (time.perf_counter() - t2)
+        return EstimateResult(found=bool(det.found), predicted=predicted, pan=float(angles[0]),
+                              tilt=float(angles[1]), roll=float(angles[2]), raw=raw,
+                              box=None if det.box is None else np.asarray(det.box).copy(), depth=float(det.depth),
+                              ms=1e3 * (time.perf_counter() - t0), timings=timings, frontend=front)
+
+
+def resolve_model_dir(model_dir: str | os.PathLike | None) -> Path:
+    """``model_dir``, or the recommended model when None; FileNotFoundError when it is missing."""
+    if model_dir is None:
+        if not (RECOMMENDED_MODEL / "model.json").is_file():
+            raise FileNotFoundError(f"this install has no recommended model ({RECOMMENDED_MODEL}); name one with --model")
+        return RECOMMENDED_MODEL
+    return Path(model_dir)
+
