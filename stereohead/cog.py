@@ -12,8 +12,9 @@ gravity ``C_gravity`` (eq. 2, every feature pixel weighted alike) gives the yaw
 
 with ``C_head`` the head region's horizontal centre, ``E_head`` its (right) edge
 and ``s`` a scale factor. Here yaw is the project's pan (> 0: the nose turns to
-image right, so the feature mass moves right). ``s`` was fitted on renders of
-training identities (``benchmarks/cog_scale.py``).
+image right, so the feature mass moves right). ``s``, the window and the
+confidence threshold were chosen on renders of training identities
+(``benchmarks/cog_scale.py``).
 """
 
 from __future__ import annotations
@@ -22,20 +23,29 @@ import math
 
 import numpy as np
 
-__all__ = ["cog_yaw", "COG_SCALE_DEG", "COG_WINDOW", "COG_MIN_PIXELS"]
+__all__ = ["cog_yaw", "COG_SCALE_DEG", "COG_WINDOW", "COG_CONFIDENCE", "COG_MIN_PIXELS", "COG_LIMIT_DEG"]
 
-#: ``s`` of eq. 3 in degrees, least-squares fit of pan on the normalised offset over
-#: 600 portrait renders of training identities (``python benchmarks/cog_scale.py``).
-COG_SCALE_DEG = 90.0
-#: Window at the head region's centre, as shares of its width and height: the face's
-#: middle band (eyes to mouth), where the paper's feature mass lies.
-COG_WINDOW = (1.0, 0.6)
+#: ``s`` of eq. 3 in degrees: least-squares slope of pan on the normalised offset, 246
+#: portrait renders of training identities 0-79 (``python benchmarks/cog_scale.py T --n 250
+#: --windows 0.6,0.8,1.0 --thresholds 0.8,0.85,0.9``, T as in docs/benchmarks.md).
+COG_SCALE_DEG = 255.5
+#: Window at the head region's centre, as shares of its width and height (chosen with the
+#: scale above: 0.8 of the height beat 0.6 and 1.0).
+COG_WINDOW = (1.0, 0.8)
+#: Matching confidence above which a pixel belongs to the feature. The detector's 0.5 keeps
+#: nearly all of a rendered head (skin and hair carry texture), so the mass does not move
+#: with the face; above 0.85 (the median on head pixels) it is the eyes, brows, nostrils
+#: and lips, as in the paper's Fig. 2 (correlation with pan 0.61 against -0.2 at 0.5).
+COG_CONFIDENCE = 0.85
 #: Fewer feature pixels in the window than this: no estimate.
 COG_MIN_PIXELS = 10
+#: The answer is clipped to the pan range the networks cover.
+COG_LIMIT_DEG = 90.0
 
 
 def cog_yaw(feature: np.ndarray, box, *, head_mask: np.ndarray | None = None, scale_deg: float = COG_SCALE_DEG,
-            window: tuple[float, float] = COG_WINDOW, min_pixels: int = COG_MIN_PIXELS) -> float:
+            window: tuple[float, float] = COG_WINDOW, min_pixels: int = COG_MIN_PIXELS,
+            limit_deg: float = COG_LIMIT_DEG) -> float:
     """Pan (yaw) in degrees from the centre of gravity of the morphological feature in the head.
 
     Parameters
@@ -52,6 +62,8 @@ def cog_yaw(feature: np.ndarray, box, *, head_mask: np.ndarray | None = None, sc
         Window width and height as shares of the head region's, centred on it.
     min_pixels : int
         Fewest feature pixels in the window for an estimate.
+    limit_deg : float
+        The answer is clipped to +-``limit_deg``.
 
     Returns
     -------
@@ -79,4 +91,4 @@ def cog_yaw(feature: np.ndarray, box, *, head_mask: np.ndarray | None = None, sc
     if len(xs) < min_pixels:
         return math.nan
     c_gravity = cols.start + float(np.mean(xs))
-    return float(scale_deg * (c_gravity - c_head) / half_width)
+    return float(np.clip(scale_deg * (c_gravity - c_head) / half_width, -limit_deg, limit_deg))

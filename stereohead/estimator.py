@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cog import cog_yaw
+from .cog import COG_CONFIDENCE, cog_yaw
 from .detect import DEFAULT_DETECTOR
 from .frontend import FrontEnd, FrontEndResult
 from .rig import StereoRig
@@ -210,8 +210,6 @@ class Estimator:
         self.frontend = FrontEnd(self.rig, stereo, detector=detector, kind=kind)
         self.backend = "none" if self.model is None else self._choose_backend(backend, threads)
         settings = filter if isinstance(filter, FilterSettings) else FilterSettings()
-        # cog thresholds the confidence as the detector does (the paper's one morphological feature)
-        self.cog_confidence = float(getattr(self.frontend.detector, "confidence_threshold", 0.5))
         self.filter = PoseFilter(settings, n=3 if method == "network" else 1) if filter is not False else None
 
     @classmethod
@@ -266,7 +264,7 @@ class Estimator:
             if self.method == "network":
                 raw = self._predict(front.pattern[None])[0].astype(np.float64)
             else:
-                feature = morphological_feature(front.dmap, self.cog_confidence)
+                feature = morphological_feature(front.dmap, COG_CONFIDENCE)
                 raw[0] = cog_yaw(feature, det.box, head_mask=det.mask)
         t2 = time.perf_counter()
         timings["network"] = 1e3 * (t2 - t1)
