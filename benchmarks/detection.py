@@ -3,10 +3,11 @@
 Usage::
 
     python benchmarks/detection.py data/newuser data/robot data/studio \\
-        [--methods disparity,skin] [--n N]
+        [--methods disparity,skin] [--n N] [--min-depth M | --max-disparity N] [--match-border on|off]
 
 For every sample the pair goes through :func:`stereohead.stereo.compute_disparity`
-(default :class:`StereoSettings`) and each detector; a detector is reset whenever
+(default :class:`StereoSettings`; ``--min-depth`` sets the search range from each
+dataset's rig, :func:`stereohead.stereo.search_range`) and each detector; a detector is reset whenever
 the sample's sequence changes (in a random dataset every sample is its own
 sequence, so the skin detector initialises from Viola-Jones on every frame).
 The result is scored against the ground-truth ``head_box`` (used here only):
@@ -20,6 +21,9 @@ lighting x scenario, and over all datasets per method x lighting x scenario and
 per method x scenario: counts and rates, mean IoU of the found heads, and the mean and 95th
 percentile wall time of one ``detect()`` call plus its mean thread CPU time
 (single-threaded OpenCV; on a busy machine the CPU time is the fairer cost).
+Last, per method x scenario, the same for the heads whose true box reaches into the
+band of ``num_disparities`` columns at the left border (the band OpenCV cannot match
+without ``match_border``) and for the others.
 """
 
 from __future__ import annotations
@@ -34,16 +38,26 @@ import numpy as np
 
 from stereohead.detect import DETECTORS, box_iou, make_detector
 from stereohead.render import open_dataset
-from stereohead.stereo import StereoSettings, compute_disparity
+from stereohead.stereo import StereoSettings, compute_disparity, search_range
 
 IOU_HIT = 0.5
 
 
-def score_dataset(path: str, methods: list[str], n: int | None) -> list[dict]:
-    """One record per (sample, method): grouping keys, found, IoU, wall and thread-CPU ms of detect()."""
+def score_dataset(path: str, methods: list[str], n: int | None, stereo: dict | None = None,
+                  min_depth: float | None = None) -> list[dict]:
+    """One record per (sample, method): grouping keys, found, IoU, wall and thread-CPU ms of detect().
+
+    ``stereo`` holds :class:`StereoSettings` fields; ``min_depth`` (metres), if
+    given, sets ``max_disparity`` from the dataset's rig.
+    """
     ds = open_dataset(path)
     detectors = {m: make_detector(m, ds.rig) for m in methods}
-    settings = StereoSettings()
+    fields = dict(stereo or {})
+    if min_depth is not None:
+        fields["max_disparity"] = search_range(ds.rig, min_depth)
+    settings = StereoSettings(**fields)
+    # Heads whose box reaches into the band a search range leaves at the left (top, for a vertical rig).
+    band_axis = 0 if ds.rig.orientation == "horizontal" else 1
     records = []
     count = len(ds) if n is None else min(n, len(ds))
     last_sequence = None
@@ -61,7 +75,8 @@ def score_dataset(path: str, methods: list[str], n: int | None) -> list[dict]:
             iou = box_iou(det.box, s.head_box) if det.found else 0.0
             records.append({"method": method, "lighting": s.lighting, "scenario": s.scenario,
                             "lux": float(s.lux), "found": bool(det.found), "iou": iou, "ms": ms, "cpu_ms": cpu_ms,
-                            "dataset": Path(path).name})
+                            "dataset": Path(path).name,
+                            "left band": "in band" if s.head_box[band_axis] < settings.num_disparities else "outside"})
     return records
 
 
@@ -85,11 +100,12 @@ def print_tables(records: list[dict]) -> None:
     for keys, title in ((("dataset", "method", "lighting", "scenario", "lux"), "per dataset x lux"),
                         (("dataset", "method", "lighting", "scenario"), "per dataset x lighting x scenario"),
                         (("method", "lighting", "scenario"), "per lighting x scenario, all datasets"),
-                        (("method", "scenario"), "per scenario, all datasets")):
+                        (("method", "scenario"), "per scenario, all datasets"),
+                        (("method", "scenario", "left band"), "per scenario and left band, all datasets")):
         groups = defaultdict(list)
         for r in records:
             groups[tuple(r[k] for k in keys)].append(r)
-        widths = {"dataset": 19, "method": 11, "lighting": 11, "scenario": 10, "lux": 6}
+        widths = {"dataset": 19, "method": 11, "lighting": 11, "scenario": 10, "lux": 6, "left band": 10}
         print(f"\n== {title} (detected: IoU >= {IOU_HIT}; IoU: mean over found heads; ms: wall time of one "
               "detect() call, mean and 95th percentile; cpu ms: its thread CPU time)")
         print("".join(f"{k:<{widths[k]}}" for k in keys) + head)
@@ -103,7 +119,19 @@ def main(argv=None) -> None:
     ap.add_argument("datasets", nargs="+")
     ap.add_argument("--methods", default=",".join(DETECTORS), help="comma-separated detector names")
     ap.add_argument("--n", type=int, default=None, help="samples per dataset (default: all)")
+    ap.add_argument("--min-depth", type=float, default=None,
+                    help="nearest depth to search, metres: the search range from each dataset's rig")
+    ap.add_argument("--max-disparity", type=int, default=None, help="search range in pixels (default 64)")
+    ap.add_argument("--match-border", choices=("on", "off"), default=None,
+                    help="match the left band the search range leaves (default: StereoSettings')")
     args = ap.parse_args(argv)
+    if args.min_depth is not None and args.max_disparity is not None:
+        raise SystemExit("give --min-depth or --max-disparity, not both")
+    stereo = {}
+    if args.max_disparity is not None:
+        stereo["max_disparity"] = args.max_disparity
+    if args.match_border is not None:
+        stereo["match_border"] = args.match_border == "on"
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     unknown = [m for m in methods if m not in DETECTORS]
     if unknown:
@@ -111,7 +139,7 @@ def main(argv=None) -> None:
     cv2.setNumThreads(1)  # timings of one core, as on the robot
     records = []
     for path in args.datasets:
-        records += score_dataset(path, methods, args.n)
+        records += score_dataset(path, methods, args.n, stereo, args.min_depth)
     print_tables(records)
 
 

@@ -113,6 +113,7 @@ STEREO_FLAGS = {
     "--stereo-colour": ("use_colour", _on_off, "match RGB instead of gray (SGBM): on or off"),
     "--fill-invalid": ("fill_invalid", _on_off, "fill invalid disparities along scanlines: on or off"),
     "--texture-sigma": ("texture_sigma", float, "gray-level std at which the texture confidence is 0.5"),
+    "--match-border": ("match_border", _on_off, "also match the left band the search range leaves: on or off"),
 }
 
 

@@ -38,6 +38,7 @@ from stereohead.rig import StereoRig
 __all__ = [
     "StereoSettings",
     "DisparityMap",
+    "search_range",
     "compute_disparity",
     "matching_confidence",
     "constrained_disparity",
@@ -109,6 +110,15 @@ class StereoSettings:
     texture_sigma : float
         Local gray-level standard deviation (0..255 scale) at which the texture
         confidence is 0.5.
+    match_border : bool
+        Also match the band of ``num_disparities`` columns along the left border
+        (top border for a vertical rig), where the full search range does not fit
+        and OpenCV gives no disparity: the pair is widened by that many columns
+        copied from its border column before matching. A point the second camera
+        sees gets its disparity however near the border it lies; one it cannot
+        see (nearer the border than its disparity) meets only the copied
+        columns, all alike, which the uniqueness test rejects. Off: the band is
+        left without disparity (NaN).
     """
 
     method: str = "sgbm"
@@ -124,6 +134,7 @@ class StereoSettings:
     use_colour: bool = False
     fill_invalid: bool = False
     texture_sigma: float = 4.0
+    match_border: bool = True
 
     def __post_init__(self) -> None:
         if self.method not in _METHODS:
@@ -155,7 +166,7 @@ class StereoSettings:
                              f"(speckle_window={self.speckle_window}, speckle_range=0)")
         if self.lr_tolerance is not None and (not _is_int(self.lr_tolerance) or self.lr_tolerance < 0):
             raise ValueError(f"lr_tolerance must be None or a non-negative int, not {self.lr_tolerance!r}")
-        for name in ("use_colour", "fill_invalid"):
+        for name in ("use_colour", "fill_invalid", "match_border"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"{name} must be a bool, not {getattr(self, name)!r}")
         if self.use_colour and self.method == "bm":
@@ -195,6 +206,25 @@ class StereoSettings:
         if unknown:
             raise ValueError(f"unknown StereoSettings keys: {unknown}")
         return cls(**d)
+
+
+def search_range(rig: StereoRig, min_depth: float) -> int:
+    """The ``max_disparity`` that holds every point at least ``min_depth`` metres from ``rig``.
+
+    The search costs time in proportion to its range, so it should end at the
+    nearest distance the scene holds (the robot scenario's people stand 2.5 m or
+    more away): ``floor(f * baseline / min_depth) + 1`` pixels, at least 1 (OpenCV
+    then rounds it up to a multiple of 16).
+    """
+    if not isinstance(rig, StereoRig):
+        raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")
+    if not (isinstance(min_depth, (int, float, np.floating)) and math.isfinite(min_depth) and min_depth > 0):
+        raise ValueError(f"min_depth must be a positive number of metres, not {min_depth!r}")
+    needed = math.floor(rig.disparity_focal * rig.baseline / min_depth) + 1
+    if needed > _MAX_SEARCH_RANGE:
+        raise ValueError(f"min_depth {min_depth} m needs a search range of {needed} px, more than "
+                         f"{_MAX_SEARCH_RANGE}")
+    return int(needed)
 
 
 @dataclass(frozen=True)
@@ -326,9 +356,10 @@ def compute_disparity(
     -------
     DisparityMap
         float32 disparity in pixels (OpenCV's 1/16 px steps), NaN where OpenCV found
-        none (left-right check, uniqueness, speckle filter) and in the band of
-        ``num_disparities`` pixels along the left border (top border for a vertical rig),
-        where the full search range does not fit; confidence from
+        none (left-right check, uniqueness, speckle filter) and, unless
+        ``match_border``, in the band of ``num_disparities`` pixels along the left
+        border (top border for a vertical rig), where the full search range does not
+        fit; confidence from
         :func:`matching_confidence`.
     """
     base = StereoSettings() if settings is None else settings
@@ -365,13 +396,23 @@ def compute_disparity(
     if min(rows, cols) < settings.block_size:
         raise ValueError(f"image {rows}x{cols} is smaller than block_size={settings.block_size}")
 
+    if settings.match_border:
+        # Widen by the band OpenCV cannot match, then cut it off again: the image's own left
+        # columns now have the full search range in front of them.
+        pair = tuple(cv2.copyMakeBorder(image, 0, 0, nd, 0, cv2.BORDER_REPLICATE) for image in pair)
     raw = _matcher(settings, pair[0].shape).compute(*pair)
+    if settings.match_border:
+        raw = raw[:, nd:]
+        # A match inside the copied columns (x - d < 0) is no match: the second camera does not
+        # see that point. Uniqueness rejects most; this rejects the rest.
+        raw[raw > 16 * np.arange(raw.shape[1], dtype=np.int32)] = -16
     disparity = raw.astype(np.float32)
     disparity *= 1.0 / 16.0
     # cv2 marks "no disparity" with minDisparity - 1, i.e. -1 px (raw -16).
     disparity[raw < 0] = np.nan
-    # OpenCV 4.x already leaves this band invalid in every mode; the contract should not hang on that.
-    disparity[:, :nd] = np.nan
+    if not settings.match_border:
+        # OpenCV 4.x already leaves this band invalid in every mode; the contract should not hang on that.
+        disparity[:, :nd] = np.nan
     # Fill along the epipolar lines, i.e. before a vertical rig's disparity is turned back.
     dense = _fill_from_farther_neighbour(disparity) if settings.fill_invalid else disparity
     if orientation == "vertical":

@@ -19,6 +19,7 @@ from stereohead.stereo import (
     depth_from_disparity,
     matching_confidence,
     morphological_feature,
+    search_range,
 )
 
 H, W = 240, 320
@@ -59,14 +60,36 @@ def share_within(disparity: np.ndarray, truth: np.ndarray, mask: np.ndarray, tol
 
 # --- synthetic geometry -------------------------------------------------------------------------
 
-def test_constant_disparity_recovered_and_left_band_nan():
+def test_constant_disparity_recovered_and_left_band_nan_without_match_border():
     left = random_texture()
     right = warp_to_right(left, 12.0)
-    dmap = compute_disparity(left, right, RANGE)
+    dmap = compute_disparity(left, right, RANGE, match_border=False)
     assert dmap.disparity.dtype == np.float32 and dmap.disparity.shape == (H, W)
     assert share_within(dmap.disparity, plane(12.0), interior()) >= 0.95
     assert np.isnan(dmap.disparity[:, :RANGE]).all()
     assert not dmap.valid[:, :RANGE].any()
+
+
+def test_match_border_finds_the_left_band_where_the_second_camera_sees():
+    d = 12.0
+    left = random_texture(seed=8)
+    right = warp_to_right(left, d)
+    for orientation, pair in (("horizontal", (left, right)), ("vertical", (left.T.copy(), right.T.copy()))):
+        dmap = compute_disparity(*pair, RANGE, orientation=orientation)  # match_border is the default
+        disparity = dmap.disparity if orientation == "horizontal" else dmap.disparity.T
+        # Columns d + a few .. RANGE: the band OpenCV leaves empty, now matched, and right.
+        band = np.zeros((H, W), bool)
+        band[8:H - 8, int(d) + 4:RANGE] = True
+        assert share_within(disparity, plane(d), band) >= 0.95
+        # A pixel nearer the border than its disparity has no match in the second image: never
+        # a disparity that points into the copied columns.
+        columns = np.broadcast_to(np.arange(W, dtype=np.float32), (H, W))
+        assert not (disparity > columns).any()
+        # The rest of the image is as without it.
+        plain = compute_disparity(*pair, RANGE, orientation=orientation, match_border=False)
+        inner = (dmap.valid & plain.valid)
+        assert inner.mean() > 0.8
+        assert np.mean(np.abs(dmap.disparity[inner] - plain.disparity[inner]) <= 0.25) >= 0.97
 
 
 def test_slanted_plane_recovered_within_half_pixel():
@@ -96,7 +119,7 @@ def test_vertical_rig_second_camera_below():
     second = cv2.warpAffine(reference, np.float32([[1, 0, 0], [0, 1, d]]), (W, H),
                             flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REFLECT)
     np.testing.assert_array_equal(second[50, :], reference[60, :])
-    vertical = compute_disparity(reference, second, RANGE, orientation="vertical")
+    vertical = compute_disparity(reference, second, RANGE, orientation="vertical", match_border=False)
     assert vertical.disparity.shape == (H, W)
     inner = np.zeros((H, W), bool)
     inner[RANGE + 8:H - 8, 8:W - 8] = True
@@ -104,7 +127,7 @@ def test_vertical_rig_second_camera_below():
     assert np.isnan(vertical.disparity[:RANGE, :]).all()  # the band is at the top now
 
     # The same pair turned into a horizontal one gives the same disparities, transposed.
-    horizontal = compute_disparity(reference.T.copy(), second.T.copy(), RANGE)
+    horizontal = compute_disparity(reference.T.copy(), second.T.copy(), RANGE, match_border=False)
     both = inner.T & horizontal.valid & vertical.valid.T
     assert both.mean() > 0.8 * inner.mean()
     assert np.mean(np.abs(horizontal.disparity[both] - vertical.disparity.T[both]) <= 0.5) >= 0.95
@@ -141,8 +164,8 @@ def test_matching_confidence_texture_term():
 def test_fill_invalid_uses_farther_neighbour():
     left = random_texture(seed=5)
     right = warp_to_right(left, 10.0)
-    sparse = compute_disparity(left, right, RANGE)
-    dense = compute_disparity(left, right, RANGE, fill_invalid=True)
+    sparse = compute_disparity(left, right, RANGE, match_border=False)
+    dense = compute_disparity(left, right, RANGE, fill_invalid=True, match_border=False)
     assert dense.valid.all()
     np.testing.assert_array_equal(dense.disparity[sparse.valid], sparse.disparity[sparse.valid])
     assert (dense.confidence[~sparse.valid] == 0).all()  # filled pixels are no matches
@@ -152,8 +175,9 @@ def test_fill_invalid_uses_farther_neighbour():
     assert (dense.disparity[row, :first_valid] == sparse.disparity[row, first_valid]).all()
 
     # A vertical rig's epipolar lines are columns: its top band is filled down each column.
-    v_sparse = compute_disparity(left.T.copy(), right.T.copy(), RANGE, orientation="vertical")
-    v_dense = compute_disparity(left.T.copy(), right.T.copy(), RANGE, orientation="vertical", fill_invalid=True)
+    v_sparse = compute_disparity(left.T.copy(), right.T.copy(), RANGE, orientation="vertical", match_border=False)
+    v_dense = compute_disparity(left.T.copy(), right.T.copy(), RANGE, orientation="vertical", fill_invalid=True,
+                                match_border=False)
     column = 100
     first_valid = np.flatnonzero(v_sparse.valid[:, column])[0]
     assert first_valid >= RANGE
@@ -251,7 +275,7 @@ def test_compute_disparity_rejects_bad_input():
 def test_overrides_take_precedence_over_settings():
     left = random_texture(seed=7)
     right = warp_to_right(left, 20.0)
-    narrow = StereoSettings(max_disparity=16)
+    narrow = StereoSettings(max_disparity=16, match_border=False)
     # With a search range of 16 the 20 px shift cannot be found; the override widens it.
     assert share_within(compute_disparity(left, right, settings=narrow).disparity, plane(20.0), interior()) < 0.5
     wide = compute_disparity(left, right, RANGE, settings=narrow)
@@ -300,3 +324,17 @@ def test_middlebury_default_settings_beat_reference(scene_name):
         max_disparity=bench.search_range(scene.truth), fill_invalid=True))
     bad = 100 * bad_pixel_rate(dmap.disparity, scene.truth, scene.nonocc)
     assert bad <= bench.README_SGBM[scene_name]
+
+
+def test_search_range_holds_the_nearest_point():
+    rig = StereoRig.from_lens(640, 480)
+    for min_depth in (0.8, 2.0, 2.5):
+        n = search_range(rig, min_depth)
+        assert float(rig.depth_to_disparity(min_depth)) < n <= float(rig.depth_to_disparity(min_depth)) + 1
+    assert search_range(rig, 2.0) == 26  # 576.6 px * 0.09 m / 2 m = 25.9 px
+    assert StereoSettings(max_disparity=search_range(rig, 2.0)).num_disparities == 32
+    assert search_range(rig, 1000.0) == 1
+    with pytest.raises(ValueError, match="min_depth"):
+        search_range(rig, 0.0)
+    with pytest.raises(ValueError, match="search range"):
+        search_range(rig, 0.001)
