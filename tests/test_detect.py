@@ -20,7 +20,7 @@ from stereohead.detect import (
     SkinHeadDetector, box_iou, make_detector,
 )
 from stereohead.rig import StereoRig
-from stereohead.stereo import DisparityMap, compute_disparity
+from stereohead.stereo import DisparityMap, StereoSettings, compute_disparity
 
 RIG = StereoRig.from_lens()
 MODEL = HeadSizeModel()
@@ -42,15 +42,16 @@ def _noise(u: np.ndarray, v: np.ndarray, cell: float, seed: int) -> np.ndarray:
             + (1 - fu) * fv * grid[i, j + 1] + fu * fv * grid[i + 1, j + 1])
 
 
-def _render(camera_x: float, head_scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """RGB image, depth and head mask seen by a camera at (camera_x, 0, 0) looking along +z."""
+def _render(camera_x: float, head_scale: float, centre: np.ndarray = HEAD_CENTRE,
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """RGB image, depth and head mask seen by a camera at (camera_x, 0, 0) looking along +z,
+    the head centred at ``centre`` (metres, left-camera frame), neck and torso below it."""
     v, u = np.mgrid[0:RIG.height, 0:RIG.width].astype(np.float64)
     dx, dy = (u - RIG.cx) / RIG.fx, (v - RIG.cy) / RIG.fy  # ray (dx, dy, 1) per unit depth
     depth = np.full(u.shape, WALL_Z)
     surface = np.zeros(u.shape, int)  # 0 wall, 1 head, 2 neck / torso
     # Head: ellipsoid of the size model's mean box (width x height), 0.2 m deep.
     semi = np.array([MODEL.width_mean / 2, MODEL.height_mean / 2, 0.10]) * head_scale
-    centre = HEAD_CENTRE
     # Ray origin (camera_x, 0, 0) relative to the centre, in units of the semi-axes.
     ox = (camera_x - centre[0]) / semi[0]
     oy = -centre[1] / semi[1]
@@ -64,8 +65,10 @@ def _render(camera_x: float, head_scale: float) -> tuple[np.ndarray, np.ndarray,
     depth[hit], surface[hit] = t[hit], 1
     # Neck and torso: planes facing the camera (x, y ranges in metres, at depth z).
     head_bottom = centre[1] + semi[1]
-    for x0, x1, y0, y1, z in ((-0.05, 0.05, head_bottom - 0.03, head_bottom + 0.06, 1.04),
-                              (-0.20, 0.20, head_bottom + 0.05, 2.0, 1.06)):
+    behind = centre[2] - HEAD_CENTRE[2]
+    for x0, x1, y0, y1, z in ((-0.05, 0.05, head_bottom - 0.03, head_bottom + 0.06, 1.04 + behind),
+                              (-0.20, 0.20, head_bottom + 0.05, 2.0, 1.06 + behind)):
+        x0, x1 = x0 + centre[0], x1 + centre[0]
         x, y = camera_x + dx * z, dy * z
         hit = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1) & (z < depth)
         depth[hit], surface[hit] = z, 2
@@ -78,13 +81,13 @@ def _render(camera_x: float, head_scale: float) -> tuple[np.ndarray, np.ndarray,
     return image, depth, surface == 1
 
 
-def _scene(head_scale: float = 1.0) -> dict:
-    left, depth, mask = _render(0.0, head_scale)
-    right, _, _ = _render(RIG.baseline, head_scale)
+def _scene(head_scale: float = 1.0, centre: np.ndarray = HEAD_CENTRE, **stereo) -> dict:
+    left, depth, mask = _render(0.0, head_scale, centre)
+    right, _, _ = _render(RIG.baseline, head_scale, centre)
     rows, cols = np.nonzero(mask)
     box = np.array([cols.min(), rows.min(), cols.max() + 1, rows.max() + 1], np.int32)
     return {"left": left, "right": right, "depth": depth, "mask": mask, "box": box,
-            "head_depth": float(np.median(depth[mask])), "dmap": compute_disparity(left, right)}
+            "head_depth": float(np.median(depth[mask])), "dmap": compute_disparity(left, right, **stereo)}
 
 
 @pytest.fixture(scope="module")
@@ -167,6 +170,21 @@ def test_disparity_detector_sees_no_head_without_texture_or_disparity(scene):
     # The scene's disparity without any confidence: no feature pixel (eq. 1), no head.
     untrusted = DisparityMap(scene["dmap"].disparity, np.zeros_like(scene["dmap"].confidence))
     assert not detector.detect(scene["left"], untrusted).found
+
+
+def test_disparity_detector_finds_a_head_in_the_left_band():
+    # The robot scenario's heads are anywhere in the image, a fifth of them within the band of
+    # num_disparities (64) columns at the left border, where OpenCV alone gives no disparity.
+    # The head box here spans columns 28-94, its disparity is 26 px: the right camera sees it whole.
+    centre = np.array([-0.34, -0.05, 1.0])
+    seen = _scene(centre=centre)  # StereoSettings' default matches the band
+    assert seen["box"][0] < StereoSettings().num_disparities
+    det = DisparityHeadDetector(RIG).detect(seen["left"], seen["dmap"])
+    assert det.found and box_iou(det.box, seen["box"]) >= 0.7
+    assert abs(det.depth - seen["head_depth"]) <= 0.05 * seen["head_depth"]
+    # Without matching the band the head's left part has no disparity: it is cut, so not found.
+    unseen = _scene(centre=centre, match_border=False)
+    assert not DisparityHeadDetector(RIG).detect(unseen["left"], unseen["dmap"]).found
 
 
 def _silhouette_map(disparity_px: float, scale: float = 1.0) -> DisparityMap:
