@@ -31,7 +31,7 @@ from .rig import StereoRig
 from .storage import atomic_write
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "StereoCalibration", "save_rig", "load_rig", "load_calibration",
-           "rig_from_projections"]
+           "rig_from_projections", "q_matrix"]
 
 FORMAT = "stereohead-rig"
 FORMAT_VERSION = 1
@@ -72,6 +72,19 @@ def rig_from_projections(P1: np.ndarray, P2: np.ndarray, image_size: tuple[int, 
         raise ValueError(f"the second camera sits {where} the first ({orientation} baseline {-shift:.4g} m); "
                          "this package's reference camera is the left (upper) one: swap the two cameras")
     return StereoRig(w, h, float(fx), float(fy), float(cx), float(cy), float(-shift), orientation)
+
+
+def q_matrix(P1: np.ndarray, P2: np.ndarray) -> np.ndarray:
+    """The disparity-to-depth matrix ``Q`` of a rectified pair, as ``cv2.stereoRectify`` builds it."""
+    P1, P2 = np.asarray(P1, np.float64), np.asarray(P2, np.float64)
+    axis = 0 if abs(P2[0, 3] / P2[0, 0]) >= abs(P2[1, 3] / P2[1, 1]) else 1
+    t = P2[axis, 3] / P2[axis, axis]
+    Q = np.zeros((4, 4))
+    Q[0, 0] = Q[1, 1] = 1.0
+    Q[0, 3], Q[1, 3], Q[2, 3] = -P1[0, 2], -P1[1, 2], P1[axis, axis]
+    Q[3, 2] = -1.0 / t
+    Q[3, 3] = (P1[axis, 2] - P2[axis, 2]) / t
+    return Q
 
 
 def _array(value, key: str, where: str) -> np.ndarray:
@@ -147,20 +160,28 @@ class StereoCalibration:
         return cls(K1, D1, K2, D2, R, T, size, R1, R2, P1, P2, Q)
 
     @classmethod
+    def from_rectification(cls, K1, D1, K2, D2, R1, R2, P1, P2, image_size: tuple[int, int]) -> "StereoCalibration":
+        """A calibration from its rectification (as ROS camera_info files hold it): ``R`` and ``T``
+        follow from ``R1, R2`` and ``P2``, ``Q`` from ``P1, P2``.
+
+        The rectified frames differ by ``t = P2[:, 3] / f`` (``P2 = K' [I | t]``), so
+        ``X_second = R2^T (R1 X_first + t)``.
+        """
+        where = "calibration"
+        K1, D1, K2, D2, R1, R2, P1, P2 = (_array(v, k, where) for v, k in zip(
+            (K1, D1, K2, D2, R1, R2, P1, P2), ("K1", "D1", "K2", "D2", "R1", "R2", "P1", "P2")))
+        t = np.array([P2[0, 3] / P2[0, 0], P2[1, 3] / P2[1, 1], P2[2, 3]])
+        size = (int(image_size[0]), int(image_size[1]))
+        return cls(K1, D1, K2, D2, R2.T @ R1, R2.T @ t, size, R1, R2, P1, P2, q_matrix(P1, P2))
+
+    @classmethod
     def from_rig(cls, rig: StereoRig) -> "StereoCalibration":
         """The calibration of an ideal rectified rig (no distortion, identity rectification), exactly."""
-        cal = rig.opencv_calibration()
-        K, T = cal["K1"], np.asarray(cal["T"], np.float64)
+        K, T = rig.K, -rig.second_camera_offset
         P1 = np.hstack([K, np.zeros((3, 1))])
         P2 = np.hstack([K, (K @ T).reshape(3, 1)])
-        f, b = rig.disparity_focal, rig.baseline
-        Q = np.zeros((4, 4))
-        Q[0, 0] = Q[1, 1] = 1.0
-        Q[0, 3], Q[1, 3], Q[2, 3] = -rig.cx, -rig.cy, f
-        # OpenCV's Q of a CALIB_ZERO_DISPARITY rectification: W = -d / T_axis (principal points equal)
-        Q[3, 2] = 1.0 / b
-        return cls(K, np.zeros(5), K.copy(), np.zeros(5), np.eye(3), T, (rig.width, rig.height),
-                   np.eye(3), np.eye(3), P1, P2, Q)
+        return cls.from_rectification(K, np.zeros(5), K, np.zeros(5), np.eye(3), np.eye(3), P1, P2,
+                                      (rig.width, rig.height))
 
     def rectified_rig(self) -> StereoRig:
         """The rectified rig (intrinsics, baseline and orientation of the rectified pair)."""
