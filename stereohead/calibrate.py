@@ -29,8 +29,8 @@ __all__ = ["DISTORTION_MODELS", "Board", "BoardView", "CalibrationResult", "dete
 #: A corner is refined in a window reaching at most this share of the distance to its nearest
 #: neighbour: the window must hold the corner's own four squares, never a neighbouring corner.
 REFINE_WINDOW_SHARE = 0.35
-#: Views whose stereo reprojection error exceeds this many times the median view's (and 1 px)
-#: are taken for pairs whose images were not taken at the same moment.
+#: Views whose stereo reprojection error exceeds this many times the median view's error in one
+#: camera alone (and 1 px) are taken for pairs whose images were not taken at the same moment.
 PAIR_MISMATCH_FACTOR = 4.0
 #: Lens models: ``cv2.CALIB_*`` flags of the single-camera and stereo calibrations.
 DISTORTION_MODELS = {"plumb_bob": 0, "radtan": cv2.CALIB_FIX_K3, "rational": cv2.CALIB_RATIONAL_MODEL}
@@ -103,14 +103,18 @@ class BoardView:
     reason: str = ""
 
 
-def _refine(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
-    """cornerSubPix in a window scaled to the board's size in this image (see REFINE_WINDOW_SHARE)."""
+def _refine(gray: np.ndarray, corners: np.ndarray, clear: float = 1.0) -> np.ndarray:
+    """cornerSubPix in a window scaled to the board's size in this image (see REFINE_WINDOW_SHARE).
+
+    ``clear``: the share of a square's edge around a corner free of other edges (1 for a chessboard;
+    for ChArUco the markers start ``(square - marker) / 2`` from the corner).
+    """
     pts = corners.reshape(-1, 2).astype(np.float32)
     if len(pts) < 2:
         return pts
     d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
     np.fill_diagonal(d, np.inf)
-    half = max(2, int(round(REFINE_WINDOW_SHARE * float(d.min(axis=1).min()))))
+    half = max(2, int(REFINE_WINDOW_SHARE * clear * float(d.min(axis=1).min())))
     refined = cv2.cornerSubPix(gray, pts.reshape(-1, 1, 2).copy(), (half, half), (-1, -1),
                                (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-3))
     return refined.reshape(-1, 2)
@@ -145,7 +149,9 @@ def detect_board(gray: np.ndarray, board: Board, max_edge_width: float | None = 
         if ch_ids is None or len(ch_ids) < 6:
             return BoardView(False, reason="board not found")
         ids = ch_ids.ravel().astype(np.int32)
-        corners = _refine(gray, ch_corners.reshape(-1, 2))
+        marker = board.marker if board.marker is not None else 0.75 * board.square
+        # cornerSubPix's window must stay off the markers: they begin (square - marker) / 2 from the corner
+        corners = _refine(gray, ch_corners.reshape(-1, 2), clear=(board.square - marker) / board.square)
         grid = (board.cols - 1, board.rows - 1)
     view = BoardView(True, ids, corners)
     if len(ids) == grid[0] * grid[1]:  # the sharpness measure needs the whole grid in order
@@ -317,7 +323,9 @@ def calibrate_stereo(left, right, board: Board, alpha: float = 0.0, max_edge_wid
                              f"({why}); at least {min_views} are needed")
         fit = _stereo(views, size, mono_flags)
         view_rms = np.sqrt((fit["per_view"] ** 2).mean(axis=1))
-        limit = max(PAIR_MISMATCH_FACTOR * float(np.median(view_rms)), 1.0)
+        # against each camera alone, which a mismatched pair does not disturb (each image is fine)
+        alone = np.maximum(fit["mono_per_view"][0], fit["mono_per_view"][1])
+        limit = max(PAIR_MISMATCH_FACTOR * float(np.median(alone)), 1.0)
         worst = int(np.argmax(view_rms))
         if view_rms[worst] <= limit:
             break
