@@ -36,6 +36,27 @@ def _trimmed_extent(cols: np.ndarray, width: int, trim: float = 0.01) -> tuple[f
 
 
 
+def _dense_extent(cols: np.ndarray, width: int, share: float, gap: int) -> tuple[float, float]:
+    """Columns ``[first, last + 1)`` of the run of dense columns around the densest one.
+
+    ``cols`` are the columns (ints in [0, width)) of a mass's pixels in a band of
+    rows; a column is dense when it holds at least ``share`` of the densest
+    column's pixels, and dense columns at most ``gap`` apart form one run. A
+    head fills most of its columns; a line of matching noise or an edge of the
+    room that touches it at the same depth fills only a few rows of each, and is
+    left out. (0, 0) if empty.
+    """
+    if cols.size == 0:
+        return 0.0, 0.0
+    counts = np.bincount(cols, minlength=width)
+    peak = int(np.argmax(counts))
+    dense = np.flatnonzero(counts >= max(share * counts[peak], 1.0))
+    breaks = np.flatnonzero(np.diff(dense) > gap + 1)
+    starts, ends = np.r_[0, breaks + 1], np.r_[breaks, dense.size - 1]
+    run = int(np.searchsorted(dense[starts], peak, side="right")) - 1
+    return float(dense[starts[run]]), float(dense[ends[run]] + 1)
+
+
 def _matched_region(valid: np.ndarray) -> tuple[int, int, int, int]:
     """Bounding box (x0, y0, x1, y1, exclusive) of the pixels with a disparity; the whole map if none."""
     cols = np.flatnonzero(valid.any(axis=0))
@@ -98,10 +119,11 @@ class DisparityHeadDetector:
     Steps: feature map (eq. 1) -> neighbourhood noise filter -> median filter ->
     masses (connected feature pixels, cut where the disparity jumps) -> for each
     mass, the head hypothesis at its top (:class:`HeadCandidate`): depth from the
-    median disparity of the head band, width from the mass, height from the
-    head-size model at that depth -> the tests of :meth:`plausible` -> the
-    nearest plausible head (the user in front hides the room), the topmost of
-    those within ``depth_tier`` of it.
+    median disparity of the head band, width from the columns the mass fills in
+    that band, height from the head-size model at that depth -> the tests of
+    :meth:`plausible` -> of the plausible heads, those standing clearly in front
+    of their surroundings (``clear_farther``) first; of those the nearest (the
+    user in front hides the room), the topmost of those within ``depth_tier`` of it.
 
     Parameters
     ----------
@@ -151,9 +173,18 @@ class DisparityHeadDetector:
     depth_tier : float
         Of the plausible heads, those within this relative depth of the nearest
         compete, and the topmost wins.
+    clear_farther : float
+        Plausible heads with at least this share of farther surroundings (or too
+        few to measure) are preferred to the other plausible ones, whatever their
+        depth: a patch of a side wall passes ``min_farther`` more easily than this.
     max_depth : float
         Far end of the working space, metres: farther masses are not looked at
         (at 5 m a 9 cm baseline gives about 5 px of disparity).
+    column_share : float
+        The head's width is the run of columns of the head band in which the mass
+        has at least this share of the pixels of its densest column (0: all its
+        columns, 1 % strays trimmed on each side); a line of matching noise or an
+        edge of the room joined to the head at its depth does not widen it.
     """
 
     name = "disparity"
@@ -164,14 +195,16 @@ class DisparityHeadDetector:
                  jump: float = 0.08, min_fill: float = 0.35, margin: float = 0.08, min_farther: float = 0.5,
                  min_surround: int = 20, min_body: float = 0.15, height_factor: float = 1.0,
                  jump_window: int = 7, depth_tier: float = 0.1, max_depth: float = 5.0,
-                 min_crown: float = 0.5, body_depth: float = 0.25):
+                 min_crown: float = 0.5, body_depth: float = 0.25, column_share: float = 0.2,
+                 clear_farther: float = 0.9):
         if not isinstance(rig, StereoRig):
             raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")
         if not isinstance(size_model, HeadSizeModel):
             raise ValueError(f"size_model must be a HeadSizeModel, not {type(size_model).__name__}")
         for name, value in (("confidence_threshold", confidence_threshold), ("min_neighbours", min_neighbours),
                             ("min_fill", min_fill), ("min_body", min_body), ("min_farther", min_farther),
-                            ("margin", margin), ("jump", jump), ("min_crown", min_crown)):
+                            ("margin", margin), ("jump", jump), ("min_crown", min_crown),
+                            ("column_share", column_share), ("clear_farther", clear_farther)):
             if not (0.0 <= value <= 1.0):
                 raise ValueError(f"{name} must lie in [0, 1], not {value!r}")
         for name, value in (("max_size_sigma", max_size_sigma), ("height_factor", height_factor),
@@ -201,6 +234,8 @@ class DisparityHeadDetector:
         self.min_body = float(min_body)
         self.min_crown = float(min_crown)
         self.body_depth = float(body_depth)
+        self.column_share = float(column_share)
+        self.clear_farther = float(clear_farther)
         self.height_factor = float(height_factor)
         self.depth_tier = float(depth_tier)
         self.max_depth = float(max_depth)
@@ -324,12 +359,19 @@ class DisparityHeadDetector:
         n_upper = int(np.searchsorted(rows, 0.7 * h_px))
         if n_upper < 8:
             return None
-        x0, x1 = _trimmed_extent(cols[:n_upper], w)  # the upper head, above the shoulders
-        x0, x1 = x + x0, x + x1
+        # The upper head, above the shoulders.
+        if self.column_share > 0:
+            w_px, _ = model.expected_pixels(z, rig)
+            x0, x1 = _dense_extent(cols[:n_upper], w, self.column_share, max(1, round(0.15 * w_px)))
+        else:
+            x0, x1 = _trimmed_extent(cols[:n_upper], w)
         # The crown (top quarter of a head) is nearly as wide as the head; a small blob on
         # a wide body, whose band takes in the shoulders, is not.
-        c0, c1 = _trimmed_extent(cols[: int(np.searchsorted(rows, h_px / 4.0))], w)
+        n_crown = int(np.searchsorted(rows, h_px / 4.0))
+        in_head = (cols[:n_crown] >= x0) & (cols[:n_crown] < x1)
+        c0, c1 = _trimmed_extent(cols[:n_crown][in_head], w)
         crown = (c1 - c0) / max(x1 - x0, 1.0)
+        x0, x1 = x + x0, x + x1
         y1 = y + min(self.height_factor * h_px, float(stats[label, cv2.CC_STAT_HEIGHT]))
         measured = model.with_pixel_error(z, rig, self.pixel_error)
         width_m, height_m = (x1 - x0) * z / rig.fx, (y1 - y) * z / rig.fy
@@ -395,6 +437,10 @@ class DisparityHeadDetector:
                 and c.fill >= self.min_fill and c.crown >= self.min_crown
                 and not (c.farther < self.min_farther) and c.body >= self.min_body)
 
+    def _clear(self, c: HeadCandidate) -> bool:
+        """Whether a head stands clearly in front of its surroundings (or they cannot be measured)."""
+        return not (c.farther < self.clear_farther)
+
     def candidates(self, dmap: DisparityMap) -> list[HeadCandidate]:
         """Head hypotheses of all masses large enough to hold one, top of the image first."""
         return list(self._scan(dmap, prune=False))
@@ -402,9 +448,10 @@ class DisparityHeadDetector:
     def _scan(self, dmap: DisparityMap, prune: bool):
         """Yield head hypotheses; with ``prune``, only those that can still win.
 
-        Pruned, the masses go nearest first and, once a plausible head is found,
-        masses whose top lies beyond the depth tier of the nearest plausible head
-        so far are skipped: they cannot be chosen.
+        Pruned, the masses go nearest first and, once a plausible head that stands
+        clearly in front of its surroundings is found, masses whose top lies
+        beyond the depth tier of the nearest such head so far are skipped: they
+        cannot be chosen.
         """
         disparity16 = self._feature_disparity16(dmap)
         n, labels, stats = self.masses(disparity16)
@@ -421,7 +468,7 @@ class DisparityHeadDetector:
             c = self.candidate(labels, stats, disparity, int(label), region, beyond=limit)
             if c is None:
                 continue
-            if prune and self.plausible(c):
+            if prune and self.plausible(c) and self._clear(c):
                 limit = min(limit, c.depth * (1.0 + self.depth_tier))
             yield c
 
@@ -444,6 +491,10 @@ class DisparityHeadDetector:
         heads = [c for c in self._scan(dmap, prune=True) if self.plausible(c)]
         if not heads:
             return HeadDetection.none(self.name)
+        # A head stands clearly in front of the room; a patch of a side wall or of matching
+        # noise that passes the tests is at best half in front (the wall goes on nearer on
+        # one side). Those come second.
+        heads = [c for c in heads if self._clear(c)] or heads
         # The person in front occludes the rest of the room, so the nearest plausible head
         # is the user's; among heads about as near, the topmost (the paper's scan from the
         # top), which is the head rather than a shoulder of the same person.

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -321,21 +320,44 @@ def test_make_detector_and_registry():
         make_detector("disparity", RIG, no_such_option=1)
 
 
-# --------------------------------------------------------------------------- rendered data (optional)
+# --------------------------------------------------------------------------- rendered heads
 
-BENCH = Path("/tmp/bench/daylight")
+# Small but real: Mitsuba renders of the parametric heads in their rooms (test-detail meshes,
+# 4 samples per pixel), matched by the default StereoSettings like the estimator's pairs.
+RENDERED = dict(spp=4, head_detail="test", lux=[230.0, 110.0], identities=[80, 100], shard_size=8)
 
 
-@pytest.mark.skipif(not (BENCH / "manifest.json").exists(), reason="no rendered benchmark set at /tmp/bench")
-def test_disparity_detector_on_rendered_portraits():
+def _rendered(tmp_path_factory, name: str, **settings):
     from stereohead.render import open_dataset
+    from stereohead.render.config import load_config
+    from stereohead.render.runner import render_dataset
 
-    ds = open_dataset(BENCH)
+    out = tmp_path_factory.mktemp(name) / "ds"
+    render_dataset(load_config(out=str(out), **RENDERED, **settings), progress=False)
+    return open_dataset(out)
+
+
+def _detected(ds) -> list[float]:
+    """IoU with the true head box of each sample's detection (0 when no head was found)."""
     detector = DisparityHeadDetector(ds.rig)
-    n = min(20, len(ds))
-    hits = 0
-    for i in range(n):
+    ious = []
+    for i in range(len(ds)):
         s = ds[i]
-        det = detector.detect(s.left, compute_disparity(s.left, s.right))
-        hits += det.found and box_iou(det.box, s.head_box) >= 0.5
-    assert hits >= 0.9 * n
+        det = detector.detect(s.left, compute_disparity(s.left, s.right, orientation=ds.rig.orientation))
+        ious.append(box_iou(det.box, s.head_box) if det.found else 0.0)
+    return ious
+
+
+@pytest.mark.mitsuba
+def test_disparity_detector_on_rendered_portraits(tmp_path_factory, mi):
+    ds = _rendered(tmp_path_factory, "portrait", n=6, scenario=["portrait"], resolution="320x240", seed=5)
+    ious = _detected(ds)
+    assert sum(iou >= 0.5 for iou in ious) >= 5, ious
+
+
+@pytest.mark.mitsuba
+def test_disparity_detector_on_rendered_robot_scenario(tmp_path_factory, mi):
+    # Standing people 2.5-4.5 m away, anywhere in a 640x480 image (some near the left border).
+    ds = _rendered(tmp_path_factory, "robot", n=6, scenario=["robot"], resolution="640x480", seed=6)
+    ious = _detected(ds)
+    assert sum(iou >= 0.5 for iou in ious) >= 5, ious
