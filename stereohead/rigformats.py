@@ -302,7 +302,8 @@ def read_calibration(spec: str, fmt: str | None = None, resolution=None,
     try:
         return cal, cal.rectified_rig(), fmt
     except ValueError as exc:
-        raise ValueError(f"{spec}: {exc}") from None
+        hint = " (is the calibration's T in metres?)" if "baseline" in str(exc) else ""
+        raise ValueError(f"{spec}: {exc}{hint}") from None
 
 
 # --------------------------------------------------------------------------------------- writing
@@ -387,7 +388,8 @@ def _zed_text(cal: StereoCalibration) -> str:
     lines = []
     for side, K, D in (("LEFT", cal.K1, cal.D1), ("RIGHT", cal.K2, cal.D2)):
         k1, k2, p1, p2, k3 = _coeffs(D, 5)
-        lines += [f"[{side}_CAM_{res}]", f"fx={K[0, 0]!r}", f"fy={K[1, 1]!r}", f"cx={K[0, 2]!r}", f"cy={K[1, 2]!r}",
+        fx, fy, cx, cy = (float(v) for v in (K[0, 0], K[1, 1], K[0, 2], K[1, 2]))
+        lines += [f"[{side}_CAM_{res}]", f"fx={fx!r}", f"fy={fy!r}", f"cx={cx!r}", f"cy={cy!r}",
                   f"k1={k1!r}", f"k2={k2!r}", f"p1={p1!r}", f"p2={p2!r}", f"k3={k3!r}", ""]
     rvec = cv2.Rodrigues(np.asarray(cal.R, np.float64))[0].ravel()
     T = np.asarray(cal.T, np.float64).ravel() * 1e3  # millimetres
