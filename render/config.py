@@ -21,6 +21,8 @@ from ..scenes import SCENARIOS, PoseRanges, load_presets
 
 SAMPLERS = ("random", "grid", "sequence")
 DETAILS = ("full", "test")
+#: Fields a rig file sets (the camera geometry).
+RIG_FILE_FIELDS = ("resolution", "baseline", "rig_orientation", "focal_length_mm", "sensor_width_mm")
 #: Fields that do not change what sample i looks like.
 RUN_ONLY_FIELDS = ("n", "out", "workers")
 
@@ -58,8 +60,11 @@ class RenderConfig:
     roll: tuple[float, float] = (-20.0, 20.0)
     baseline: float = 0.09
     rig_orientation: str = "horizontal"
-    focal_length_mm: float = 6.0
-    sensor_width_mm: float = 6.66
+    focal_length_mm: float | None = 6.0
+    sensor_width_mm: float | None = 6.66
+    # A rig file (stereohead calibrate / rig convert): the camera's rectified geometry replaces the
+    # lens, resolution, baseline and orientation settings above (see rig()).
+    rig_file: str | None = None
     camera_height: float | None = None
     camera_tilt: float | None = None
     head_detail: str = "full"
@@ -113,9 +118,35 @@ class RenderConfig:
         for name in ("pan", "tilt", "roll"):
             setattr(self, name, _range(getattr(self, name), name))
         PoseRanges(pan=self.pan, tilt=self.tilt, roll=self.roll)  # the convention's domain, naming the angle
+        if self.rig_file is not None:
+            self._adopt_rig_file()
         self.rig()  # validates baseline, orientation and optics
 
+    def _adopt_rig_file(self) -> None:
+        """Take the geometry from the rig file; a differing explicit setting is an error, not overridden."""
+        from ..rigfile import load_rig
+
+        rig = load_rig(self.rig_file)
+        if abs(rig.fx - rig.fy) > 1e-6 * rig.fx:
+            raise ValueError(f"rig file {self.rig_file} has fx={rig.fx} and fy={rig.fy}; renders need square pixels "
+                             "(a rectification by cv2.stereoRectify gives them)")
+        defaults = {f.name: f.default for f in dataclasses.fields(RenderConfig)}
+        from_rig = dict(zip(RIG_FILE_FIELDS, ((rig.width, rig.height), rig.baseline, rig.orientation, None, None)))
+        for name, value in from_rig.items():
+            given = getattr(self, name)
+            if given != value and given != defaults[name] and not (
+                    name == "baseline" and abs(given - value) <= 1e-9 * value):
+                raise ValueError(f"rig file {self.rig_file} sets {name} to {value}; drop the {name} setting "
+                                 f"({given}) or the rig file")
+            setattr(self, name, tuple(value) if isinstance(value, tuple) else value)
+        self._rig = rig
+
     def rig(self) -> StereoRig:
+        """The camera rig of the renders: the rig file's rectified rig, else one from the lens settings."""
+        if self.rig_file is not None:
+            return self._rig
+        if self.focal_length_mm is None or self.sensor_width_mm is None:
+            raise ValueError("focal_length_mm and sensor_width_mm are needed without a rig file")
         w, h = self.resolution
         return StereoRig.from_lens(w, h, self.focal_length_mm, self.sensor_width_mm, self.baseline, self.rig_orientation)
 
@@ -130,6 +161,12 @@ class RenderConfig:
         if self.lighting_file:
             d["lighting_file"] = str(Path(self.lighting_file).resolve())
             d["lighting_file_text"] = Path(self.lighting_file).read_text()
+        if self.rig_file:
+            import json
+
+            # the whole file (rectified rig and the camera's raw calibration) travels with the data
+            d["rig_file"] = str(Path(self.rig_file).resolve())
+            d["rig_file_content"] = json.loads(Path(self.rig_file).read_text())
         return d
 
     def replace(self, **changes) -> "RenderConfig":
@@ -198,6 +235,11 @@ def load_config(path: str | Path | None = None, **overrides) -> RenderConfig:
     unknown = sorted(set(values) - set(defaults))
     if unknown:
         raise ValueError(f"unknown render setting(s): {', '.join(unknown)}; known: {', '.join(defaults)}")
+    if values.get("rig_file") is not None:
+        clash = [k for k in RIG_FILE_FIELDS if k in values]
+        if clash:
+            raise ValueError(f"the rig file {values['rig_file']} gives the camera geometry; drop the "
+                             f"{', '.join(clash)} setting(s)")
     base = RenderConfig()
     coerced = {k: _coerce(k, v, getattr(base, k)) for k, v in values.items()}
     return RenderConfig(**{**dataclasses.asdict(base), **coerced})

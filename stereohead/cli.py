@@ -27,6 +27,9 @@ RENDER_FLAGS = {
     "--rig-orientation": ("rig_orientation", "horizontal or vertical baseline"),
     "--focal-length": ("focal_length_mm", "lens focal length in mm (default 6)"),
     "--sensor-width": ("sensor_width_mm", "active sensor width in mm (default 6.66)"),
+    "--rig": ("rig_file", "rig file (stereohead calibrate, rig convert): render through that camera's rectified "
+                          "geometry (size, focal length, principal point, baseline, orientation) instead of "
+                          "--resolution, --focal-length, --sensor-width, --baseline and --rig-orientation"),
     "--camera-height": ("camera_height", "camera height above the floor in metres (default: the scenario's)"),
     "--camera-tilt": ("camera_tilt", "camera tilt in degrees, > 0 looks down (default: the scenario's)"),
     "--head-detail": ("head_detail", "head model detail: full or test (small, fast)"),
