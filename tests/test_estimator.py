@@ -310,3 +310,19 @@ def test_validate_command_fails_with_exit_1_and_refuses_known_people(renders, mo
     toml.write_text("[thresholds]\nmax_pan_mae = 5\nmax_roll = 3\n")
     with pytest.raises(ValueError, match="unknown threshold"):
         Thresholds.from_toml(toml)
+
+
+def test_default_suite_renders_unseen_people_once(mi, tmp_path):
+    from stereohead.eval.suite import SUITE, render_suite
+
+    small = {"n": 2, "spp": 2, "head_detail": "test"}
+    paths = render_suite(tmp_path / "suite", progress=False, **small)
+    assert [p.name for p in paths] == list(SUITE)
+    for p, settings in zip(paths, SUITE.values()):
+        ds = open_dataset(p)
+        assert len(ds) == 2 and ds.manifest["settings"]["identities"] == [1000, 1020]
+        assert ds.manifest["settings"]["scenario"] == [settings["scenario"]]
+        assert (ds.rig.width, ds.rig.height) == tuple(int(v) for v in settings["resolution"].split("x"))
+    stamp = [(p / "manifest.json").stat().st_mtime_ns for p in paths]
+    assert render_suite(tmp_path / "suite", progress=False, **small) == paths   # cached: nothing rendered again
+    assert [(p / "manifest.json").stat().st_mtime_ns for p in paths] == stamp
