@@ -1,6 +1,7 @@
 """Render settings: one dataclass, readable from TOML, overridable from the command line.
 
-Every field except ``n``, ``out`` and ``workers`` defines the data: a dataset
+Every field except the run-only ones (``n``, ``out``, ``workers``, ``threads``,
+``backend``, ``address``) defines the data: a dataset
 folder remembers them in its manifest and refuses to be extended with others.
 """
 
@@ -21,8 +22,9 @@ from ..scenes import SCENARIOS, PoseRanges, load_presets
 
 SAMPLERS = ("random", "grid", "sequence")
 DETAILS = ("full", "test")
-#: Fields that do not change what sample i looks like.
-RUN_ONLY_FIELDS = ("n", "out", "workers")
+BACKENDS = ("local", "ray")
+#: Fields that do not change what sample i looks like (how and where it is rendered).
+RUN_ONLY_FIELDS = ("n", "out", "workers", "threads", "backend", "address")
 
 
 def _range(value, name: str) -> tuple[float, float]:
@@ -42,6 +44,9 @@ class RenderConfig:
     n: int = 200
     out: str = "data/renders"
     workers: int = 1
+    threads: int | None = None  # Dr.Jit threads per worker; None: the cores divided among the workers
+    backend: str = "local"
+    address: str | None = None  # Ray cluster to join ("auto", "HOST:PORT"); None starts a local instance
     seed: int = 0
     lighting: list[str] = field(default_factory=lambda: ["daylight", "neon", "side-lamp"])
     lux: list[float] = field(default_factory=lambda: [230.0])
@@ -77,6 +82,12 @@ class RenderConfig:
             raise ValueError(f"n must be >= 0, got {self.n}")
         if self.workers < 1:
             raise ValueError(f"workers must be >= 1, got {self.workers}")
+        if self.threads is not None and not 1 <= self.threads <= 1024:
+            raise ValueError(f"threads must be in [1, 1024], got {self.threads}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, not {self.backend!r}")
+        if self.address is not None and self.backend != "ray":
+            raise ValueError(f"--address {self.address} needs --backend ray")
         if not (1 <= self.spp <= 4096):
             raise ValueError(f"spp must be in [1, 4096], got {self.spp}")
         if not (1 <= self.max_depth <= 32):
@@ -120,7 +131,7 @@ class RenderConfig:
         return StereoRig.from_lens(w, h, self.focal_length_mm, self.sensor_width_mm, self.baseline, self.rig_orientation)
 
     def settings(self) -> dict:
-        """The JSON-able settings that define the data (all but n, out, workers)."""
+        """The JSON-able settings that define the data (all but the run-only fields)."""
         d = dataclasses.asdict(self)
         for k in RUN_ONLY_FIELDS:
             d.pop(k)

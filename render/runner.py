@@ -30,6 +30,16 @@ def resolved_config(config: RenderConfig) -> RenderConfig:
     return config.replace(variant=choose_variant(config.variant, config.spectral))
 
 
+def worker_threads(config: RenderConfig, workers: int) -> int:
+    """Dr.Jit threads of each of ``workers`` processes: ``config.threads``, else the cores shared out.
+
+    Sharing the cores out keeps them busy without oversubscribing them (more
+    threads than cores only adds switching); ``docs/benchmarks.md`` measures the
+    splits of a 2-core machine.
+    """
+    return config.threads or max(1, (os.cpu_count() or 1) // workers)
+
+
 def _init_worker(config: RenderConfig, threads: int) -> None:
     global _worker
     mi = load_mitsuba(config.variant)
@@ -65,6 +75,7 @@ def render_dataset(config: RenderConfig, progress: bool = True) -> dict:
         ``{'path', 'rendered', 'skipped', 'render_seconds', 'loop_seconds'}``: samples rendered by
         this call, samples already present, and the seconds spent inside ``mi.render`` and in the
         whole loop (scene updates, rendering, ground truth, sensor model, shard writing), summed over workers.
+        The Ray backend adds ``cluster_seconds`` (starting or joining the cluster) and ``ray_cpus``.
     """
     from tqdm import tqdm
 
@@ -90,15 +101,19 @@ def render_dataset(config: RenderConfig, progress: bool = True) -> dict:
             bar.update(n)
 
     try:
-        if len(pending) == 1 or (pending and config.workers == 1):
-            _init_worker(config, threads=os.cpu_count() or 1)
+        if config.backend == "ray" and pending:
+            from .ray_backend import render_on_ray
+
+            stats.update(render_on_ray(config, pending, record))
+        elif len(pending) == 1 or (pending and config.workers == 1):
+            _init_worker(config, threads=worker_threads(config, 1))
             for task in pending:  # in-process: the bar moves with every sample
                 record(_render_shard(task, on_sample=lambda: bar.update(1)), counted=True)
         elif pending:
-            threads = max(1, (os.cpu_count() or 1) // config.workers)
             # spawn: Dr.Jit's thread pool and JIT state do not survive fork.
             ctx = mp.get_context("spawn")
-            with ctx.Pool(config.workers, initializer=_init_worker, initargs=(config, threads)) as pool:
+            with ctx.Pool(config.workers, initializer=_init_worker,
+                          initargs=(config, worker_threads(config, config.workers))) as pool:
                 for result in pool.imap_unordered(_render_shard, pending):
                     record(result)
     except KeyboardInterrupt:

@@ -3,7 +3,8 @@
 A worker keeps one :class:`~stereohead.render.scene.StereoScene` per light and
 room layout it has met (a lighting preset's sources and a scenario's room
 pieces fix the scene's shapes), loaded on first use and then only updated.
-Built heads and room textures are cached, so a sample costs one ``mi.render``
+Built heads are cached in memory and on disk (:mod:`stereohead.heads.cache`), room
+textures in memory, so a sample costs one ``mi.render``
 plus a ray cast for ground truth and the sensor model.
 """
 
@@ -15,7 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..heads import LANDMARK_NAMES, build_head, pose_head, sample_identity
+from ..heads import LANDMARK_NAMES, pose_head
+from ..heads.cache import cached_head
 from ..rig import StereoRig
 from ..scenes import (
     WAVELENGTHS_NM, RigOptions, build_lights, face_point, load_presets, room_meshes, room_textures, sample_setup,
@@ -135,7 +137,7 @@ class Worker:
 
     # -- building blocks ------------------------------------------------------------------------
     def _head(self, identity: int):
-        return self._heads.get_or_make(identity, lambda: build_head(sample_identity(identity), self.config.head_detail))
+        return self._heads.get_or_make(identity, lambda: cached_head(identity, self.config.head_detail))
 
     def layout(self, spec: SampleSpec):
         """Geometry of a sample in world coordinates.

@@ -33,9 +33,14 @@ RENDER_FLAGS = {
     "--lighting-file": ("lighting_file", "TOML file with extra or overriding lighting presets"),
     "--variant": ("variant", "Mitsuba variant (default: cuda_ad_rgb on a GPU, else llvm_ad_rgb)"),
     "--shard-size": ("shard_size", "samples per shard file"),
-    "--workers": ("workers", "worker processes"),
+    "--workers": ("workers", "worker processes of the local backend"),
+    "--threads": ("threads", "Dr.Jit threads per worker (local default: the cores shared among the workers; "
+                             "ray default 1, and each shard task asks Ray for that many CPUs)"),
+    "--backend": ("backend", "local: worker processes on this machine; ray: shards as tasks on a Ray cluster "
+                             "(pip install 'stereohead[ray]')"),
+    "--address": ("address", "Ray cluster to join: auto or HOST:PORT (default: start a local Ray instance)"),
 }
-_INT_FIELDS = {"seed", "spp", "max_depth", "sequence_length", "shard_size", "workers"}
+_INT_FIELDS = {"seed", "spp", "max_depth", "sequence_length", "shard_size", "workers", "threads"}
 _FLOAT_FIELDS = {"baseline", "focal_length_mm", "sensor_width_mm", "camera_height", "camera_tilt"}
 
 

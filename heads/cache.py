@@ -1,0 +1,111 @@
+"""Built heads cached on disk, so that a run does not pay ~0.45 s per identity again.
+
+A head is a pure function of its identity id, its detail level and the code and
+assets that build it. The cache key holds all three: the id, the detail, and
+:func:`head_model_version`, a digest of the source of this package and the
+versions of the packages that shape the head (``anny``'s MakeHuman assets,
+numpy's random streams, scipy's rotations). Any edit of the head code gives a
+new version folder, so a stale head is never served; old folders can simply be
+deleted.
+
+Where: ``$STEREOHEAD_HEAD_CACHE`` if set (``off`` disables the cache), else
+``$XDG_CACHE_HOME/stereohead/heads``, else ``~/.cache/stereohead/heads``. A
+full-detail head takes about 8 MB (its textures are float32), a test-detail
+head about 0.6 MB. Entries are written atomically (temporary file, then
+``os.replace``), so concurrent workers and killed runs leave only whole files,
+and the first one to finish wins with identical content.
+
+The file is a pickle of the :class:`~stereohead.heads.model.HeadAsset` (plain
+dataclasses of numpy arrays): loading it gives bit-identical arrays, so the
+rendered bytes do not depend on whether a head came from the cache. Pickles
+run code when loaded; the cache folder is the user's own, like any build cache.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import pickle
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+
+from .identity import sample_identity
+from .model import HeadAsset, build_head
+
+__all__ = ["CACHE_ENV", "head_cache_dir", "head_model_version", "cached_head"]
+
+#: Environment variable naming the cache folder (``off``, ``none`` or ``0``: no cache).
+CACHE_ENV = "STEREOHEAD_HEAD_CACHE"
+_OFF = ("off", "none", "0", "")
+#: Packages whose versions can change a built head.
+_SHAPING_PACKAGES = ("anny", "numpy", "scipy")
+
+
+@lru_cache(maxsize=1)
+def head_model_version() -> str:
+    """Digest (16 hex digits) of the head-building code and the versions of the packages it uses."""
+    from importlib import metadata
+
+    h = hashlib.sha256()
+    here = Path(__file__).resolve().parent
+    for path in sorted(here.glob("*.py")):
+        if path.name != "cache.py":  # this file does not shape heads
+            h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    for name in _SHAPING_PACKAGES:
+        try:
+            version = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            version = "absent"
+        h.update(f"{name}=={version}\0".encode())
+    return h.hexdigest()[:16]
+
+
+def head_cache_dir() -> Path | None:
+    """The folder of this head-model version's cache, or None when the cache is turned off."""
+    configured = os.environ.get(CACHE_ENV)
+    if configured is not None:
+        if configured.strip().lower() in _OFF:
+            return None
+        root = Path(configured).expanduser()
+    else:
+        base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+        root = Path(base) / "stereohead" / "heads"
+    return root / head_model_version()
+
+
+def _entry(root: Path, identity: int, detail: str) -> Path:
+    return root / detail / f"{int(identity):08d}.pkl"
+
+
+def cached_head(identity: int, detail: str = "full") -> HeadAsset:
+    """``build_head(sample_identity(identity), detail)``, read from the disk cache when it holds it.
+
+    A missing or unreadable entry is built and (re)written; a cache folder that
+    cannot be written (read-only, full disk) only costs the build.
+    """
+    root = head_cache_dir()
+    if root is None:
+        return build_head(sample_identity(identity), detail)
+    path = _entry(root, identity, detail)
+    try:
+        with open(path, "rb") as f:
+            asset = pickle.load(f)
+        if isinstance(asset, HeadAsset) and asset.detail == detail and asset.identity == sample_identity(identity):
+            return asset
+    except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError, TypeError, ValueError):
+        pass  # absent or damaged: build it anew below
+    asset = build_head(sample_identity(identity), detail)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                pickle.dump(asset, f, protocol=pickle.HIGHEST_PROTOCOL)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except OSError:
+        pass
+    return asset
