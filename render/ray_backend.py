@@ -109,7 +109,8 @@ def _start(ray, address: str | None) -> bool:
         except ConnectionError as exc:
             raise ValueError(f"cannot reach a Ray cluster at {address!r}: {exc}") from None
     else:
-        ray.init(num_cpus=os.cpu_count() or 1, include_dashboard=False,
+        # "local": a new instance of this machine's cores, never a cluster that RAY_ADDRESS or `ray start` left
+        ray.init(address="local", num_cpus=os.cpu_count() or 1, include_dashboard=False,
                  object_store_memory=_LOCAL_OBJECT_STORE_BYTES, **common)
     return True
 
