@@ -78,6 +78,56 @@ def _cmd_render(args) -> int:
     return 0
 
 
+_RUN_FLAGS = ("--workers", "--threads", "--backend", "--address")  # chosen per configuration by the bench
+
+
+def _add_bench(sub) -> None:
+    bench = sub.add_parser("bench", help="measurements of this machine (bench render)")
+    group = bench.add_subparsers(dest="bench_command", required=True)
+    p = group.add_parser(
+        "render", help="pairs/s, mi.render share, peak memory and data size of each render backend and split",
+        description="Render the same small dataset with each backend and worker split this machine can run "
+                    "(local WORKERSxTHREADS splits of its cores, Ray local), each in a fresh process, and print "
+                    "pairs/s, the share of time inside mi.render, peak RSS, bytes per pair and the projected time "
+                    "for 50,000 pairs.")
+    p.add_argument("--n", type=int, default=80, help="pairs per configuration (default 80)")
+    p.add_argument("--cases", default=None, metavar="LIST",
+                   help="configurations, e.g. 1x2,2x1,ray1 (WORKERSxTHREADS local, rayT: Ray tasks of T threads); "
+                        "default: every local split of the cores, and ray1 where Ray is installed")
+    p.add_argument("--out", default=None, metavar="DIR", help="keep the datasets in DIR (default: a temporary folder)")
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the results as a JSON list to FILE")
+    p.add_argument("--config", default=None, help="TOML file with render settings ([render] table); flags override it")
+    for flag, (name, help_text) in RENDER_FLAGS.items():
+        if flag not in _RUN_FLAGS:
+            kind = int if name in _INT_FIELDS else float if name in _FLOAT_FIELDS else str
+            p.add_argument(flag, dest=name, type=kind, default=10 if name == "shard_size" else None,
+                           help=help_text + (" (default 10 here)" if name == "shard_size" else ""))
+    p.set_defaults(func=_cmd_bench_render)
+
+
+def _cmd_bench_render(args) -> int:
+    import importlib.util
+    import json
+
+    from .render.bench import bench_render, default_cases, format_table, parse_cases
+    from .render.config import load_config
+
+    overrides = {name: getattr(args, name) for flag, (name, _h) in RENDER_FLAGS.items() if flag not in _RUN_FLAGS}
+    config = load_config(args.config, n=args.n, **overrides)
+    cases = parse_cases(args.cases) if args.cases else default_cases(ray=importlib.util.find_spec("ray") is not None)
+    print(f"{config.n} pairs per configuration, {config.resolution[0]}x{config.resolution[1]}, {config.spp} spp, "
+          f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the start", flush=True)
+    results = bench_render(config, cases, scratch=args.out,
+                           progress=lambda r: print(f"  {r['name']}: {r['pairs_per_s']:.2f} pairs/s", flush=True))
+    print(format_table(results))
+    print(f"load average {os.getloadavg()[0]:.2f} at the end")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=2)
+        print(f"wrote {args.json}")
+    return 0
+
+
 def _add_preview(sub) -> None:
     p = sub.add_parser("preview", help="write a PNG contact sheet of a dataset")
     p.add_argument("path", help="dataset folder")
@@ -415,6 +465,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_export(sub)
     _add_ensemble(sub)
     _add_evaluate(sub)
+    _add_bench(sub)
     return parser
 
 
