@@ -267,6 +267,8 @@ TRAIN_FLAGS = {
                                               "pattern pixels per axis: (2N+1)^2 forward passes (0: off)"),
     "--seed": ("seed", int, "seed of the weights, split and batch order: same seed, same weights"),
     "--threads": ("threads", int, "torch threads (results are reproducible for a fixed count)"),
+    "--device": ("device", str, "where to train: cpu, cuda (an NVIDIA GPU; refused where torch sees none) or auto "
+                                "(the GPU when there is one); the model is saved for the CPU either way"),
 }
 
 
@@ -278,11 +280,11 @@ def add_train_config_flags(p: argparse.ArgumentParser, mirror_by_default: bool =
     """
     from dataclasses import fields
 
-    from .train.config import LOSS_UNITS, LOSSES, NETWORKS, OPTIMIZERS, SCHEDULES, TrainConfig
+    from .train.config import DEVICES, LOSS_UNITS, LOSSES, NETWORKS, OPTIMIZERS, SCHEDULES, TrainConfig
 
     defaults = {f.name: f.default for f in fields(TrainConfig)}
     choices = {"optimizer": OPTIMIZERS, "schedule": SCHEDULES, "network": NETWORKS, "loss": LOSSES,
-               "loss_units": LOSS_UNITS}
+               "loss_units": LOSS_UNITS, "device": DEVICES}
     metavars = {int: "N", float: "X", _share_or_ids: "SHARE|IDS", _widths: "A,B,C"}
     p.add_argument("--joint", action="store_true", help="one net with three outputs instead of one per angle")
     if mirror_by_default:
@@ -337,9 +339,11 @@ def _add_train(sub) -> None:
 
 def _cmd_train(args) -> int:
     from .train import load_pattern_sets, save_model, train_pose_model
+    from .train.core import resolve_device
     from .train.io import check_model_dir
 
     config = train_config_from_args(args, inputs=args.inputs)
+    resolve_device(config.device)  # a device that cannot be used is refused before any reading
     check_model_dir(args.out, args.overwrite)  # before the work, not after it
     arrays, sources = load_pattern_sets(args.data, args.inputs)
     for source in sources:

@@ -8,10 +8,12 @@ from stereohead.patterns import check_kind
 from stereohead.pose import ANGLES
 from stereohead.scenes import PoseRanges
 
-__all__ = ["TrainConfig", "OPTIMIZERS", "SCHEDULES", "NETWORKS", "LOSSES", "LOSS_UNITS", "CNN_WIDTHS",
+__all__ = ["TrainConfig", "DEVICES", "OPTIMIZERS", "SCHEDULES", "NETWORKS", "LOSSES", "LOSS_UNITS", "CNN_WIDTHS",
            "MAX_SHIFT", "MIN_INPUT_STD", "check_shift"]
 
 OPTIMIZERS = ("sgd", "adam")
+#: Where the nets train: the CPU, an NVIDIA GPU through CUDA, or the GPU when torch sees one.
+DEVICES = ("auto", "cpu", "cuda")
 #: The paper's perceptrons and a small CNN to compare against (see train/model.py).
 NETWORKS = ("mlp", "cnn")
 #: Default channels of the CNN's three convolution blocks.
@@ -88,6 +90,11 @@ class TrainConfig:
     seed : int
     threads : int
         torch threads while training (results are reproducible for a fixed count).
+    device : {"auto", "cpu", "cuda"}
+        Where to train: ``cuda`` (refused when torch sees no CUDA GPU), ``cpu``, or
+        ``auto``, the GPU when there is one. The trained model is returned on the
+        CPU either way; on a GPU the weights agree with the CPU's within float
+        tolerance, not bit for bit (the CUDA path has not been run in this project).
     ranges : PoseRanges
         Angle ranges mapped to the sigmoid's [0, 1]; poses outside are clipped.
     mirror : bool
@@ -139,6 +146,7 @@ class TrainConfig:
     val_identities: float | tuple[int, ...] = 0.2
     seed: int = 0
     threads: int = 1
+    device: str = "auto"
     ranges: PoseRanges = field(default_factory=PoseRanges)
     mirror: bool = False
     mirror_average: bool = False
@@ -163,6 +171,8 @@ class TrainConfig:
         for name, value in positive.items():
             if not value > 0:
                 raise ValueError(f"TrainConfig.{name} must be > 0, got {value}")
+        if self.device not in DEVICES:
+            raise ValueError(f"unknown device {self.device!r}; choose one of {', '.join(DEVICES)}")
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(f"unknown optimizer {self.optimizer!r}; choose one of {', '.join(OPTIMIZERS)}")
         if self.loss not in LOSSES:

@@ -27,7 +27,26 @@ from stereohead.pose import ANGLES, MIRROR_SIGNS
 from .config import MIN_INPUT_STD, TrainConfig
 from .model import PoseCNN, PoseModel, StackedMLP, check_patterns, describe_network
 
-__all__ = ["split_identities", "train_pose_model", "evaluate", "mirrored", "shifted"]
+__all__ = ["split_identities", "train_pose_model", "evaluate", "mirrored", "shifted", "resolve_device"]
+
+
+def resolve_device(name: str) -> torch.device:
+    """The torch device for ``TrainConfig.device``: ``auto`` is CUDA when torch sees a GPU, else the CPU.
+
+    Raises
+    ------
+    ValueError
+        ``cuda`` asked for where torch sees no CUDA GPU (CPU-only build, no driver, no GPU).
+    """
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        build = "this torch build has no CUDA" if torch.version.cuda is None else "no CUDA GPU answers"
+        raise ValueError(f"device cuda was asked for but torch cannot use a GPU here ({build}); "
+                         "use --device cpu or --device auto")
+    if name not in ("cpu", "cuda"):
+        raise ValueError(f"unknown device {name!r}; choose one of auto, cpu, cuda")
+    return torch.device(name)
 
 
 def split_identities(identities: np.ndarray, val: float | Sequence[int], seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -176,7 +195,7 @@ def _run_epoch(net: StackedMLP | PoseCNN, opt: torch.optim.Optimizer, x: torch.T
 def _validation_mae(net: StackedMLP, x: torch.Tensor, poses: np.ndarray) -> tuple[dict, np.ndarray]:
     """Validation MAE per angle (deg) and each net's monitored MAE (its angle's; the mean for a joint net)."""
     with torch.no_grad():
-        predicted = torch.cat([net(x[i:i + 8192]) for i in range(0, len(x), 8192)]).double().numpy()
+        predicted = torch.cat([net(x[i:i + 8192]) for i in range(0, len(x), 8192)]).double().cpu().numpy()
     mae = _errors(predicted, poses)["mae"]
     per_output = np.array([mae[a] for a in ANGLES])
     return mae, per_output.reshape(net.groups, net.outputs_per_group).mean(axis=1)
@@ -257,7 +276,8 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
     x_val = torch.from_numpy(patterns[is_val].reshape(int(np.sum(is_val)), int(np.prod(patterns.shape[1:]))))
     pose_val = poses[is_val]
 
-    generator = torch.Generator().manual_seed(config.seed)
+    device = resolve_device(config.device)  # before any work: a refused device costs nothing
+    generator = torch.Generator().manual_seed(config.seed)  # on the CPU: the same draws on every device
     groups, outputs = (1, 3) if config.joint else (3, 1)
     with _torch_threads(config.threads):
         mean, std = _input_statistics(x_train, config.standardize)
@@ -267,6 +287,9 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
         else:
             net = StackedMLP(x_train.shape[1], config.hidden, groups, outputs, ranges, generator=generator,
                              input_mean=mean, input_std=std)
+        # Weights are drawn on the CPU, then moved: a seed gives the same start on every device.
+        net = net.to(device)
+        x_train, t_train, x_val = x_train.to(device), t_train.to(device), x_val.to(device)
         opt, schedule = _optimizer(net, config)
         best, best_mae, best_epoch = copy.deepcopy(net), np.full(groups, np.inf), np.zeros(groups, dtype=int)
         history = []
@@ -289,11 +312,12 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
             if config.early_stopping and np.all(epoch + 1 - best_epoch >= config.early_stopping):
                 break
         bar.close()
+    net, best = net.cpu(), best.cpu()  # the model is used and saved on the CPU
     metadata = describe_network(net, config.inputs)
     metadata["inference"] = {"mirror_average": config.mirror_average, "shift_average": config.shift_average}
     metadata["training"] = {
         "config": config.to_dict(), "seed": config.seed, "data": list(sources or []),
-        "n_train": int(len(x_train)), "n_val": int(len(x_val)), "train_identities": train_ids.tolist(),
+        "device": str(device), "n_train": int(len(x_train)), "n_val": int(len(x_val)), "train_identities": train_ids.tolist(),
         "validation": None, "targets_clipped": clipped, "epochs_run": len(history),
         "best_epoch": (dict(zip(["all"] if config.joint else ANGLES, best_epoch.tolist()))
                        if config.early_stopping else None),
