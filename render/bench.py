@@ -22,6 +22,11 @@ Figures per configuration (one dict each, also the ``--json`` objects):
     Seconds inside ``mi.render`` summed over the workers, over the wall time
     times the number of workers rendering at once: how much of the machine's
     worker time went to path tracing itself.
+``cpu_s``, ``pairs_per_cpu_s``
+    CPU seconds (user + system) of the process tree, sampled like the memory,
+    and pairs per CPU second: the efficiency of a configuration whatever else
+    the machine runs (on C otherwise idle cores, ``pairs_per_s`` is at most C
+    times it). On a shared machine compare configurations by this figure.
 ``peak_rss_mib``
     Largest sum of the resident set sizes of the process tree (shared pages
     count once per process, so this is an upper bound).
@@ -37,6 +42,7 @@ import json
 import multiprocessing as mp
 import os
 import shutil
+import statistics
 import tempfile
 import threading
 import time
@@ -96,47 +102,62 @@ def parse_cases(text: str, cores: int | None = None) -> list[BenchCase]:
 # --------------------------------------------------------------------------- memory of a process tree
 
 
-def _children_table() -> dict[int, list[int]]:
-    table: dict[int, list[int]] = {}
+TICKS = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def _proc_table() -> dict[int, tuple[int, float]]:
+    """pid -> (parent pid, CPU seconds used so far: user + system) of every process."""
+    table: dict[int, tuple[int, float]] = {}
     for entry in os.listdir("/proc"):
         if entry.isdigit():
             try:
                 with open(f"/proc/{entry}/stat") as f:
-                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+                    fields = f.read().rsplit(")", 1)[1].split()
+                table[int(entry)] = (int(fields[1]), (int(fields[11]) + int(fields[12])) / TICKS)
             except (OSError, IndexError, ValueError):
                 continue
-            table.setdefault(ppid, []).append(int(entry))
     return table
 
 
-def tree_rss_bytes(pid: int) -> int:
-    """Sum of the resident set sizes of ``pid`` and all its descendants (0 once it is gone)."""
-    table, total, todo = _children_table(), 0, [pid]
+def tree_usage(pid: int) -> tuple[int, dict[int, float]]:
+    """Resident bytes summed over ``pid`` and its descendants, and each one's CPU seconds so far."""
+    table = _proc_table()
+    children: dict[int, list[int]] = {}
+    for p, (parent, _) in table.items():
+        children.setdefault(parent, []).append(p)
+    rss, cpu, todo = 0, {}, [pid]
     while todo:
         p = todo.pop()
-        try:
-            with open(f"/proc/{p}/statm") as f:
-                total += int(f.read().split()[1]) * PAGE_BYTES
-        except (OSError, IndexError, ValueError):
-            pass
-        todo.extend(table.get(p, ()))
-    return total
+        if p in table:
+            cpu[p] = table[p][1]
+            try:
+                with open(f"/proc/{p}/statm") as f:
+                    rss += int(f.read().split()[1]) * PAGE_BYTES
+            except (OSError, IndexError, ValueError):
+                pass
+        todo.extend(children.get(p, ()))
+    return rss, cpu
 
 
 class _PeakSampler(threading.Thread):
+    """Samples a process tree: the peak of its summed RSS and the CPU seconds each member used."""
+
     def __init__(self, pid: int, every_s: float = 0.25):
         super().__init__(daemon=True)
         self.pid, self.every_s, self.peak, self._done = pid, every_s, 0, threading.Event()
+        self.cpu: dict[int, float] = {}  # last seen per process (a process that ends keeps its last sample)
 
     def run(self) -> None:
         while not self._done.is_set():
-            self.peak = max(self.peak, tree_rss_bytes(self.pid))
+            rss, cpu = tree_usage(self.pid)
+            self.peak = max(self.peak, rss)
+            self.cpu.update(cpu)
             self._done.wait(self.every_s)
 
-    def stop(self) -> int:
+    def stop(self) -> tuple[int, float]:
         self._done.set()
         self.join()
-        return self.peak
+        return self.peak, sum(self.cpu.values())
 
 
 # --------------------------------------------------------------------------- one measurement
@@ -165,7 +186,7 @@ def _measure(case: BenchCase, config: RenderConfig) -> dict:
         status, payload = queue.get()
     finally:
         child.join()
-        peak = sampler.stop()
+        peak, cpu_s = sampler.stop()
     if status != "ok":
         raise RuntimeError(f"{case.name}: {payload}")
     manifest = json.loads((Path(config.out) / "manifest.json").read_text())
@@ -181,13 +202,29 @@ def _measure(case: BenchCase, config: RenderConfig) -> dict:
         "pairs_per_s": round(n / wall, 3), "pairs_per_s_rendering": round(rate, 3),
         "render_share": round(payload["render_seconds"] / (wall * slots), 3),
         "peak_rss_mib": round(peak / 2**20, 1),
+        "cpu_s": round(cpu_s, 1), "pairs_per_cpu_s": round(n / cpu_s, 4) if cpu_s else None,
         "bytes_per_pair": round(sum(r["bytes"] for r in manifest["shards"].values()) / n),
         "projected_50k_h": round(50000 / rate / 3600, 2),
     }
 
 
+def _combine(runs: list[dict]) -> dict:
+    """One row for the repeated runs of a configuration: medians of the rates, the largest memory."""
+    if len(runs) == 1:
+        return {**runs[0], "runs_pairs_per_s": [runs[0]["pairs_per_s"]]}
+    out = dict(runs[0])
+    for key in ("wall_s", "cluster_start_s", "pairs_per_s", "pairs_per_s_rendering", "render_share", "cpu_s",
+                "pairs_per_cpu_s"):
+        out[key] = round(float(statistics.median(r[key] for r in runs)), 3)
+    out["peak_rss_mib"] = max(r["peak_rss_mib"] for r in runs)
+    out["projected_50k_h"] = round(50000 / out["pairs_per_s_rendering"] / 3600, 2)
+    out["runs_pairs_per_s"] = [r["pairs_per_s"] for r in runs]
+    out["runs_pairs_per_cpu_s"] = [r["pairs_per_cpu_s"] for r in runs]
+    return out
+
+
 def bench_render(config: RenderConfig, cases: list[BenchCase], scratch: str | os.PathLike | None = None,
-                 keep: bool = False, progress=None) -> list[dict]:
+                 keep: bool = False, progress=None, repeat: int = 1) -> list[dict]:
     """Measure each of ``cases`` on the dataset ``config`` describes (its ``n``, resolution, spp, ...).
 
     Parameters
@@ -200,43 +237,50 @@ def bench_render(config: RenderConfig, cases: list[BenchCase], scratch: str | os
     keep : bool
         Keep the datasets (default: deleted after measuring).
     progress : callable, optional
-        Called with each result dict as it is measured.
+        Called with each run's result dict as it is measured.
+    repeat : int
+        Rounds over all cases (interleaved, so that a change of the machine's load
+        falls on every case alike); each case's figures are the medians of its rounds.
 
     Returns
     -------
     list of dict
-        One per case, see the module docstring.
+        One per case, see the module docstring; ``runs_pairs_per_s`` lists the rounds' rates.
     """
     from ..heads.cache import cached_head
 
+    if repeat < 1:
+        raise ValueError(f"repeat must be >= 1, got {repeat}")
     root = Path(scratch) if scratch else Path(tempfile.mkdtemp(prefix="stereohead-bench-"))
     root.mkdir(parents=True, exist_ok=True)
-    for name in (c.name for c in cases):
-        if (root / name).exists():
-            raise ValueError(f"{root / name} exists; give an empty --out folder so every case renders from scratch")
+    folders = {(c.name, r): root / (c.name if repeat == 1 else f"{c.name}-{r + 1}") for c in cases for r in range(repeat)}
+    for folder in folders.values():
+        if folder.exists():
+            raise ValueError(f"{folder} exists; give an empty --out folder so every case renders from scratch")
+    if any(c.backend == "ray" for c in cases):
+        from .ray_backend import import_ray
+
+        import_ray()  # a clear error before any work
     for identity in range(*config.identities):  # into the disk cache, so no case pays for building heads
         cached_head(identity, config.head_detail)
-    results = []
+    runs: dict[str, list[dict]] = {c.name: [] for c in cases}
     try:
-        for case in cases:
-            if case.backend == "ray":
-                from .ray_backend import import_ray
-
-                import_ray()  # a clear error before any work
-            run = config.replace(out=str(root / case.name), backend=case.backend, workers=case.workers,
-                                 threads=case.threads, address=None)
-            results.append(_measure(case, run))
-            if progress is not None:
-                progress(results[-1])
+        for r in range(repeat):
+            for case in cases:
+                run = config.replace(out=str(folders[case.name, r]), backend=case.backend, workers=case.workers,
+                                     threads=case.threads, address=None)
+                runs[case.name].append(_measure(case, run))
+                if progress is not None:
+                    progress(runs[case.name][-1])
     finally:
         if not keep and not scratch:
             shutil.rmtree(root, ignore_errors=True)
-    return results
+    return [_combine(runs[c.name]) for c in cases]
 
 
 COLUMNS = (("name", "configuration", "{}"), ("pairs_per_s", "pairs/s", "{:.2f}"),
            ("pairs_per_s_rendering", "pairs/s excl. cluster start", "{:.2f}"),
-           ("render_share", "share in mi.render", "{:.1%}"), ("peak_rss_mib", "peak RSS MiB", "{:.0f}"),
+           ("render_share", "share in mi.render", "{:.1%}"), ("pairs_per_cpu_s", "pairs/CPU-s", "{:.3f}"), ("peak_rss_mib", "peak RSS MiB", "{:.0f}"),
            ("bytes_per_pair", "bytes/pair", "{:,}"), ("projected_50k_h", "50k pairs h", "{:.2f}"))
 
 

@@ -96,6 +96,8 @@ def _add_bench(sub) -> None:
                         "default: every local split of the cores, and ray1 where Ray is installed")
     p.add_argument("--out", default=None, metavar="DIR", help="keep the datasets in DIR (default: a temporary folder)")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the results as a JSON list to FILE")
+    p.add_argument("--repeat", type=int, default=1, metavar="R",
+                   help="rounds over all configurations, interleaved; figures are each one's medians (default 1)")
     p.add_argument("--config", default=None, help="TOML file with render settings ([render] table); flags override it")
     for flag, (name, help_text) in RENDER_FLAGS.items():
         if flag not in _RUN_FLAGS:
@@ -117,8 +119,9 @@ def _cmd_bench_render(args) -> int:
     cases = parse_cases(args.cases) if args.cases else default_cases(ray=importlib.util.find_spec("ray") is not None)
     print(f"{config.n} pairs per configuration, {config.resolution[0]}x{config.resolution[1]}, {config.spp} spp, "
           f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the start", flush=True)
-    results = bench_render(config, cases, scratch=args.out,
-                           progress=lambda r: print(f"  {r['name']}: {r['pairs_per_s']:.2f} pairs/s", flush=True))
+    results = bench_render(config, cases, scratch=args.out, repeat=args.repeat,
+                           progress=lambda r: print(f"  {r['name']}: {r['pairs_per_s']:.2f} pairs/s, load average "
+                                                    f"{os.getloadavg()[0]:.2f}", flush=True))
     print(format_table(results))
     print(f"load average {os.getloadavg()[0]:.2f} at the end")
     if args.json:
