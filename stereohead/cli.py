@@ -37,9 +37,14 @@ RENDER_FLAGS = {
     "--lighting-file": ("lighting_file", "TOML file with extra or overriding lighting presets"),
     "--variant": ("variant", "Mitsuba variant (default: cuda_ad_rgb on a GPU, else llvm_ad_rgb)"),
     "--shard-size": ("shard_size", "samples per shard file"),
-    "--workers": ("workers", "worker processes"),
+    "--workers": ("workers", "worker processes of the local backend"),
+    "--threads": ("threads", "Dr.Jit threads per worker (local default: the cores shared among the workers; "
+                             "ray default 1, and each shard task asks Ray for that many CPUs)"),
+    "--backend": ("backend", "local: worker processes on this machine; ray: shards as tasks on a Ray cluster "
+                             "(pip install 'stereohead[ray]')"),
+    "--address": ("address", "Ray cluster to join: auto or HOST:PORT (default: start a local Ray instance)"),
 }
-_INT_FIELDS = {"seed", "spp", "max_depth", "sequence_length", "shard_size", "workers"}
+_INT_FIELDS = {"seed", "spp", "max_depth", "sequence_length", "shard_size", "workers", "threads"}
 _FLOAT_FIELDS = {"baseline", "focal_length_mm", "sensor_width_mm", "camera_height", "camera_tilt"}
 
 
@@ -74,6 +79,59 @@ def _cmd_render(args) -> int:
         print(f"throughput {rate:.2f} pairs/s; loop/mi.render time ratio "
               f"{stats['loop_seconds'] / max(stats['render_seconds'], 1e-9):.3f}; "
               f"projected time for --n 50000: {50000 / rate / 3600:.1f} h")
+    return 0
+
+
+_RUN_FLAGS = ("--workers", "--threads", "--backend", "--address")  # chosen per configuration by the bench
+
+
+def _add_bench(sub) -> None:
+    bench = sub.add_parser("bench", help="measurements of this machine (bench render)")
+    group = bench.add_subparsers(dest="bench_command", required=True)
+    p = group.add_parser(
+        "render", help="pairs/s, mi.render share, peak memory and data size of each render backend and split",
+        description="Render the same small dataset with each backend and worker split this machine can run "
+                    "(local WORKERSxTHREADS splits of its cores, Ray local), each in a fresh process, and print "
+                    "pairs/s, the share of time inside mi.render, peak RSS, bytes per pair and the projected time "
+                    "for 50,000 pairs.")
+    p.add_argument("--n", type=int, default=80, help="pairs per configuration (default 80)")
+    p.add_argument("--cases", default=None, metavar="LIST",
+                   help="configurations, e.g. 1x2,2x1,ray1 (WORKERSxTHREADS local, rayT: Ray tasks of T threads); "
+                        "default: every local split of the cores, and ray1 where Ray is installed")
+    p.add_argument("--out", default=None, metavar="DIR", help="keep the datasets in DIR (default: a temporary folder)")
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the results as a JSON list to FILE")
+    p.add_argument("--repeat", type=int, default=1, metavar="R",
+                   help="rounds over all configurations, interleaved; figures are each one's medians (default 1)")
+    p.add_argument("--config", default=None, help="TOML file with render settings ([render] table); flags override it")
+    for flag, (name, help_text) in RENDER_FLAGS.items():
+        if flag not in _RUN_FLAGS:
+            kind = int if name in _INT_FIELDS else float if name in _FLOAT_FIELDS else str
+            p.add_argument(flag, dest=name, type=kind, default=10 if name == "shard_size" else None,
+                           help=help_text + (" (default 10 here)" if name == "shard_size" else ""))
+    p.set_defaults(func=_cmd_bench_render)
+
+
+def _cmd_bench_render(args) -> int:
+    import importlib.util
+    import json
+
+    from .render.bench import bench_render, default_cases, format_table, parse_cases
+    from .render.config import load_config
+
+    overrides = {name: getattr(args, name) for flag, (name, _h) in RENDER_FLAGS.items() if flag not in _RUN_FLAGS}
+    config = load_config(args.config, n=args.n, **overrides)
+    cases = parse_cases(args.cases) if args.cases else default_cases(ray=importlib.util.find_spec("ray") is not None)
+    print(f"{config.n} pairs per configuration, {config.resolution[0]}x{config.resolution[1]}, {config.spp} spp, "
+          f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the start", flush=True)
+    results = bench_render(config, cases, scratch=args.out, repeat=args.repeat,
+                           progress=lambda r: print(f"  {r['name']}: {r['pairs_per_s']:.2f} pairs/s, load average "
+                                                    f"{os.getloadavg()[0]:.2f}", flush=True))
+    print(format_table(results))
+    print(f"load average {os.getloadavg()[0]:.2f} at the end")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=2)
+        print(f"wrote {args.json}")
     return 0
 
 
@@ -217,6 +275,8 @@ TRAIN_FLAGS = {
                                               "pattern pixels per axis: (2N+1)^2 forward passes (0: off)"),
     "--seed": ("seed", int, "seed of the weights, split and batch order: same seed, same weights"),
     "--threads": ("threads", int, "torch threads (results are reproducible for a fixed count)"),
+    "--device": ("device", str, "where to train: cpu, cuda (an NVIDIA GPU; refused where torch sees none) or auto "
+                                "(the GPU when there is one); the model is saved for the CPU either way"),
 }
 
 
@@ -228,11 +288,11 @@ def add_train_config_flags(p: argparse.ArgumentParser, mirror_by_default: bool =
     """
     from dataclasses import fields
 
-    from .train.config import LOSS_UNITS, LOSSES, NETWORKS, OPTIMIZERS, SCHEDULES, TrainConfig
+    from .train.config import DEVICES, LOSS_UNITS, LOSSES, NETWORKS, OPTIMIZERS, SCHEDULES, TrainConfig
 
     defaults = {f.name: f.default for f in fields(TrainConfig)}
     choices = {"optimizer": OPTIMIZERS, "schedule": SCHEDULES, "network": NETWORKS, "loss": LOSSES,
-               "loss_units": LOSS_UNITS}
+               "loss_units": LOSS_UNITS, "device": DEVICES}
     metavars = {int: "N", float: "X", _share_or_ids: "SHARE|IDS", _widths: "A,B,C"}
     p.add_argument("--joint", action="store_true", help="one net with three outputs instead of one per angle")
     if mirror_by_default:
@@ -287,9 +347,11 @@ def _add_train(sub) -> None:
 
 def _cmd_train(args) -> int:
     from .train import load_pattern_sets, save_model, train_pose_model
+    from .train.core import resolve_device
     from .train.io import check_model_dir
 
     config = train_config_from_args(args, inputs=args.inputs)
+    resolve_device(config.device)  # a device that cannot be used is refused before any reading
     check_model_dir(args.out, args.overwrite)  # before the work, not after it
     arrays, sources = load_pattern_sets(args.data, args.inputs)
     for source in sources:
@@ -641,6 +703,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_estimate(sub)
     _add_validate(sub)
     _add_camera(sub)
+    _add_bench(sub)
     return parser
 
 
