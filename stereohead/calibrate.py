@@ -34,7 +34,8 @@ REFINE_WINDOW_SHARE = 0.35
 PAIR_MISMATCH_FACTOR = 4.0
 #: Lens models: ``cv2.CALIB_*`` flags of the single-camera and stereo calibrations.
 DISTORTION_MODELS = {"plumb_bob": 0, "radtan": cv2.CALIB_FIX_K3, "rational": cv2.CALIB_RATIONAL_MODEL}
-_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-6)
+#: Levenberg-Marquardt stops: the joint stereo refinement creeps (100 steps left fx 0.04 px short)
+_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 300, 1e-10)
 
 
 @dataclass(frozen=True)
@@ -310,6 +311,15 @@ def calibrate_stereo(left, right, board: Board, alpha: float = 0.0, max_edge_wid
     ValueError
         Too few usable pairs (naming why the others were rejected); FileNotFoundError: no images.
     """
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)  # OpenCV's parallel sums differ in the last bits from run to run: same images, same file
+    try:
+        return _calibrate(left, right, board, alpha, max_edge_width, min_views, mono_flags, progress)
+    finally:
+        cv2.setNumThreads(threads)
+
+
+def _calibrate(left, right, board, alpha, max_edge_width, min_views, mono_flags, progress) -> CalibrationResult:
     pairs, rejected = pair_images(left, right)
     views, bad, size = _views(pairs, board, max_edge_width, progress)
     rejected += bad

@@ -175,3 +175,31 @@ def test_real_pairs_through_the_command(tmp_path, capsys):
     assert main(["calibrate", "--left", str(REAL / "left*.jpg"), "--right", str(REAL / "right*.jpg"),
                  "--square", "0.025", "--out", str(rig_path), "--quiet"]) == 2
     assert "exists" in capsys.readouterr().err and rig_path.read_bytes() == before
+
+
+@pytest.mark.parametrize("orientation", ["horizontal", "vertical"])
+def test_rectify_command_aligns_the_pairs(tmp_path, orientation):
+    board = Board(9, 6, 0.03)
+    raw = tmp_path / "raw"
+    raw.mkdir()
+    _views(raw, board, orientation, n=7, seed=2)
+    rig_path = tmp_path / "rig.json"
+    assert main(["calibrate", "--left", str(raw / "left*.png"), "--right", str(raw / "right*.png"),
+                 "--square", "0.03", "--out", str(rig_path), "--quiet"]) == 0
+    out = tmp_path / "rect"
+    assert main(["rectify", "--rig", str(rig_path), "--left", str(raw / "left*.png"), "--right",
+                 str(raw / "right*.png"), "--out", str(out), "--quiet"]) == 0
+    rig = load_rig(out / "rig.json")
+    assert rig == load_rig(rig_path) and load_calibration(out / "rig.json") is None
+    axis = 1 if orientation == "horizontal" else 0  # rows line up, or columns for a vertical rig
+    for k in range(7):
+        a, b = (detect_board(cv2.imread(str(out / side / f"{side}{k:02d}.png"), cv2.IMREAD_GRAYSCALE), board)
+                for side in ("left", "right"))
+        assert a.found and b.found
+        ca, cb = a.corners, b.corners
+        if np.dot(ca[-1] - ca[0], cb[-1] - cb[0]) < 0:
+            cb = cb[::-1]
+        assert np.abs(ca[:, axis] - cb[:, axis]).max() < 0.3
+        assert (ca[:, 1 - axis] - cb[:, 1 - axis]).min() > 0  # the disparity is positive: x_second < x_first
+    assert main(["rectify", "--rig", str(out / "rig.json"), "--left", str(raw / "left*.png"), "--right",
+                 str(raw / "right*.png"), "--out", str(tmp_path / "again"), "--quiet"]) == 2
