@@ -311,6 +311,8 @@ def calibrate_stereo(left, right, board: Board, alpha: float = 0.0, max_edge_wid
     ValueError
         Too few usable pairs (naming why the others were rejected); FileNotFoundError: no images.
     """
+    if min_views < 3:
+        raise ValueError(f"min_views must be at least 3 (a stereo calibration needs several board poses), got {min_views}")
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)  # OpenCV's parallel sums differ in the last bits from run to run: same images, same file
     try:

@@ -465,7 +465,8 @@ def _add_camera(sub) -> None:
     c.add_argument("--from", dest="from_format", choices=FORMATS, default=None, help="input format")
     c.add_argument("--to", dest="to_format", choices=FORMATS, default=None, help="output format")
     c.add_argument("--resolution", default=None, metavar="WxH",
-                   help="ZED input: which of the file's resolutions (default: HD, 1280x720)")
+                   help="image size: which of a ZED file's resolutions (default HD, 1280x720); the size of OpenCV "
+                        "stereo files, which hold none")
     c.add_argument("--alpha", type=float, default=0.0, help="rectification scaling of a raw calibration (default 0)")
     c.add_argument("--overwrite", action="store_true", help="replace existing output files")
     c.set_defaults(func=_cmd_rig_convert)

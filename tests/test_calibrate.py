@@ -11,9 +11,8 @@ from stereohead.calibrate import Board, calibrate_stereo, detect_board, pair_ima
 from stereohead.cli import main
 from stereohead.rigfile import load_calibration, load_rig
 
-REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "stereo-calibration"
-if not REAL.is_dir():
-    REAL = Path("/work/shared/data/stereo-calibration")
+#: The real pairs, read from ../shared/data/ beside the project root (not shipped with it)
+REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "stereo-calibration"
 
 SIZE = (480, 360)
 TEX_PER_UNIT = 40 / 0.03  # texture pixels per metre: 40 per 3 cm square

@@ -12,9 +12,8 @@ from stereohead.rig import StereoRig
 from stereohead.rigfile import StereoCalibration, load_calibration, load_rig, save_rig
 from stereohead.rigformats import detect_format, read_calibration, write_calibration
 
-REAL = Path("/work/shared/data/stereo-calibration")
-_LOCAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "stereo-calibration"
-REAL = _LOCAL if _LOCAL.is_dir() else REAL
+#: The real pairs, read from ../shared/data/ beside the project root (not shipped with it)
+REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "stereo-calibration"
 
 # A Stereolabs factory file as calib.stereolabs.com serves it (values of a ZED 2i, HD section only)
 ZED_CONF = """[LEFT_CAM_HD]
