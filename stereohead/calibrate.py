@@ -26,9 +26,10 @@ from .rigfile import StereoCalibration
 __all__ = ["DISTORTION_MODELS", "Board", "BoardView", "CalibrationResult", "detect_board", "edge_width", "pair_images",
            "calibrate_stereo", "rectified_line_error"]
 
-#: A corner is refined in a window reaching at most this share of the distance to its nearest
-#: neighbour: the window must hold the corner's own four squares, never a neighbouring corner.
-REFINE_WINDOW_SHARE = 0.35
+#: A corner is refined in a window reaching this share of the distance to its nearest neighbour:
+#: well inside the corner's own four squares (on the real sample pairs 0.4 let windows catch
+#: neighbouring edges; OpenCV's sample's fixed 11 px gives 0.45 px RMS there, this 0.20 px).
+REFINE_WINDOW_SHARE = 0.3
 #: Views whose stereo reprojection error exceeds this many times the median view's error in one
 #: camera alone (and 1 px) are taken for pairs whose images were not taken at the same moment.
 PAIR_MISMATCH_FACTOR = 4.0
