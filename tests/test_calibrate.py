@@ -46,13 +46,26 @@ def _texture(board: Board):
     return img.astype(np.float32), offset
 
 
+_RAYS: dict = {}
+
+
+def _rays(K, D) -> np.ndarray:
+    """(H*W, 3) viewing rays of the pixel centres of a camera with distortion (cached per camera)."""
+    key = (np.asarray(K).tobytes(), np.asarray(D).tobytes())
+    if key not in _RAYS:
+        w, h = SIZE
+        u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+        pix = np.stack([u.ravel(), v.ravel()], -1).reshape(-1, 1, 2)
+        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
+        xy = cv2.undistortPointsIter(pix, K, D, None, None, criteria).reshape(-1, 2)
+        _RAYS[key] = np.concatenate([xy, np.ones((len(xy), 1))], 1)
+    return _RAYS[key]
+
+
 def _render(texture, offset, K, D, R_board, t_board, rng):
     """The camera's image of the board at pose (R_board, t_board) in the camera frame, with sensor noise."""
     w, h = SIZE
-    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
-    pix = np.stack([u.ravel(), v.ravel()], -1).reshape(-1, 1, 2)
-    xy = cv2.undistortPointsIter(pix, K, D, None, None, (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10))
-    d = np.concatenate([xy.reshape(-1, 2), np.ones((xy.shape[0], 1))], 1)
+    d = _rays(K, D)
     n = R_board[:, 2]
     s = (t_board @ n) / (d @ n)
     local = (s[:, None] * d - t_board) @ R_board  # board frame
@@ -97,14 +110,19 @@ def test_synthetic_chessboard_recovers_the_camera(tmp_path, orientation):
     assert rep["rectified_row_error_px"]["mean"] < 0.1
 
 
-def test_synthetic_charuco(tmp_path):
+def test_synthetic_charuco_through_the_command(tmp_path):
     board = Board(7, 5, 0.045, kind="charuco", marker=0.03)
     (K1, _), _, _, T = _views(tmp_path, board, n=8, seed=3)
-    result = calibrate_stereo(str(tmp_path / "left*.png"), str(tmp_path / "right*.png"), board)
-    assert len(result.report["views_used"]) == 8
-    assert result.report["stereo_rms_px"] < 0.3
-    np.testing.assert_allclose(result.calibration.K1, K1, rtol=0.01, atol=1.5)
-    assert result.calibration.rectified_rig().baseline == pytest.approx(np.linalg.norm(T), rel=0.01)
+    assert main(["calibrate", "--left", str(tmp_path / "left*.png"), "--right", str(tmp_path / "right*.png"),
+                 "--charuco", "--board", "7x5", "--square", "0.045", "--marker", "0.03", "--dictionary",
+                 "DICT_5X5_100", "--out", str(tmp_path / "rig.json"), "--report", str(tmp_path / "rep"),
+                 "--quiet"]) == 0
+    rep = json.loads((tmp_path / "rep" / "calibration.json").read_text())
+    assert len(rep["views_used"]) == 8 and rep["board"]["kind"] == "charuco"
+    assert rep["stereo_rms_px"] < 0.3
+    cal = load_calibration(tmp_path / "rig.json")
+    np.testing.assert_allclose(cal.K1, K1, rtol=0.01, atol=1.5)
+    assert load_rig(tmp_path / "rig.json").baseline == pytest.approx(np.linalg.norm(T), rel=0.01)
 
 
 def test_bad_views_are_rejected_with_their_reason(tmp_path):
