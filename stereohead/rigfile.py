@@ -106,7 +106,7 @@ def _array(value, key: str, where: str) -> np.ndarray:
     return a
 
 
-@dataclass
+@dataclass(eq=False)  # arrays: compare their fields with numpy, not ==
 class StereoCalibration:
     """A calibrated stereo camera: raw intrinsics, distortion and extrinsics, and their rectification.
 
