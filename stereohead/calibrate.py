@@ -26,15 +26,17 @@ from .rigfile import StereoCalibration
 __all__ = ["DISTORTION_MODELS", "Board", "BoardView", "CalibrationResult", "detect_board", "edge_width", "pair_images",
            "calibrate_stereo", "rectified_line_error"]
 
-#: A corner is refined in a window reaching at most this share of the distance to its nearest
-#: neighbour: the window must hold the corner's own four squares, never a neighbouring corner.
-REFINE_WINDOW_SHARE = 0.35
+#: A corner is refined in a window reaching this share of the distance to its nearest neighbour:
+#: well inside the corner's own four squares (on the real sample pairs 0.4 let windows catch
+#: neighbouring edges; OpenCV's sample's fixed 11 px gives 0.45 px RMS there, this 0.20 px).
+REFINE_WINDOW_SHARE = 0.3
 #: Views whose stereo reprojection error exceeds this many times the median view's error in one
 #: camera alone (and 1 px) are taken for pairs whose images were not taken at the same moment.
 PAIR_MISMATCH_FACTOR = 4.0
 #: Lens models: ``cv2.CALIB_*`` flags of the single-camera and stereo calibrations.
 DISTORTION_MODELS = {"plumb_bob": 0, "radtan": cv2.CALIB_FIX_K3, "rational": cv2.CALIB_RATIONAL_MODEL}
-_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-6)
+#: Levenberg-Marquardt stops: the joint stereo refinement creeps (100 steps left fx 0.04 px short)
+_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 300, 1e-10)
 
 
 @dataclass(frozen=True)
@@ -310,6 +312,17 @@ def calibrate_stereo(left, right, board: Board, alpha: float = 0.0, max_edge_wid
     ValueError
         Too few usable pairs (naming why the others were rejected); FileNotFoundError: no images.
     """
+    if min_views < 3:
+        raise ValueError(f"min_views must be at least 3 (a stereo calibration needs several board poses), got {min_views}")
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)  # OpenCV's parallel sums differ in the last bits from run to run: same images, same file
+    try:
+        return _calibrate(left, right, board, alpha, max_edge_width, min_views, mono_flags, progress)
+    finally:
+        cv2.setNumThreads(threads)
+
+
+def _calibrate(left, right, board, alpha, max_edge_width, min_views, mono_flags, progress) -> CalibrationResult:
     pairs, rejected = pair_images(left, right)
     views, bad, size = _views(pairs, board, max_edge_width, progress)
     rejected += bad

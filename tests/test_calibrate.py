@@ -11,9 +11,8 @@ from stereohead.calibrate import Board, calibrate_stereo, detect_board, pair_ima
 from stereohead.cli import main
 from stereohead.rigfile import load_calibration, load_rig
 
-REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "stereo-calibration"
-if not REAL.is_dir():
-    REAL = Path("/work/shared/data/stereo-calibration")
+#: The real pairs, read from ../shared/data/ beside the project root (not shipped with it)
+REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "stereo-calibration"
 
 SIZE = (480, 360)
 TEX_PER_UNIT = 40 / 0.03  # texture pixels per metre: 40 per 3 cm square
@@ -47,13 +46,26 @@ def _texture(board: Board):
     return img.astype(np.float32), offset
 
 
+_RAYS: dict = {}
+
+
+def _rays(K, D) -> np.ndarray:
+    """(H*W, 3) viewing rays of the pixel centres of a camera with distortion (cached per camera)."""
+    key = (np.asarray(K).tobytes(), np.asarray(D).tobytes())
+    if key not in _RAYS:
+        w, h = SIZE
+        u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+        pix = np.stack([u.ravel(), v.ravel()], -1).reshape(-1, 1, 2)
+        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
+        xy = cv2.undistortPointsIter(pix, K, D, None, None, criteria).reshape(-1, 2)
+        _RAYS[key] = np.concatenate([xy, np.ones((len(xy), 1))], 1)
+    return _RAYS[key]
+
+
 def _render(texture, offset, K, D, R_board, t_board, rng):
     """The camera's image of the board at pose (R_board, t_board) in the camera frame, with sensor noise."""
     w, h = SIZE
-    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
-    pix = np.stack([u.ravel(), v.ravel()], -1).reshape(-1, 1, 2)
-    xy = cv2.undistortPointsIter(pix, K, D, None, None, (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10))
-    d = np.concatenate([xy.reshape(-1, 2), np.ones((xy.shape[0], 1))], 1)
+    d = _rays(K, D)
     n = R_board[:, 2]
     s = (t_board @ n) / (d @ n)
     local = (s[:, None] * d - t_board) @ R_board  # board frame
@@ -98,14 +110,19 @@ def test_synthetic_chessboard_recovers_the_camera(tmp_path, orientation):
     assert rep["rectified_row_error_px"]["mean"] < 0.1
 
 
-def test_synthetic_charuco(tmp_path):
+def test_synthetic_charuco_through_the_command(tmp_path):
     board = Board(7, 5, 0.045, kind="charuco", marker=0.03)
     (K1, _), _, _, T = _views(tmp_path, board, n=8, seed=3)
-    result = calibrate_stereo(str(tmp_path / "left*.png"), str(tmp_path / "right*.png"), board)
-    assert len(result.report["views_used"]) == 8
-    assert result.report["stereo_rms_px"] < 0.3
-    np.testing.assert_allclose(result.calibration.K1, K1, rtol=0.01, atol=1.5)
-    assert result.calibration.rectified_rig().baseline == pytest.approx(np.linalg.norm(T), rel=0.01)
+    assert main(["calibrate", "--left", str(tmp_path / "left*.png"), "--right", str(tmp_path / "right*.png"),
+                 "--charuco", "--board", "7x5", "--square", "0.045", "--marker", "0.03", "--dictionary",
+                 "DICT_5X5_100", "--out", str(tmp_path / "rig.json"), "--report", str(tmp_path / "rep"),
+                 "--quiet"]) == 0
+    rep = json.loads((tmp_path / "rep" / "calibration.json").read_text())
+    assert len(rep["views_used"]) == 8 and rep["board"]["kind"] == "charuco"
+    assert rep["stereo_rms_px"] < 0.3
+    cal = load_calibration(tmp_path / "rig.json")
+    np.testing.assert_allclose(cal.K1, K1, rtol=0.01, atol=1.5)
+    assert load_rig(tmp_path / "rig.json").baseline == pytest.approx(np.linalg.norm(T), rel=0.01)
 
 
 def test_bad_views_are_rejected_with_their_reason(tmp_path):
@@ -175,3 +192,31 @@ def test_real_pairs_through_the_command(tmp_path, capsys):
     assert main(["calibrate", "--left", str(REAL / "left*.jpg"), "--right", str(REAL / "right*.jpg"),
                  "--square", "0.025", "--out", str(rig_path), "--quiet"]) == 2
     assert "exists" in capsys.readouterr().err and rig_path.read_bytes() == before
+
+
+@pytest.mark.parametrize("orientation", ["horizontal", "vertical"])
+def test_rectify_command_aligns_the_pairs(tmp_path, orientation):
+    board = Board(9, 6, 0.03)
+    raw = tmp_path / "raw"
+    raw.mkdir()
+    _views(raw, board, orientation, n=7, seed=2)
+    rig_path = tmp_path / "rig.json"
+    assert main(["calibrate", "--left", str(raw / "left*.png"), "--right", str(raw / "right*.png"),
+                 "--square", "0.03", "--out", str(rig_path), "--quiet"]) == 0
+    out = tmp_path / "rect"
+    assert main(["rectify", "--rig", str(rig_path), "--left", str(raw / "left*.png"), "--right",
+                 str(raw / "right*.png"), "--out", str(out), "--quiet"]) == 0
+    rig = load_rig(out / "rig.json")
+    assert rig == load_rig(rig_path) and load_calibration(out / "rig.json") is None
+    axis = 1 if orientation == "horizontal" else 0  # rows line up, or columns for a vertical rig
+    for k in range(7):
+        a, b = (detect_board(cv2.imread(str(out / side / f"{side}{k:02d}.png"), cv2.IMREAD_GRAYSCALE), board)
+                for side in ("left", "right"))
+        assert a.found and b.found
+        ca, cb = a.corners, b.corners
+        if np.dot(ca[-1] - ca[0], cb[-1] - cb[0]) < 0:
+            cb = cb[::-1]
+        assert np.abs(ca[:, axis] - cb[:, axis]).max() < 0.3
+        assert (ca[:, 1 - axis] - cb[:, 1 - axis]).min() > 0  # the disparity is positive: x_second < x_first
+    assert main(["rectify", "--rig", str(out / "rig.json"), "--left", str(raw / "left*.png"), "--right",
+                 str(raw / "right*.png"), "--out", str(tmp_path / "again"), "--quiet"]) == 2
