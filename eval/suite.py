@@ -19,7 +19,8 @@ from pathlib import Path
 __all__ = ["SUITE", "SUITE_VERSION", "default_suite_dir", "render_suite"]
 
 SUITE_VERSION = 1
-_COMMON = {"identities": "1000:1020", "lighting": "daylight,neon,side-lamp", "lux": "230,110,35"}
+# Small shards, so that a suite still being rendered can already be scored on its complete shards.
+_COMMON = {"identities": "1000:1020", "lighting": "daylight,neon,side-lamp", "lux": "230,110,35", "shard_size": 25}
 #: name -> render settings (the keys of ``stereohead render``'s config).
 SUITE = {
     "portrait-random": {**_COMMON, "n": 150, "seed": 101, "scenario": "portrait", "resolution": "320x240"},
