@@ -46,8 +46,8 @@ class FilterSettings:
         Standard deviation of the unknown velocity when a track starts, deg/s.
     """
 
-    acceleration: float = 600.0
-    measurement: float = 6.0
+    acceleration: float = 400.0
+    measurement: float = 13.0
     fps: float = 25.0
     max_predicted: int = 5
     initial_velocity: float = 60.0
