@@ -32,12 +32,16 @@ Figures per configuration (one dict each, also the ``--json`` objects):
     count once per process, so this is an upper bound).
 ``bytes_per_pair``
     Shard bytes in the dataset over the pairs.
+``data_sha256``
+    SHA-256 over the shard checksums of the manifest: configurations that agree
+    wrote byte-identical datasets.
 ``projected_50k_h``
     Hours for ``--n 50000`` at ``pairs_per_s_rendering``.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import multiprocessing as mp
 import os
@@ -175,6 +179,12 @@ def _run_case(config: RenderConfig, queue) -> None:
         queue.put(("error", f"{type(exc).__name__}: {exc}"))
 
 
+def _data_digest(manifest: dict) -> str:
+    """SHA-256 over the manifest's shard checksums in shard order: equal digests, byte-identical shards."""
+    shards = sorted(manifest["shards"].values(), key=lambda r: r["index"])
+    return hashlib.sha256("\n".join(f"{r['index']}:{r['sha256']}" for r in shards).encode()).hexdigest()
+
+
 def _measure(case: BenchCase, config: RenderConfig) -> dict:
     ctx = mp.get_context("spawn")  # a fresh interpreter: nothing loaded, Dr.Jit's pool untouched
     queue = ctx.Queue()
@@ -204,6 +214,7 @@ def _measure(case: BenchCase, config: RenderConfig) -> dict:
         "peak_rss_mib": round(peak / 2**20, 1),
         "cpu_s": round(cpu_s, 1), "pairs_per_cpu_s": round(n / cpu_s, 4) if cpu_s else None,
         "bytes_per_pair": round(sum(r["bytes"] for r in manifest["shards"].values()) / n),
+        "data_sha256": _data_digest(manifest),
         "projected_50k_h": round(50000 / rate / 3600, 2),
     }
 
@@ -281,7 +292,8 @@ def bench_render(config: RenderConfig, cases: list[BenchCase], scratch: str | os
 COLUMNS = (("name", "configuration", "{}"), ("pairs_per_s", "pairs/s", "{:.2f}"),
            ("pairs_per_s_rendering", "pairs/s excl. cluster start", "{:.2f}"),
            ("render_share", "share in mi.render", "{:.1%}"), ("pairs_per_cpu_s", "pairs/CPU-s", "{:.3f}"), ("peak_rss_mib", "peak RSS MiB", "{:.0f}"),
-           ("bytes_per_pair", "bytes/pair", "{:,}"), ("projected_50k_h", "50k pairs h", "{:.2f}"))
+           ("bytes_per_pair", "bytes/pair", "{:,}"), ("projected_50k_h", "50k pairs h", "{:.2f}"),
+           ("data_sha256", "data sha256", "{:.12}"))
 
 
 def format_table(results: list[dict]) -> str:

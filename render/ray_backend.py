@@ -62,9 +62,9 @@ def import_ray():
 def ray_threads(config: RenderConfig) -> int:
     """Dr.Jit threads (and Ray CPUs) per shard task: ``config.threads``, else 1.
 
-    One thread per task lets Ray fill every core of every node with its own task;
-    on a 2-core machine that split is as fast as two threads in one process
-    (``docs/benchmarks.md``).
+    One thread per task lets Ray fill every core of every node with its own task,
+    whatever the nodes' core counts; on the 2-core machine, tasks of 1 and 2
+    threads rendered 0.67 and 0.62 pairs/s under the same load (docs/benchmarks.md).
     """
     return config.threads or 1
 

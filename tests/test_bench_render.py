@@ -41,6 +41,7 @@ def test_bench_render_measures_each_configuration(tmp_path, capsys, mi):
     a = json.loads((tmp_path / "scratch" / "local-1x2" / "manifest.json").read_text())["shards"]
     b = json.loads((tmp_path / "scratch" / "local-2x1" / "manifest.json").read_text())["shards"]
     assert {k: v["sha256"] for k, v in a.items()} == {k: v["sha256"] for k, v in b.items()}
+    assert rows[0]["data_sha256"] == rows[1]["data_sha256"]
     table = capsys.readouterr().out
     assert "local-1x2" in table and "pairs/s" in table and "50k pairs h" in table
     assert main(["bench", "render", "--n", "4", "--cases", "1x2", "--out", str(tmp_path / "scratch")]) == 2
