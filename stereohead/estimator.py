@@ -236,8 +236,19 @@ class Estimator:
                     raise ValueError("backend 'onnx' needs onnxruntime (pip install onnxruntime)") from None
         import torch
 
-        torch.set_num_threads(threads)
-        self._predict = self.model.predict
+        model = self.model
+
+        def predict(patterns: np.ndarray) -> np.ndarray:
+            # torch's thread count is process-wide: set it for this call only, so that an
+            # estimator does not change how the rest of the program computes
+            before = torch.get_num_threads()
+            torch.set_num_threads(threads)
+            try:
+                return model.predict(patterns)
+            finally:
+                torch.set_num_threads(before)
+
+        self._predict = predict
         return "torch"
 
     def reset(self) -> None:

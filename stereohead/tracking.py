@@ -47,7 +47,7 @@ class FilterSettings:
     """
 
     acceleration: float = 400.0
-    measurement: float = 13.0
+    measurement: float = 8.0
     fps: float = 25.0
     max_predicted: int = 5
     initial_velocity: float = 60.0
