@@ -405,45 +405,113 @@ def _cmd_evaluate(args) -> int:
 def _add_estimate(sub) -> None:
     from .estimator import BACKENDS, METHODS
 
-    p = sub.add_parser("estimate", help="estimate head poses from stereo pairs (a CSV row per frame)",
+    p = sub.add_parser("estimate", help="estimate head poses from stereo pairs or cameras (a row per frame)",
                        description="Run the full estimator (disparity, head detection, pattern, pose network, "
-                                   "Kalman filter) over rectified stereo pairs.")
+                                   "Kalman filter) over stereo pairs: a rendered dataset, image files, cameras "
+                                   "or videos. Camera and video runs need a model with a passing validation "
+                                   "record (stereohead validate MODEL) unless --unvalidated.")
     p.add_argument("source", nargs="?", default=None, help="rendered dataset folder (its rig is used)")
     p.add_argument("--left", default=None, help="glob of left images, e.g. 'cam/left*.png' (with --right, --rig)")
     p.add_argument("--right", default=None, help="glob of right images, paired with --left in sorted order")
-    p.add_argument("--rig", default=None, help="rig file (stereohead rig JSON) or dataset folder whose rig to use")
+    p.add_argument("--camera", default=None, metavar="DEV[,DEV]",
+                   help="live cameras: two devices left,right (e.g. 0,1), or one with --side-by-side; a device "
+                        "is a number, a /dev path or a stream URL")
+    p.add_argument("--side-by-side", action="store_true",
+                   help="with --camera: one device delivering left and right side by side in each frame")
+    p.add_argument("--video-pair", nargs=2, default=None, metavar=("LEFT", "RIGHT"), help="left and right video files")
+    p.add_argument("--side-by-side-video", default=None, metavar="VIDEO",
+                   help="one video file with left and right side by side")
+    p.add_argument("--rig", default=None, help="rig file (stereohead rig JSON) or dataset folder whose rig to use; "
+                                               "camera and video frames are rectified with its calibration")
+    p.add_argument("--rectified", action="store_true",
+                   help="camera/video frames are already rectified (renders, on-board rectification): "
+                        "take them as they are")
     p.add_argument("--model", default=None, help="model folder (default: the recommended model that ships)")
+    p.add_argument("--unvalidated", action="store_true",
+                   help="run a camera/video source with a model that has no passing validation record")
     p.add_argument("--method", choices=METHODS, default="network",
                    help="network: the pose network; cog: the second paper's centre-of-gravity yaw (pan only)")
     p.add_argument("--filter", choices=("kalman", "none"), default="kalman", help="Kalman filter over time")
     p.add_argument("--backend", choices=BACKENDS, default="auto", help="how the network runs (auto: onnxruntime)")
-    p.add_argument("--out", default="poses.csv", help="CSV file (default poses.csv)")
+    p.add_argument("--out", default="poses.csv",
+                   help="CSV file (default poses.csv); '-' (or a .jsonl file) streams JSON lines, one per frame")
     p.add_argument("--video", default=None, help="also write the annotated frames to this .mp4")
-    p.add_argument("--fps", type=float, default=25.0, help="frame rate of the sequence (filter and video)")
+    p.add_argument("--view", choices=("rerun",), default=None,
+                   help="live view in the Rerun viewer (pip install 'stereohead[view]')")
+    p.add_argument("--view-save", default=None, metavar="F.rrd",
+                   help="with --view rerun: save the view to this .rrd file instead of opening the viewer")
+    p.add_argument("--fps", type=float, default=None,
+                   help="frame rate of the sequence (filter and video; default: the video's own, else 25)")
+    p.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_estimate)
 
 
 def _cmd_estimate(args) -> int:
-    from .estimator import Estimator, as_rig
+    from .estimator import Estimator, as_rig, resolve_model_dir
     from .outputs import run_estimator
     from .sources import DatasetFrames, ImagePairFrames
     from .tracking import FilterSettings
 
-    if (args.source is None) == (args.left is None and args.right is None):
-        raise ValueError("give either a dataset folder or --left GLOB --right GLOB --rig RIG")
+    inputs = {"a dataset folder": args.source is not None, "--left/--right": bool(args.left or args.right),
+              "--camera": args.camera is not None, "--video-pair": args.video_pair is not None,
+              "--side-by-side-video": args.side_by_side_video is not None}
+    chosen = [k for k, v in inputs.items() if v]
+    if len(chosen) != 1:
+        raise ValueError("give one input: a dataset folder, --left GLOB --right GLOB --rig RIG, --camera DEV[,DEV], "
+                         "--video-pair L R or --side-by-side-video V" + (f" (got {' and '.join(chosen)})" if chosen else ""))
+    if args.side_by_side and args.camera is None:
+        raise ValueError("--side-by-side goes with --camera (for a file use --side-by-side-video)")
+    if args.view_save and not args.view:
+        raise ValueError("--view-save needs --view rerun")
+    if args.max_frames is not None and args.max_frames < 1:
+        raise ValueError(f"--max-frames must be at least 1, got {args.max_frames}")
+    view = None
+    if args.view == "rerun":
+        from .liveview import import_rerun
+
+        import_rerun()  # the missing extra is one line, before any camera is opened
+    live = args.camera is not None or args.video_pair is not None or args.side_by_side_video is not None
     if args.source is not None:
         source = DatasetFrames(args.source)
         rig = as_rig(args.rig) if args.rig else source.rig
-    else:
+    elif not live:
         if args.left is None or args.right is None or args.rig is None:
             raise ValueError("image pairs need all three of --left GLOB, --right GLOB and --rig RIG")
         rig = as_rig(args.rig)
         source = ImagePairFrames(args.left, args.right, rig)
-    filter_ = FilterSettings(fps=args.fps) if args.filter == "kalman" else False
-    est = Estimator.load(args.model, rig, method=args.method, filter=filter_, backend=args.backend)
-    stats = run_estimator(est, source, args.out, video=args.video, fps=args.fps, progress=not args.quiet)
-    done = f"{stats['frames']} frame(s) in {args.out}"
+    else:
+        from .capture import live_rig
+
+        rig, calibration = live_rig(args.rig, args.rectified)
+    model_dir = None if args.method == "cog" else resolve_model_dir(args.model)
+    if live and model_dir is not None:
+        _validation_gate(model_dir, rig, args.unvalidated)
+    if live:
+        from .capture import camera_frames, parse_devices, side_by_side_video_frames, video_pair_frames
+
+        if args.camera is not None:
+            source = camera_frames(parse_devices(args.camera), rig, side_by_side=args.side_by_side,
+                                   calibration=calibration)
+        elif args.video_pair is not None:
+            source = video_pair_frames(*args.video_pair, rig, calibration=calibration)
+        else:
+            source = side_by_side_video_frames(args.side_by_side_video, rig, calibration=calibration)
+    try:
+        fps = args.fps or getattr(source, "fps", None) or 25.0
+        filter_ = FilterSettings(fps=fps) if args.filter == "kalman" else False
+        est = Estimator.load(model_dir, rig, method=args.method, filter=filter_, backend=args.backend)
+        if args.view == "rerun":
+            from .liveview import RerunView
+
+            view = RerunView(rig, save=args.view_save)
+    except BaseException:
+        source.close()
+        raise
+    stats = run_estimator(est, source, args.out, video=args.video, fps=fps, progress=not args.quiet, view=view,
+                          max_frames=args.max_frames)
+    where = "standard output" if args.out == "-" else args.out
+    done = f"{stats['frames']} frame(s) in {where}"
     if args.video:
         done += f" and {args.video}"
     if stats["error"]:
@@ -452,9 +520,26 @@ def _cmd_estimate(args) -> int:
         print(f"interrupted: {done}", file=sys.stderr)
         return 130
     rate = stats["frames"] / max(stats["seconds"], 1e-9)
+    dropped = f", {stats['dropped']} dropped" if live else ""
     print(f"{done}; head found in {stats['found']} ({stats['found'] / max(stats['frames'], 1):.1%}); "
-          f"{rate:.1f} frames/s ({est.method}, {est.backend})", file=sys.stderr)
+          f"{rate:.1f} frames/s{dropped} ({est.method}, {est.backend})", file=sys.stderr)
     return 0
+
+
+def _validation_gate(model_dir, rig, unvalidated: bool) -> None:
+    """Camera and video runs: refuse a model without a passing validation record, warn on another rig."""
+    from .validation import NotValidatedError, check_validated, rig_differences
+
+    try:
+        record = check_validated(model_dir)
+    except NotValidatedError as exc:
+        if not unvalidated:
+            raise
+        print(f"stereohead estimate: warning: {model_dir} has no passing validation record; running it "
+              "anyway (--unvalidated)", file=sys.stderr)
+        return
+    for line in rig_differences(record, rig):
+        print(f"stereohead estimate: warning: the model was validated for another camera: {line}", file=sys.stderr)
 
 
 def _add_validate(sub) -> None:

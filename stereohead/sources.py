@@ -35,6 +35,9 @@ class Frame:
         (None: one sequence throughout).
     name : str
         Where the frame came from (file names, dataset index), for messages.
+    timestamp : float or None
+        Seconds: capture time (Unix time) for a camera, position in the file for a video;
+        None where the source has no clock (the run then counts ``index / fps``).
     """
 
     index: int
@@ -42,18 +45,33 @@ class Frame:
     right: np.ndarray
     sequence: int | None = None
     name: str = ""
+    timestamp: float | None = None
 
 
 class FrameSource:
-    """A sized iterable of :class:`Frame` with the rig its pairs come from (None: unknown)."""
+    """An iterable of :class:`Frame` with the rig its pairs come from (None: unknown).
+
+    ``dropped`` counts frames a live source delivered but skipped because the
+    estimator was still busy (always 0 for files); ``fps`` is the source's own
+    frame rate where it has one.
+    """
 
     rig: StereoRig | None = None
+    dropped: int = 0
+    fps: float | None = None
 
     def __len__(self) -> int:
         raise NotImplementedError
 
     def __iter__(self) -> Iterator[Frame]:
         raise NotImplementedError
+
+    def total(self) -> int | None:
+        """How many frames to expect (None: a live stream, no end known)."""
+        return len(self)
+
+    def close(self) -> None:
+        """Release devices and files (nothing to do for folders of images)."""
 
 
 class DatasetFrames(FrameSource):
