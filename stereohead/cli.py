@@ -514,15 +514,16 @@ def _cmd_estimate(args) -> int:
     done = f"{stats['frames']} frame(s) in {where}"
     if args.video:
         done += f" and {args.video}"
+    if live:
+        done += f" ({stats['dropped']} dropped while busy)"
     if stats["error"]:
         raise ValueError(f"{stats['error']}; {done} (those before it)")
     if stats["interrupted"]:
         print(f"interrupted: {done}", file=sys.stderr)
         return 130
     rate = stats["frames"] / max(stats["seconds"], 1e-9)
-    dropped = f", {stats['dropped']} dropped" if live else ""
     print(f"{done}; head found in {stats['found']} ({stats['found'] / max(stats['frames'], 1):.1%}); "
-          f"{rate:.1f} frames/s{dropped} ({est.method}, {est.backend})", file=sys.stderr)
+          f"{rate:.1f} frames/s ({est.method}, {est.backend})", file=sys.stderr)
     return 0
 
 

@@ -166,7 +166,7 @@ def run_estimator(estimator: Estimator, source: FrameSource, out: str | os.PathL
     bar = tqdm(total=total, desc="estimate", unit="frame", disable=not progress, dynamic_ncols=True,
                file=sys.stderr)
     t0 = time.perf_counter()
-    shown = t0
+    shown = t0 - 1.0  # the first frame shows the figures at once
     sequence = object()
     try:
         for frame in source:
