@@ -25,6 +25,7 @@ before it have been delivered, so the outputs hold every good frame.
 from __future__ import annotations
 
 import os
+import queue
 import threading
 import time
 from pathlib import Path
@@ -167,6 +168,46 @@ class _Newest:
         self._thread.join(timeout=2.0)
 
 
+class _Ahead:
+    """A reader thread that prepares the next few items while the estimator works on this one.
+
+    For files: nothing is dropped; the bounded queue (``depth`` items) keeps memory
+    fixed. OpenCV releases the GIL while it decodes and remaps, so on a machine
+    with a core to spare this hides the decoding and rectification time.
+    """
+
+    def __init__(self, produce: Callable, depth: int = 2):
+        self._produce, self._queue = produce, queue.Queue(maxsize=depth)
+        self._stop = False
+        self._thread = threading.Thread(target=self._run, name="stereohead-read-ahead", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop:
+            try:
+                item = self._produce()
+            except Exception as exc:
+                item = exc
+            while not self._stop:
+                try:
+                    self._queue.put(item, timeout=0.1)
+                    break
+                except queue.Full:
+                    continue
+            if item is None or isinstance(item, Exception):
+                return
+
+    def take(self):
+        item = self._queue.get()
+        if isinstance(item, Exception):
+            raise item
+        return item
+
+    def stop(self) -> None:
+        self._stop = True
+        self._thread.join(timeout=2.0)
+
+
 class CaptureFrames(FrameSource):
     """Stereo frames from one or two capture objects (``cv2.VideoCapture`` or anything with ``read()``).
 
@@ -189,6 +230,8 @@ class CaptureFrames(FrameSource):
         in order, timestamps are positions in the file.
     timeout_s : float
         Live only: how long a camera may deliver nothing before it is taken as gone.
+    read_ahead : bool
+        Files only: decode and rectify the next frames on a second thread (default on).
 
     Raises
     ------
@@ -197,7 +240,7 @@ class CaptureFrames(FrameSource):
     """
 
     def __init__(self, captures: Sequence, names: Sequence[str], rig: StereoRig, *, side_by_side: bool = False,
-                 calibration=None, live: bool = False, timeout_s: float = CAMERA_TIMEOUT_S):
+                 calibration=None, live: bool = False, timeout_s: float = CAMERA_TIMEOUT_S, read_ahead: bool = True):
         captures, names = list(captures), list(names)
         if len(captures) != (1 if side_by_side else 2) or len(names) != len(captures):
             raise ValueError("give one capture for side-by-side frames and two (left, right) otherwise")
@@ -206,6 +249,7 @@ class CaptureFrames(FrameSource):
                 raise ValueError(f"{name} is not open")
         self.captures, self.names, self.rig = captures, names, rig
         self.side_by_side, self.calibration, self.live, self.timeout_s = side_by_side, calibration, live, timeout_s
+        self.read_ahead = read_ahead and not live
         w, h = calibration.image_size if calibration is not None else (rig.width, rig.height)
         self.image_size = (int(w), int(h))
         self.fps = None if live else _fps(captures[0])
@@ -282,25 +326,40 @@ class CaptureFrames(FrameSource):
             left, right = self.calibration.rectify(left, right, map_type=cv2.CV_16SC2)
         return left, right
 
+    def _read_finished(self):
+        """One rectified RGB pair ``(left, right, timestamp)``; None at a file's proper end."""
+        item = self._read_raw()
+        if item is None:
+            return None
+        return (*self._finish(item[0], item[1]), item[2])
+
     def __iter__(self) -> Iterator[Frame]:
         index = 0
         if self.live:
+            # a camera: raw pairs on the reader thread, only the pair taken is converted and rectified
             self._reader = _Newest(self._read_raw, self.timeout_s, self.what)
+        elif self.read_ahead:
+            self._reader = _Ahead(self._read_finished)
         try:
             while True:
-                item = self._reader.take() if self._reader is not None else self._read_raw()
-                if self._reader is not None:
-                    self.dropped = self._reader.dropped
+                if self._reader is None:
+                    item = self._read_finished()
+                else:
+                    item = self._reader.take()
+                    if self.live:
+                        self.dropped = self._reader.dropped
                 if item is None:
                     return
                 left, right, stamp = item
-                left, right = self._finish(left, right)
+                if self.live:
+                    left, right = self._finish(left, right)
                 yield Frame(index, left, right, None, f"{self.what} #{index}", stamp)
                 index += 1
         finally:
             if self._reader is not None:
                 self._reader.stop()
-                self.dropped = self._reader.dropped
+                if self.live:
+                    self.dropped = self._reader.dropped
                 self._reader = None
 
     def close(self) -> None:
