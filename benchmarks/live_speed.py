@@ -75,6 +75,11 @@ def main() -> None:
     model = synthetic_model(Path(args.synthetic_model), args.kind) if args.synthetic_model else args.model
     rig, calibration = live_rig(rig_path, rectified=False)
     assert calibration is not None
+    source = side_by_side_video_frames(video, rig, calibration=calibration)
+    t0 = time.perf_counter()
+    n_read = sum(1 for _ in source)  # decode, split, colour, rectify alone
+    read_fps = n_read / (time.perf_counter() - t0)
+    source.close()
     est = Estimator.load(model, rig, threads=args.threads)
     source = side_by_side_video_frames(video, rig, calibration=calibration)
     t0 = time.perf_counter()
@@ -92,6 +97,7 @@ def main() -> None:
     print(f"end to end: {n / wall:.1f} frames/s ({1e3 * wall / n:.1f} ms a frame): estimator "
           f"{est_ms / n:.1f} ms, decode + rectify + write {(1e3 * wall - est_ms) / n:.1f} ms; "
           f"head found in {stats['found']} of {n}")
+    print(f"the source alone (decode, split, colour, rectify; no estimator): {read_fps:.1f} frames/s")
 
 
 if __name__ == "__main__":
