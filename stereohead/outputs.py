@@ -29,8 +29,8 @@ from .sources import FrameSource
 __all__ = ["PoseCsvWriter", "PoseJsonWriter", "AnnotatedVideo", "pose_writer", "json_row", "run_estimator"]
 
 
-class PoseCsvWriter:
-    """Writes :data:`~stereohead.estimator.CSV_COLUMNS` rows to ``path`` (``-``: standard output), flushed per row."""
+class _RowWriter:
+    """One row per frame to ``path`` (``-``: standard output), flushed as it is written."""
 
     def __init__(self, path: str | os.PathLike):
         self.path = str(path)
@@ -39,19 +39,32 @@ class PoseCsvWriter:
         else:
             Path(self.path).parent.mkdir(parents=True, exist_ok=True)
             self._file = open(self.path, "w", newline="")
-        self._writer = csv.DictWriter(self._file, fieldnames=CSV_COLUMNS)
-        self._writer.writeheader()
-        self._file.flush()
         self.rows = 0
 
+    def _write(self, frame: int, result, timestamp: float | None) -> None:
+        raise NotImplementedError
+
     def write(self, frame: int, result, timestamp: float | None = None) -> None:
-        self._writer.writerow(result.row(frame))
+        self._write(frame, result, timestamp)
         self._file.flush()
         self.rows += 1
 
     def close(self) -> None:
         if self._file is not sys.stdout:
             self._file.close()
+
+
+class PoseCsvWriter(_RowWriter):
+    """Writes :data:`~stereohead.estimator.CSV_COLUMNS` rows to ``path`` (``-``: standard output), flushed per row."""
+
+    def __init__(self, path: str | os.PathLike):
+        super().__init__(path)
+        self._writer = csv.DictWriter(self._file, fieldnames=CSV_COLUMNS)
+        self._writer.writeheader()
+        self._file.flush()
+
+    def _write(self, frame: int, result, timestamp: float | None) -> None:
+        self._writer.writerow(result.row(frame))
 
 
 _INTEGER_FIELDS = {"frame", "x0", "y0", "x1", "y1"}
@@ -80,26 +93,11 @@ def json_row(frame: int, result, timestamp: float | None) -> dict:
     return out
 
 
-class PoseJsonWriter:
+class PoseJsonWriter(_RowWriter):
     """JSON lines (one object per frame, :func:`json_row`) to ``path`` (``-``: standard output), flushed per line."""
 
-    def __init__(self, path: str | os.PathLike):
-        self.path = str(path)
-        if self.path == "-":
-            self._file = sys.stdout
-        else:
-            Path(self.path).parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(self.path, "w")
-        self.rows = 0
-
-    def write(self, frame: int, result, timestamp: float | None = None) -> None:
+    def _write(self, frame: int, result, timestamp: float | None) -> None:
         self._file.write(json.dumps(json_row(frame, result, timestamp), allow_nan=False) + "\n")
-        self._file.flush()
-        self.rows += 1
-
-    def close(self) -> None:
-        if self._file is not sys.stdout:
-            self._file.close()
 
 
 def pose_writer(out: str | os.PathLike):

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -129,6 +130,63 @@ def test_mp4_pair_and_side_by_side_mp4_run_every_frame(renders, videos, model_di
     assert [r["frame"] for r in _rows(pair)] == [str(i) for i in range(6)] == [r["frame"] for r in _rows(sbs)]
     assert sum(r["found"] == "1" for r in _rows(pair)) >= 4  # mp4's losses leave the head findable
     assert _frames(tmp_path / "pair.mp4") == 6
+
+
+REAL = Path("/work/shared/data/stereo-calibration")
+if not REAL.is_dir():
+    REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "stereo-calibration"
+
+
+@pytest.mark.skipif(not REAL.is_dir(), reason="the real stereo-calibration pairs (../shared/data) are not here")
+def test_raw_videos_of_a_real_camera_come_out_rectified(tmp_path):
+    from stereohead.capture import live_rig, video_pair_frames
+
+    rig_path = tmp_path / "rig.json"
+    assert main(["calibrate", "--left", str(REAL / "left*.jpg"), "--right", str(REAL / "right*.jpg"), "--board", "9x6",
+                 "--square", "0.025", "--out", str(rig_path), "--quiet"]) == 0
+    names = ["01", "02", "03"]
+    for side in ("left", "right"):  # the raw (distorted, unrectified) images as lossless videos
+        w = cv2.VideoWriter(str(tmp_path / f"{side}.avi"), cv2.VideoWriter_fourcc(*"FFV1"), 10, (640, 480))
+        for n in names:
+            w.write(cv2.imread(str(REAL / f"{side}{n}.jpg")))
+        w.release()
+    rig, calibration = live_rig(rig_path, rectified=False)
+    assert calibration is not None and (rig.width, rig.height) == (640, 480)
+    source = video_pair_frames(tmp_path / "left.avi", tmp_path / "right.avi", rig, calibration=calibration)
+    errors, raw_errors = [], []
+    for frame, n in zip(source, names):
+        assert frame.left.shape == (480, 640, 3)
+        found = [_corners(cv2.cvtColor(im, cv2.COLOR_RGB2GRAY)) for im in (frame.left, frame.right)]
+        raw = [_corners(cv2.imread(str(REAL / f"{side}{n}.jpg"), cv2.IMREAD_GRAYSCALE)) for side in ("left", "right")]
+        errors.append(np.abs(found[0][:, 0, 1] - found[1][:, 0, 1]))
+        # the live path's fixed-point maps against exact float maps: the same corners
+        exact = calibration.rectify(cv2.imread(str(REAL / f"left{n}.jpg")), cv2.imread(str(REAL / f"right{n}.jpg")))
+        np.testing.assert_allclose(_corners(cv2.cvtColor(exact[0], cv2.COLOR_BGR2GRAY)), found[0], atol=0.05)
+        raw_errors.append(np.abs(raw[0][:, 0, 1] - raw[1][:, 0, 1]))
+    assert len(errors) == 3
+    # the same corner on the same row in both images (as calibrate reports: 0.1 px mean), which it is not raw
+    errors = np.concatenate(errors)
+    assert errors.mean() < 0.3 and np.percentile(errors, 95) < 0.6
+    assert np.concatenate(raw_errors).mean() > 3.0
+    with pytest.raises(ValueError, match="needs 640x480"):
+        next(iter(_small_pair(tmp_path, rig, calibration)))
+
+
+def _corners(gray):
+    ok, corners = cv2.findChessboardCorners(gray, (9, 6))
+    assert ok
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-3)
+    return cv2.cornerSubPix(gray, corners, (11, 11), (-1, -1), criteria)
+
+
+def _small_pair(tmp_path, rig, calibration):
+    from stereohead.capture import video_pair_frames
+
+    for side in ("l", "r"):
+        w = cv2.VideoWriter(str(tmp_path / f"{side}.avi"), cv2.VideoWriter_fourcc(*"FFV1"), 10, (320, 240))
+        w.write(np.zeros((240, 320, 3), np.uint8))
+        w.release()
+    return video_pair_frames(tmp_path / "l.avi", tmp_path / "r.avi", rig, calibration=calibration)
 
 
 def test_parse_devices():
@@ -352,7 +410,7 @@ def test_camera_command_reads_a_device_by_name_and_reports_its_loss(renders, vid
     err = capsys.readouterr().err
     rows = _rows(out)
     assert "stopped delivering frames after 6 frame(s)" in err and f"{6 - len(rows)} dropped while busy" in err
-    assert "frames/s, " in err and " dropped" in err.split("\r")[-2]  # the progress line's own figures
+    assert re.search(r"[\d.]+ frames/s, \d+ dropped\]", err)  # the progress line's own figures
     assert main(["estimate", "--camera", "0,1", "--side-by-side", "--rig", str(renders), "--rectified",
                  "--model", str(validated)]) == 2
     assert "--camera takes two devices (e.g. 0,1), or one with --side-by-side" in capsys.readouterr().err
