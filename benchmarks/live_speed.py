@@ -9,7 +9,7 @@ it from the first frame decoded to the last row written. The estimator's own
 share comes from the CSV's ``ms`` column; the rest is decoding, splitting,
 colour conversion, rectification and writing.
 
-    python benchmarks/live_speed.py DATASET [--model M | --synthetic-model DIR] [--frames 120]
+    python benchmarks/live_speed.py DATASET [--model M | --synthetic-model DIR] [--frames 120] [--view-save F.rrd]
 
 ``--synthetic-model DIR`` trains (once) a net of the README's CNN recipe shape
 (256 units, mirror and shift averaging: 18 network passes a frame) on synthetic
@@ -65,6 +65,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=120, help="frames in the video (the dataset's, repeated)")
     ap.add_argument("--work", default=None, help="folder for the video, rig and CSV (default: DATASET-live)")
     ap.add_argument("--threads", type=int, default=1, help="network threads")
+    ap.add_argument("--view-save", default=None, metavar="F.rrd", help="also log the Rerun live view to this file")
     args = ap.parse_args()
     ds = open_dataset(args.dataset)
     work = Path(args.work or f"{str(args.dataset).rstrip('/')}-live")
@@ -83,7 +84,12 @@ def main() -> None:
     est = Estimator.load(model, rig, threads=args.threads)
     source = side_by_side_video_frames(video, rig, calibration=calibration)
     t0 = time.perf_counter()
-    stats = run_estimator(est, source, out, fps=25.0, progress=False)
+    view = None
+    if args.view_save:
+        from stereohead.liveview import RerunView
+
+        view = RerunView(rig, save=args.view_save, max_disparity=est.frontend.stereo.num_disparities)
+    stats = run_estimator(est, source, out, fps=25.0, progress=False, view=view)
     wall = time.perf_counter() - t0
     if stats["error"]:
         raise SystemExit(stats["error"])
@@ -93,7 +99,7 @@ def main() -> None:
     n = stats["frames"]
     load = os.getloadavg()[0]
     print(f"{video} ({ds.rig.width}x{ds.rig.height} per camera, {n} frames), model "
-          f"{model or 'recommended'} ({est.backend}); load average {load:.1f} on {os.cpu_count()} cores")
+          f"{model or 'recommended'} ({est.backend}){', Rerun view saved' if view else ''}; load average {load:.1f} on {os.cpu_count()} cores")
     print(f"end to end: {n / wall:.1f} frames/s ({1e3 * wall / n:.1f} ms a frame): estimator "
           f"{est_ms / n:.1f} ms, decode + rectify + write {(1e3 * wall - est_ms) / n:.1f} ms; "
           f"head found in {stats['found']} of {n}")

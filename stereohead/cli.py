@@ -504,7 +504,7 @@ def _cmd_estimate(args) -> int:
         if args.view == "rerun":
             from .liveview import RerunView
 
-            view = RerunView(rig, save=args.view_save)
+            view = RerunView(rig, save=args.view_save, max_disparity=est.frontend.stereo.num_disparities)
     except BaseException:
         source.close()
         raise
@@ -514,7 +514,7 @@ def _cmd_estimate(args) -> int:
     done = f"{stats['frames']} frame(s) in {where}"
     if args.video:
         done += f" and {args.video}"
-    if live:
+    if args.camera is not None:
         done += f" ({stats['dropped']} dropped while busy)"
     if stats["error"]:
         raise ValueError(f"{stats['error']}; {done} (those before it)")

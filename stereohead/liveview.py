@@ -6,7 +6,8 @@ timestamp, seconds):
 * ``camera``: the left image (JPEG), with ``camera/head`` (the head box) and
   ``camera/axes`` (the pose drawn as axes on the head: forward red, up blue,
   right green, as in the annotated video);
-* ``disparity``: the disparity map, colour-coded (near is warm; no disparity black);
+* ``disparity``: the disparity map, colour-coded on the matcher's search range (near is
+  warm; no disparity black);
 * ``angles/pan``, ``angles/tilt``, ``angles/roll``: the filtered angles over time,
   ``raw/...`` the frame's own network angles, ``head/depth_m`` the head's depth.
 
@@ -48,15 +49,29 @@ def _jpeg(image_rgb: np.ndarray, quality: int) -> bytes:
     return data.tobytes()
 
 
-def disparity_image(disparity: np.ndarray, max_disparity: float | None = None) -> np.ndarray:
-    """RGB colour coding of a disparity map (NaN: black), scaled to ``max_disparity`` (default: its 99th percentile)."""
-    valid = np.isfinite(disparity)
-    if max_disparity is None:
-        max_disparity = float(np.percentile(disparity[valid], 99)) if valid.any() else 1.0
-    scaled = np.clip(np.nan_to_num(disparity, nan=0.0) * (255.0 / max(max_disparity, 1e-6)), 0, 255).astype(np.uint8)
+def disparity_image(disparity: np.ndarray, max_disparity: float) -> np.ndarray:
+    """RGB colour coding of a disparity map on a fixed scale ``0..max_disparity`` px (NaN: black).
+
+    A fixed scale keeps a colour meaning the same distance from frame to frame.
+    """
+    valid = disparity == disparity  # not NaN; cheaper than np.isfinite on a frame
+    scaled = cv2.convertScaleAbs(np.where(valid, disparity, 0.0), alpha=255.0 / max(float(max_disparity), 1e-6))
     colour = cv2.applyColorMap(scaled, cv2.COLORMAP_TURBO)
     colour[~valid] = 0
     return cv2.cvtColor(colour, cv2.COLOR_BGR2RGB)
+
+
+def _blueprint():
+    """The view's layout: the camera and the disparity side by side, the angles and the depth below."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(rrb.Vertical(
+        rrb.Horizontal(rrb.Spatial2DView(origin="camera", name="camera: head box and pose axes"),
+                       rrb.Spatial2DView(origin="disparity", name="disparity")),
+        rrb.TimeSeriesView(origin="/", contents=["angles/**", "raw/**"], name="pan / tilt / roll (deg): "
+                           "filtered lines, raw points"),
+        rrb.TimeSeriesView(origin="head", name="head depth (m)"),
+        row_shares=[3, 2, 1]), collapse_panels=True)
 
 
 class RerunView:
@@ -66,6 +81,8 @@ class RerunView:
     ----------
     rig : StereoRig
         The rectified rig (to draw the pose axes).
+    max_disparity : float
+        Top of the disparity colour scale, pixels (the matcher's search range).
     save : path, optional
         Write the recording to this ``.rrd`` file (open it later with ``rerun F.rrd``);
         no viewer is started then, so it runs without a display.
@@ -81,17 +98,18 @@ class RerunView:
     """
 
     def __init__(self, rig: StereoRig, save: str | os.PathLike | None = None, spawn: bool = True,
-                 jpeg_quality: int = 80, application_id: str = "stereohead"):
+                 max_disparity: float = 64.0, jpeg_quality: int = 80, application_id: str = "stereohead"):
         rr = import_rerun()
-        self.rr, self.rig, self.quality = rr, rig, int(jpeg_quality)
+        self.rr, self.rig, self.quality, self.max_disparity = rr, rig, int(jpeg_quality), float(max_disparity)
         self.rec = rr.RecordingStream(application_id)
+        layout = _blueprint()
         if save is not None:
             if not str(save).endswith(".rrd"):
                 raise ValueError(f"--view-save {save}: give a .rrd file name")
             os.makedirs(os.path.dirname(os.path.abspath(save)), exist_ok=True)
-            self.rec.save(str(save))
+            self.rec.save(str(save), default_blueprint=layout)
         elif spawn:
-            self.rec.spawn()
+            self.rec.spawn(default_blueprint=layout)
         for name, colour in _ANGLE_COLOURS.items():
             self.rec.log(f"angles/{name}", rr.SeriesLines(colors=[colour], names=name), static=True)
             self.rec.log(f"raw/{name}", rr.SeriesPoints(colors=[colour], names=f"raw {name}", marker_sizes=[2]),
@@ -120,7 +138,7 @@ class RerunView:
         else:
             rec.log("camera/axes", rr.Clear(recursive=False))
         if result.frontend is not None:
-            colour = disparity_image(result.frontend.dmap.disparity)
+            colour = disparity_image(result.frontend.dmap.disparity, self.max_disparity)
             rec.log("disparity", rr.EncodedImage(contents=_jpeg(colour, self.quality), media_type="image/jpeg"))
         for name, value in zip(("pan", "tilt", "roll"), angles):
             if math.isfinite(value):

@@ -414,3 +414,14 @@ def test_camera_command_reads_a_device_by_name_and_reports_its_loss(renders, vid
     assert main(["estimate", "--camera", "0,1", "--side-by-side", "--rig", str(renders), "--rectified",
                  "--model", str(validated)]) == 2
     assert "--camera takes two devices (e.g. 0,1), or one with --side-by-side" in capsys.readouterr().err
+
+
+def test_disparity_colours_are_black_where_there_is_none_and_fixed_in_scale():
+    from stereohead.liveview import disparity_image
+
+    d = np.array([[np.nan, 0.0, 32.0, 64.0, 100.0]], np.float32)
+    c = disparity_image(d, 64)
+    assert c.shape == (1, 5, 3) and c.dtype == np.uint8
+    assert (c[0, 0] == 0).all() and (c[0, 1] != 0).any()  # no disparity: black; disparity 0: the scale's foot
+    assert (c[0, 3] == c[0, 4]).all()                      # clipped at the search range
+    assert (disparity_image(d[:, :4], 64) == c[:, :4]).all()  # the scale does not follow the frame
