@@ -34,7 +34,7 @@ import numpy as np
 
 __all__ = [
     "PATTERN_HEIGHT", "PATTERN_WIDTH", "PATTERN_ASPECT", "PATTERN_SCALING", "CHANNELS", "KINDS", "HEAD_DEPTH_RANGE_M",
-    "check_kind", "pattern_box", "extract_pattern", "select_channels", "equalize_histogram",
+    "ANCHORS", "DEFAULT_ANCHOR", "check_kind", "pattern_box", "extract_pattern", "select_channels", "equalize_histogram",
 ]
 
 PATTERN_HEIGHT = 32
@@ -55,6 +55,9 @@ HEAD_DEPTH_RANGE_M = 0.25
 _NEAR_LIMIT_M = 0.25
 #: Share of the nearest head samples ignored as stereo outliers when finding the nose tip.
 _NOSE_PERCENTILE = 2.0
+#: Where the depth channel is 1 (see :func:`extract_pattern`).
+ANCHORS = ("percentile", "cell-min", "cell-smooth")
+DEFAULT_ANCHOR = "percentile"
 
 
 def check_kind(kind: str) -> tuple[str, ...]:
@@ -119,8 +122,26 @@ def equalize_histogram(values: np.ndarray) -> np.ndarray:
     return centre[inverse].reshape(values.shape).astype(np.float32)
 
 
+def _cell_anchor(mean_z: np.ndarray, head: np.ndarray, smooth: bool) -> float | None:
+    """Nearest head cell depth of the area-averaged pattern (3x3-averaged over head cells if ``smooth``)."""
+    if not head.any():
+        return None
+    if smooth:
+        z = np.where(head, mean_z, 0.0)
+        w = head.astype(np.float64)
+        zs = np.pad(z, 1)
+        ws = np.pad(w, 1)
+        total = sum(zs[i:i + z.shape[0], j:j + z.shape[1]] for i in range(3) for j in range(3))
+        weight = sum(ws[i:i + z.shape[0], j:j + z.shape[1]] for i in range(3) for j in range(3))
+        # Cells whose whole 3x3 neighbourhood is head: at the contour the mean mixes in the rim.
+        full = head & (weight >= 9)
+        if full.any():
+            return float((total[full] / weight[full]).min())
+    return float(mean_z[head].min())
+
+
 def extract_pattern(image_rgb: np.ndarray, depth: np.ndarray, box: np.ndarray,
-                    kind: str = "depth+gray") -> np.ndarray:
+                    kind: str = "depth+gray", anchor: str = DEFAULT_ANCHOR) -> np.ndarray:
     """The network input pattern of the head in ``box``.
 
     Parameters
@@ -141,6 +162,8 @@ def extract_pattern(image_rgb: np.ndarray, depth: np.ndarray, box: np.ndarray,
         Values in [0, 1]; all zero if the box holds no head depth.
     """
     channels = check_kind(kind)
+    if anchor not in ANCHORS:
+        raise ValueError(f"unknown depth anchor {anchor!r}; choose one of {', '.join(ANCHORS)}")
     image = np.asarray(image_rgb)
     depth = np.asarray(depth)
     if image.ndim not in (2, 3) or image.shape[:2] != depth.shape:
@@ -163,7 +186,11 @@ def extract_pattern(image_rgb: np.ndarray, depth: np.ndarray, box: np.ndarray,
     for c, name in enumerate(channels):
         if name == "depth":
             mean_z = _pattern_sums(np.where(head_samples, z, 0.0), s) / count
-            out[c][head] = np.clip(1.0 - (mean_z[head] - z_nose) / HEAD_DEPTH_RANGE_M, 0.0, 1.0)
+            z_one = z_nose
+            if anchor != "percentile":
+                found = _cell_anchor(mean_z, head, smooth=anchor == "cell-smooth")
+                z_one = z_nose if found is None else found
+            out[c][head] = np.clip(1.0 - (mean_z[head] - z_one) / HEAD_DEPTH_RANGE_M, 0.0, 1.0)
         else:
             pixels = image[rows[:, None], cols[None, :]]
             gray = pixels if pixels.ndim == 2 else pixels @ np.array([0.299, 0.587, 0.114])
