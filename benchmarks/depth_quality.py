@@ -38,8 +38,7 @@ from collections import defaultdict
 
 import numpy as np
 
-from stereohead.patterns import HEAD_DEPTH_RANGE_M, extract_pattern
-from stereohead.patterns.extract import ANCHORS, DEFAULT_ANCHOR
+from stereohead.patterns import ANCHORS, DEFAULT_ANCHOR, HEAD_DEPTH_RANGE_M, extract_pattern
 from stereohead.render import open_dataset
 from stereohead.stereo import StereoSettings, compute_disparity, depth_from_disparity
 

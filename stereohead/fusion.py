@@ -82,14 +82,14 @@ class PatternFusion:
         out = pattern.astype(np.float32, copy=True)
         if len(self._history) == 1:
             return out
-        stack = np.stack(self._history)
-        present = stack > 0
-        values = np.where(present, stack, np.nan)
-        with np.errstate(all="ignore"):
-            median = np.nanmedian(values, axis=0)
-            keep = present & (np.abs(values - median) <= self.reject)
-            fused = np.where(keep, stack, 0.0).sum(axis=0) / np.maximum(keep.sum(axis=0), 1)
         head = depth > 0
+        stack = np.stack(self._history)[:, head]  # (frames, head cells of this frame)
+        present = stack > 0  # the current frame is present in every column: no empty median
+        median = np.nanmedian(np.where(present, stack, np.nan), axis=0)
+        keep = present & (np.abs(stack - median) <= self.reject)
+        kept = keep.sum(axis=0)
+        # Two frames far apart have no majority: the current one stands.
+        fused = np.where(kept > 0, np.where(keep, stack, 0.0).sum(axis=0) / np.maximum(kept, 1), stack[-1])
         target = out if out.ndim == 2 else out[self.depth_channel]
-        target[head] = fused[head].astype(np.float32)
+        target[head] = fused.astype(np.float32)
         return out

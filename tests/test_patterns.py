@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from stereohead.patterns import (CHANNELS, HEAD_DEPTH_RANGE_M, KINDS, PATTERN_ASPECT, PATTERN_HEIGHT,
+from stereohead.patterns import (ANCHORS, CHANNELS, DEFAULT_ANCHOR, HEAD_DEPTH_RANGE_M, KINDS, PATTERN_ASPECT, PATTERN_HEIGHT,
                                  PATTERN_WIDTH, check_kind, equalize_histogram, extract_pattern,
                                  pattern_box, select_channels)
+from stereohead.patterns.extract import MEDIAN_ANCHOR_OFFSET_M
 
 
 def _scene(z_nose=1.0, offset=0, shape=(120, 160)):
@@ -49,17 +50,51 @@ def test_equalized_histogram_is_uniform_and_ignores_monotone_changes():
     np.testing.assert_allclose(equalize_histogram(np.array([1, 1, 2, 2])), [0.25, 0.25, 0.75, 0.75])
 
 
-def test_depth_channel_is_one_at_the_nose_and_zero_off_the_head():
+def test_depth_channel_peaks_at_the_nose_and_is_zero_off_the_head():
     image, depth, box = _scene()
-    p = extract_pattern(image, depth, box, "depth")
+    p = extract_pattern(image, depth, box, "depth", anchor="percentile")
     assert p.shape == (1, PATTERN_HEIGHT, PATTERN_WIDTH) and p.dtype == np.float32
-    assert p.max() == pytest.approx(1.0, abs=0.02)
+    assert p.max() == pytest.approx(1.0, abs=0.02)  # the percentile anchor is the nose tip
     row, col = np.unravel_index(np.argmax(p[0]), p[0].shape)
     assert abs(row - (PATTERN_HEIGHT - 1) / 2) <= 1.5 and abs(col - (PATTERN_WIDTH - 1) / 2) <= 1.5
     # the wall 1.5 m behind is not head; the hemisphere's rim (0.09 m back) maps to 1 - 0.09 / range
     assert p[0, 0, 0] == 0 and p[0, -1, -1] == 0
     head = p[0] > 0
     assert p[0][head].min() >= 1 - 0.09 / HEAD_DEPTH_RANGE_M - 0.03
+    # Every anchor only moves the depth channel by a constant over the head (cells the nose
+    # percentile clips at 1 aside), and the default one puts 1 at MEDIAN_ANCHOR_OFFSET_M in front of the head samples' median.
+    for anchor in ANCHORS:
+        q = extract_pattern(image, depth, box, "depth", anchor=anchor)
+        assert ((q[0] > 0) == head).all()
+        shift = (q[0] - p[0])[head & (p[0] < 1)]
+        assert np.ptp(shift) < 1e-5 and q.max() <= 1.0, anchor
+    default = extract_pattern(image, depth, box, "depth")
+    z_head = depth[depth < 1.3]  # the hemisphere's pixels
+    nose = 1 - (depth.min() - (np.median(z_head) - MEDIAN_ANCHOR_OFFSET_M)) / HEAD_DEPTH_RANGE_M
+    assert DEFAULT_ANCHOR == "median" and default.max() == pytest.approx(nose, abs=0.02)
+    with pytest.raises(ValueError, match="unknown depth anchor 'tip'"):
+        extract_pattern(image, depth, box, anchor="tip")
+
+
+def test_robust_anchor_moves_less_with_stereo_noise_than_the_nose_percentile():
+    image, depth, box = _scene()
+    rng = np.random.default_rng(5)
+    errors = {a: [] for a in ANCHORS}
+    for _ in range(10):
+        # Stereo-like noise: 1 cm per pixel, correlated over a few pixels, plus 2 % outliers.
+        noise = rng.normal(0, 0.01, depth.shape)
+        noise = (noise + np.roll(noise, 1, 0) + np.roll(noise, 1, 1) + np.roll(noise, (1, 1), (0, 1))) / 2
+        outliers = rng.random(depth.shape) < 0.02
+        noisy = (depth + noise + outliers * rng.normal(0, 0.05, depth.shape)).astype(np.float32)
+        for a in ANCHORS:
+            clean = extract_pattern(image, depth, box, "depth", anchor=a)[0]
+            stereo = extract_pattern(image, noisy, box, "depth", anchor=a)[0]
+            both = (clean > 0) & (stereo > 0)
+            errors[a].append(np.abs(stereo[both] - clean[both]).mean() * HEAD_DEPTH_RANGE_M)
+    mean = {a: np.mean(e) for a, e in errors.items()}
+    # The median of all head samples averages the noise out; the nose percentile picks its tail.
+    assert mean["median"] < 0.5 * mean["percentile"], mean
+    assert mean["median"] == min(mean.values()), mean
 
 
 def test_patterns_do_not_depend_on_distance_offset_or_brightness():

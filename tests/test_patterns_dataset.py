@@ -216,7 +216,7 @@ def test_detector_crop(source, tmp_path):
     assert stats["detected"] >= 1 and not ds[9].detected
     for p in ds:
         if p.detected:
-            assert box_iou(p.box, src[p.index].head_box) > 0.5 and p.pattern[0].max() > 0.9
+            assert box_iou(p.box, src[p.index].head_box) > 0.5 and p.pattern[0].max() > 0.6
         else:
             assert p.box.tolist() == [-1] * 4 and not p.pattern.any()
 

@@ -15,7 +15,7 @@ shard ``k`` (same ``shard_size``, same sample ranges). The manifest holds::
 
     format "stereohead-patterns", format_version, complete, n, shard_size,
     settings {crop, detector (None for crop "truth"), stereo (StereoSettings.to_dict()),
-              pattern {height, width, channels, head_depth_range_m}},
+              pattern {height, width, channels, head_depth_range_m, scaling, anchor}},
     source {path, format, n, complete, manifest_sha256, identity_sha256},
     source_identity, rig, fields, storage, versions,
     shards {k: {index, start, stop, file, sha256, bytes, source_sha256, detected}}
@@ -53,7 +53,7 @@ from stereohead import storage
 from stereohead.render.dataset import SAMPLE_FIELDS
 from stereohead.rig import StereoRig
 
-from .extract import (CHANNELS, HEAD_DEPTH_RANGE_M, PATTERN_HEIGHT, PATTERN_SCALING, PATTERN_WIDTH, check_kind,
+from .extract import (CHANNELS, DEFAULT_ANCHOR, HEAD_DEPTH_RANGE_M, PATTERN_HEIGHT, PATTERN_SCALING, PATTERN_WIDTH, check_kind,
                       extract_pattern, select_channels)
 
 __all__ = [
@@ -69,7 +69,7 @@ CROPS = ("truth", "detector")
 
 #: The pattern layout every pattern dataset stores (checked on resume and by readers).
 PATTERN_SPEC = {"height": PATTERN_HEIGHT, "width": PATTERN_WIDTH, "channels": list(CHANNELS),
-                "head_depth_range_m": HEAD_DEPTH_RANGE_M, "scaling": PATTERN_SCALING}
+                "head_depth_range_m": HEAD_DEPTH_RANGE_M, "scaling": PATTERN_SCALING, "anchor": DEFAULT_ANCHOR}
 
 #: Labels carried over from the source samples.
 _LABELS = ("pose", "identity", "lighting", "lux", "scenario", "sequence", "frame")

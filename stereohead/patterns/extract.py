@@ -4,8 +4,10 @@ A pattern is the head box of the left image and its stereo depth, scaled to
 :data:`PATTERN_WIDTH` x :data:`PATTERN_HEIGHT` by area averaging, with two channels:
 
 ``depth``
-    1 at the nose tip (the nearest head point), falling linearly to 0 at
-    :data:`HEAD_DEPTH_RANGE_M` behind it; 0 outside the head.
+    Falling linearly by 1 over :data:`HEAD_DEPTH_RANGE_M`, 1 at the anchor
+    (:data:`ANCHORS`; by default :data:`MEDIAN_ANCHOR_OFFSET_M` in front of the head's
+    median depth, so the nose tip sits near 0.75); 0 outside the head. The head's depth
+    range is measured from the nose tip (the 2nd percentile of the head samples).
 ``gray``
     The gray value in [0, 1], histogram-equalised over the head pixels (histogram
     matching to a uniform distribution, the Heeger-Bergen variant the paper
@@ -34,7 +36,7 @@ import numpy as np
 
 __all__ = [
     "PATTERN_HEIGHT", "PATTERN_WIDTH", "PATTERN_ASPECT", "PATTERN_SCALING", "CHANNELS", "KINDS", "HEAD_DEPTH_RANGE_M",
-    "ANCHORS", "DEFAULT_ANCHOR", "check_kind", "pattern_box", "extract_pattern", "select_channels", "equalize_histogram",
+    "ANCHORS", "DEFAULT_ANCHOR", "MEDIAN_ANCHOR_OFFSET_M", "check_kind", "pattern_box", "extract_pattern", "select_channels", "equalize_histogram",
 ]
 
 PATTERN_HEIGHT = 32
@@ -55,9 +57,17 @@ HEAD_DEPTH_RANGE_M = 0.25
 _NEAR_LIMIT_M = 0.25
 #: Share of the nearest head samples ignored as stereo outliers when finding the nose tip.
 _NOSE_PERCENTILE = 2.0
-#: Where the depth channel is 1 (see :func:`extract_pattern`).
-ANCHORS = ("percentile", "cell-min", "cell-smooth")
-DEFAULT_ANCHOR = "percentile"
+#: Where the depth channel is 1 (the anchor). ``median``: :data:`MEDIAN_ANCHOR_OFFSET_M` in
+#: front of the median depth of the head samples (the default: the statistic least moved by
+#: stereo noise); ``percentile``: the nose tip as the :data:`_NOSE_PERCENTILE` th percentile of
+#: the head samples (the earlier default); ``nearest-cell``: the nearest 3x3-averaged head cell
+#: of the pattern; ``fit``: the nearest value of a quadric fitted to the cells around it.
+#: See docs/benchmarks.md, "Depth quality", for how each fares on stereo depth.
+ANCHORS = ("median", "percentile", "nearest-cell", "fit")
+DEFAULT_ANCHOR = "median"
+#: The median head depth lies 2-9 cm behind the nose tip (exact depth, portrait renders), so
+#: this offset puts the nose near 0.75 and never clips it at 1.
+MEDIAN_ANCHOR_OFFSET_M = 0.10
 
 
 def check_kind(kind: str) -> tuple[str, ...]:
@@ -122,22 +132,44 @@ def equalize_histogram(values: np.ndarray) -> np.ndarray:
     return centre[inverse].reshape(values.shape).astype(np.float32)
 
 
-def _cell_anchor(mean_z: np.ndarray, head: np.ndarray, smooth: bool) -> float | None:
-    """Nearest head cell depth of the area-averaged pattern (3x3-averaged over head cells if ``smooth``)."""
-    if not head.any():
+def _smoothed_cells(mean_z: np.ndarray, head: np.ndarray) -> np.ndarray:
+    """3x3 mean of each head cell whose whole 3x3 neighbourhood is head, +inf elsewhere."""
+    padded = np.pad(np.where(head, mean_z, np.nan), 1, constant_values=np.nan)
+    stack = np.stack([padded[i:i + head.shape[0], j:j + head.shape[1]] for i in range(3) for j in range(3)])
+    full = np.isfinite(stack).all(axis=0)
+    return np.where(full, np.where(full, stack, 0.0).mean(axis=0), np.inf)
+
+
+def _fitted_nose(mean_z: np.ndarray, head: np.ndarray, radius: int = 3) -> float | None:
+    """Nearest value of a quadric fitted to the head cells around the nearest 3x3-smoothed cell."""
+    smooth = _smoothed_cells(mean_z, head)
+    if not np.isfinite(smooth).any():
         return None
-    if smooth:
-        z = np.where(head, mean_z, 0.0)
-        w = head.astype(np.float64)
-        zs = np.pad(z, 1)
-        ws = np.pad(w, 1)
-        total = sum(zs[i:i + z.shape[0], j:j + z.shape[1]] for i in range(3) for j in range(3))
-        weight = sum(ws[i:i + z.shape[0], j:j + z.shape[1]] for i in range(3) for j in range(3))
-        # Cells whose whole 3x3 neighbourhood is head: at the contour the mean mixes in the rim.
-        full = head & (weight >= 9)
-        if full.any():
-            return float((total[full] / weight[full]).min())
-    return float(mean_z[head].min())
+    r0, c0 = np.unravel_index(np.argmin(smooth), smooth.shape)
+    rows = slice(max(r0 - radius, 0), min(r0 + radius + 1, head.shape[0]))
+    cols = slice(max(c0 - radius, 0), min(c0 + radius + 1, head.shape[1]))
+    rr, cc = np.mgrid[rows, cols]
+    sel = head[rows, cols]
+    if sel.sum() < 12:  # too few cells for six coefficients to be an average
+        return float(smooth[r0, c0])
+    u, v = (rr[sel] - r0).astype(float), (cc[sel] - c0).astype(float)
+    design = np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=1)
+    coef, *_ = np.linalg.lstsq(design, mean_z[rows, cols][sel], rcond=None)
+    return float((design @ coef).min())
+
+
+def _depth_one(anchor: str, z: np.ndarray, head_samples: np.ndarray, z_nose: float,
+               mean_z: np.ndarray, head: np.ndarray) -> float:
+    """The depth that the depth channel maps to 1 (see :data:`ANCHORS`)."""
+    if anchor == "median":
+        return float(np.median(z[head_samples])) - MEDIAN_ANCHOR_OFFSET_M
+    if anchor == "nearest-cell":
+        smooth = _smoothed_cells(mean_z, head)
+        return float(smooth.min()) if np.isfinite(smooth).any() else z_nose
+    if anchor == "fit":
+        found = _fitted_nose(mean_z, head)
+        return z_nose if found is None else found
+    return z_nose
 
 
 def extract_pattern(image_rgb: np.ndarray, depth: np.ndarray, box: np.ndarray,
@@ -155,6 +187,10 @@ def extract_pattern(image_rgb: np.ndarray, depth: np.ndarray, box: np.ndarray,
         detector or the ground truth. It is grown to the pattern's 3:4 aspect ratio;
         parts outside the image count as background.
     kind : {"gray", "depth", "depth+gray"}
+    anchor : str
+        Which depth the depth channel maps to 1, one of :data:`ANCHORS`. Patterns made
+        with different anchors are different inputs: a net must see the one it was
+        trained with.
 
     Returns
     -------
@@ -186,10 +222,7 @@ def extract_pattern(image_rgb: np.ndarray, depth: np.ndarray, box: np.ndarray,
     for c, name in enumerate(channels):
         if name == "depth":
             mean_z = _pattern_sums(np.where(head_samples, z, 0.0), s) / count
-            z_one = z_nose
-            if anchor != "percentile":
-                found = _cell_anchor(mean_z, head, smooth=anchor == "cell-smooth")
-                z_one = z_nose if found is None else found
+            z_one = _depth_one(anchor, z, head_samples, z_nose, mean_z, head)
             out[c][head] = np.clip(1.0 - (mean_z[head] - z_one) / HEAD_DEPTH_RANGE_M, 0.0, 1.0)
         else:
             pixels = image[rows[:, None], cols[None, :]]
