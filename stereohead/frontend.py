@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .detect import DEFAULT_DETECTOR, HeadDetection, make_detector
-from .patterns.extract import check_kind, extract_pattern
+from .fusion import PatternFusion
+from .patterns.extract import ANCHORS, DEFAULT_ANCHOR, check_kind, extract_pattern
 from .rig import StereoRig
 from .stereo import DisparityMap, StereoSettings, compute_disparity, depth_from_disparity
 
@@ -55,28 +56,45 @@ class FrontEnd:
         Head detection method, a key of :data:`stereohead.detect.DETECTORS`.
     kind : {"gray", "depth", "depth+gray"}
         Channels of the patterns produced.
+    anchor : str
+        Depth anchor of the patterns (:data:`stereohead.patterns.ANCHORS`); it must be
+        the one the pose network was trained with (``"percentile"`` for nets trained on
+        pattern datasets whose manifest records no anchor).
+    fuse : int
+        Frames over which the depth channel is averaged (:class:`~stereohead.fusion.PatternFusion`);
+        1 (default) gives single-frame patterns, as pattern datasets hold.
     **detector_options
         Passed to the detector's constructor.
 
     Notes
     -----
-    The detector may adapt over a sequence (the skin colour model does); call
-    :meth:`reset` when a new sequence or person starts.
+    The detector may adapt over a sequence (the skin colour model does), and so does
+    the depth fusion; call :meth:`reset` when a new sequence or person starts. A frame
+    without a head restarts the fusion.
     """
 
     def __init__(self, rig: StereoRig, stereo: StereoSettings | None = None,
-                 detector: str = DEFAULT_DETECTOR, kind: str = "depth+gray", **detector_options):
+                 detector: str = DEFAULT_DETECTOR, kind: str = "depth+gray", anchor: str = DEFAULT_ANCHOR,
+                 fuse: int = 1, **detector_options):
         if not isinstance(rig, StereoRig):
             raise TypeError(f"rig must be a StereoRig, got {type(rig).__name__}")
         self.rig = rig
         self.stereo = stereo if stereo is not None else StereoSettings()
         self.kind = kind
         check_kind(kind)
+        if anchor not in ANCHORS:
+            raise ValueError(f"unknown depth anchor {anchor!r}; choose one of {', '.join(ANCHORS)}")
+        self.anchor = anchor
+        # Only the depth channel is fused; a gray-only pattern has none.
+        channels = check_kind(kind)
+        self.fusion = PatternFusion(fuse, depth_channel=channels.index("depth")) if "depth" in channels else None
         self.detector = make_detector(detector, rig, **detector_options)
 
     def reset(self) -> None:
-        """Forget what the detector adapted to (start of a new sequence)."""
+        """Forget what the detector and the depth fusion adapted to (start of a new sequence)."""
         self.detector.reset()
+        if self.fusion is not None:
+            self.fusion.reset()
 
     def disparity(self, left: np.ndarray, right: np.ndarray) -> DisparityMap:
         """Disparity of a pair from this rig, checked against its image size."""
@@ -92,5 +110,11 @@ class FrontEnd:
         dmap = self.disparity(left, right)
         depth = depth_from_disparity(dmap.disparity, self.rig)
         detection = self.detector.detect(left, dmap)
-        pattern = extract_pattern(left, depth, detection.box, self.kind) if detection.found else None
+        pattern = None
+        if detection.found:
+            pattern = extract_pattern(left, depth, detection.box, self.kind, anchor=self.anchor)
+            if self.fusion is not None:
+                pattern = self.fusion.update(pattern)
+        elif self.fusion is not None:
+            self.fusion.reset()
         return FrontEndResult(dmap, depth, detection, pattern)

@@ -21,7 +21,7 @@ import pytest
 
 from stereohead.cli import main
 from stereohead.detect import box_iou
-from stereohead.patterns import (CHANNELS, PATTERN_HEIGHT, PATTERN_WIDTH, PatternWriter, build_patterns,
+from stereohead.patterns import (CHANNELS, DEFAULT_ANCHOR, PATTERN_HEIGHT, PATTERN_WIDTH, PatternWriter, build_patterns,
                                  extract_pattern, open_patterns, pattern_sheet)
 from stereohead.patterns import dataset as patterns_dataset
 from stereohead.render.dataset import DatasetWriter, open_dataset, write_shard
@@ -221,6 +221,25 @@ def test_detector_crop(source, tmp_path):
             assert p.box.tolist() == [-1] * 4 and not p.pattern.any()
 
 
+def test_front_end_fuses_depth_over_frames_and_restarts_when_the_head_is_lost():
+    from stereohead.frontend import FrontEnd
+
+    single, fused = FrontEnd(RIG, STEREO), FrontEnd(RIG, STEREO, fuse=3)
+    pairs = [(make_sample(i)[0]["left"], make_sample(i)[0]["right"]) for i in (0, 1, 9, 2)]
+    alone = [single.process(*pair).pattern for pair in pairs]
+    got, history = [], []
+    for pair in pairs:
+        got.append(fused.process(*pair).pattern)
+        history.append(len(fused.fusion))
+    assert alone[2] is None and got[2] is None and history == [1, 2, 0, 1]  # sample 9 has no head
+    np.testing.assert_array_equal(got[0], alone[0])  # nothing to fuse with yet
+    np.testing.assert_array_equal(got[1][1], alone[1][1])  # gray is the frame's own
+    assert not np.array_equal(got[1][0], alone[1][0])  # depth is averaged with frame 0
+    np.testing.assert_array_equal(got[3], alone[3])  # the lost head restarted the fusion
+    with pytest.raises(ValueError, match="unknown depth anchor"):
+        FrontEnd(RIG, anchor="tip")
+
+
 # --------------------------------------------------------------------------- resume and safety
 
 
@@ -277,6 +296,20 @@ def test_other_settings_are_refused_without_touching(source, reference, tmp_path
     other = write_source(tmp_path / "other-renders", shards={0}, seed=12)  # other samples
     with pytest.warns(UserWarning, match="incomplete"), pytest.raises(DatasetMismatchError, match="source_identity"):
         build(other, out)
+    assert snapshot(out) == before
+
+
+def test_patterns_of_another_depth_anchor_are_refused(source, reference, tmp_path):
+    assert open_patterns(reference).manifest["settings"]["pattern"]["anchor"] == DEFAULT_ANCHOR
+    # A folder built before the anchor was recorded (or with another one) is not extended.
+    out = tmp_path / "patterns"
+    shutil.copytree(reference, out)
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest["settings"]["pattern"]["anchor"] = "percentile"
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    before = snapshot(out)
+    with pytest.raises(DatasetMismatchError, match=r"settings\.pattern\.anchor"):
+        build(source, out)
     assert snapshot(out) == before
 
 
