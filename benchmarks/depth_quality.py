@@ -7,8 +7,8 @@ Usage::
     python benchmarks/depth_quality.py SEQ --fuse 5          # a --sampler sequence dataset
 
 For every rendered pair the estimator's stereo (:func:`stereohead.stereo.compute_disparity`
-with the default :class:`~stereohead.stereo.StereoSettings`, changed by ``--set``) gives a
-depth map; the benchmark compares it with the renderer's exact depth:
+with the front end's default settings for the dataset's rig,
+:meth:`~stereohead.stereo.StereoSettings.for_rig`, changed by ``--set``) gives a depth map; the benchmark compares it with the renderer's exact depth:
 
 ``pattern``
     The depth pattern (:func:`stereohead.patterns.extract_pattern`, ground-truth head
@@ -52,15 +52,20 @@ def _value(text: str):
     return {"none": None, "true": True, "false": False}.get(text.lower(), text)
 
 
-def parse_settings(pairs: list[str]) -> StereoSettings:
-    """StereoSettings from ``key=value`` strings on top of the defaults."""
-    d = StereoSettings().to_dict()
+def parse_settings(pairs: list[str]) -> dict:
+    """StereoSettings fields from ``key=value`` strings (checked by building the settings once)."""
+    known = StereoSettings().to_dict()
+    d = {}
     for pair in pairs:
         key, sep, value = pair.partition("=")
-        if not sep or key not in d:
-            raise SystemExit(f"--set {pair!r}: expected KEY=VALUE with KEY one of {', '.join(d)}")
+        if not sep or key not in known:
+            raise SystemExit(f"--set {pair!r}: expected KEY=VALUE with KEY one of {', '.join(known)}")
         d[key] = _value(value)
-    return StereoSettings.from_dict(d)
+    try:
+        StereoSettings(**{**known, **d})
+    except ValueError as exc:
+        raise SystemExit(f"--set: {exc}") from None
+    return d
 
 
 def pattern_error(stereo_pattern: np.ndarray, exact_pattern: np.ndarray) -> dict[str, float]:
@@ -87,15 +92,19 @@ def depth_noise(stereo_depth: np.ndarray, exact_depth: np.ndarray, mask: np.ndar
     return {"noise": float(np.median(np.abs(err - np.median(err)))), "valid": float(ok.sum() / max(head.sum(), 1))}
 
 
-def evaluate(paths: list[str], settings: StereoSettings, anchor: str, fuse: int = 1,
+def evaluate(paths: list[str], overrides: dict, anchor: str, fuse: int = 1,
              limit: int | None = None) -> tuple[dict, float]:
-    """Per-sample figures grouped by (resolution, scenario, lighting, lux); and seconds per pair."""
+    """Per-sample figures grouped by (resolution, scenario, lighting, lux); and seconds per pair.
+
+    ``overrides``: StereoSettings fields on top of ``StereoSettings.for_rig(rig)`` of each dataset.
+    """
     from stereohead.fusion import PatternFusion
 
     groups: dict[tuple, list[dict]] = defaultdict(list)
     seconds, pairs = 0.0, 0
     for path in paths:
         ds = open_dataset(path)
+        settings = StereoSettings.for_rig(ds.rig, **overrides)
         count = len(ds) if limit is None else min(limit, len(ds))
         samples = sorted(range(count), key=lambda i: (ds[i].sequence, ds[i].frame)) if fuse > 1 else range(count)
         fusion = PatternFusion(fuse) if fuse > 1 else None
@@ -144,10 +153,9 @@ def main(argv=None) -> None:
     ap.add_argument("--limit", type=int, default=None, help="samples per dataset")
     ap.add_argument("--brief", action="store_true", help="only the per-resolution/scenario summary")
     args = ap.parse_args(argv)
-    settings = parse_settings(args.settings)
-    groups, per_pair = evaluate(args.datasets, settings, args.anchor, args.fuse, args.limit)
-    changed = {k: v for k, v in settings.to_dict().items() if v != StereoSettings().to_dict()[k]}
-    print(f"settings {changed or 'default'}, anchor {args.anchor}, fuse {args.fuse}; "
+    overrides = parse_settings(args.settings)
+    groups, per_pair = evaluate(args.datasets, overrides, args.anchor, args.fuse, args.limit)
+    print(f"settings {overrides or 'default for the rig'}, anchor {args.anchor}, fuse {args.fuse}; "
           f"stereo {1e3 * per_pair:.1f} ms a pair (compute_disparity + depth)")
     header = (f"{'resolution':<11}{'scenario':<10}{'lighting':<10}{'lux':>5}{'n':>4}{'pattern':>9}{'offset':>8}"
               f"{'shape':>7}{'miss':>6}{'extra':>6}{'noise':>7}{'valid':>6}")

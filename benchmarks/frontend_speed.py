@@ -8,7 +8,9 @@ Runs :class:`stereohead.frontend.FrontEnd` on the dataset's pairs in this proces
 with OpenCV limited to one thread, twice over the same pairs after a warm-up: once
 the whole front end, once the disparity call alone. Prints frames per second, the
 time per stage, and the share of the front end's time spent outside the disparity
-call.
+call. With ``--cpu-time`` the times are the process's CPU time instead of wall time:
+on a machine shared with other jobs that is close to what the front end would take
+alone (one thread: CPU time is the time it ran), where wall time counts the waits.
 """
 
 from __future__ import annotations
@@ -31,8 +33,10 @@ def main(argv=None) -> None:
     ap.add_argument("--n", type=int, default=300, help="pairs timed")
     ap.add_argument("--detector", default="disparity")
     ap.add_argument("--repeats", type=int, default=3, help="best of this many passes")
+    ap.add_argument("--cpu-time", action="store_true", help="time with the process's CPU time, not wall time")
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
+    clock = time.process_time if args.cpu_time else time.perf_counter
     ds = open_dataset(args.dataset)
     pairs = [(s.left, s.right) for s in ds[: min(args.n, len(ds))]]
     front = FrontEnd(ds.rig, detector=args.detector)
@@ -42,9 +46,9 @@ def main(argv=None) -> None:
     def best(fn) -> float:
         times = []
         for _ in range(args.repeats):
-            t0 = time.perf_counter()
+            t0 = clock()
             fn()
-            times.append((time.perf_counter() - t0) / len(pairs))
+            times.append((clock() - t0) / len(pairs))
         return min(times)
 
     def run_front():
@@ -74,7 +78,7 @@ def main(argv=None) -> None:
     t_detect, t_depth = best(run_detect), best(run_depth)
     t_extract = best(run_extract) * len(pairs) / max(len(found), 1) if found else float("nan")
     print(f"{len(pairs)} pairs {ds.rig.width}x{ds.rig.height}, detector {args.detector}, one OpenCV thread; "
-          f"head found in {len(found)}")
+          f"head found in {len(found)}; {'CPU' if args.cpu_time else 'wall'} time")
     print(f"front end      {1e3 * t_front:7.2f} ms/frame  {1 / t_front:6.1f} frames/s")
     print(f"  disparity    {1e3 * t_disp:7.2f} ms  (compute_disparity incl. confidence)")
     print(f"  depth        {1e3 * t_depth:7.2f} ms")

@@ -101,7 +101,8 @@ def _on_off(text: str) -> bool:
 STEREO_FLAGS = {
     # flag: (StereoSettings field, type, help); unset flags keep StereoSettings' defaults
     "--stereo-method": ("method", str, "disparity matcher: sgbm or bm"),
-    "--max-disparity": ("max_disparity", int, "disparity search range in pixels (rounded up to a multiple of 16)"),
+    "--max-disparity": ("max_disparity", int, "disparity search range in pixels (rounded up to a multiple of 16; "
+                                              "default: depths down to 1.2 m for the dataset's rig)"),
     "--block-size": ("block_size", int, "odd matching block size in pixels"),
     "--sgbm-mode": ("sgbm_mode", str, "SGBM paths: 3way, sgbm, hh or hh4"),
     "--p1": ("p1", int, "SGBM penalty of a 1 px disparity step (default 8 * channels * block_size**2)"),
@@ -142,7 +143,6 @@ def _add_patterns(sub) -> None:
 def _cmd_patterns(args) -> int:
     from .detect import DETECTORS
     from .patterns import build_patterns
-    from .stereo import StereoSettings
 
     if args.detector not in DETECTORS:
         raise ValueError(f"unknown detector {args.detector!r}; choose one of {', '.join(DETECTORS)}")
@@ -150,7 +150,7 @@ def _cmd_patterns(args) -> int:
     given = {name: getattr(args, f"stereo_{name}") for name, _k, _h in STEREO_FLAGS.values()
              if hasattr(args, f"stereo_{name}")}
     out = args.out or f"{args.dataset.rstrip('/')}-patterns-{'truth' if args.crop == 'truth' else args.detector}"
-    stats = build_patterns(args.dataset, out, crop=args.crop, stereo=StereoSettings(**given),
+    stats = build_patterns(args.dataset, out, crop=args.crop, stereo=given,
                            detector=args.detector, workers=args.workers, progress=not args.quiet)
     print(f"{out}: {stats['patterns']} patterns ({stats['skipped']} already there, {stats['written']} built "
           f"in {stats['seconds']:.1f} s); detected {stats['detected']} ({stats['detected_share']:.1%})")

@@ -51,7 +51,8 @@ class FrontEnd:
     rig : StereoRig
         Calibration of the (rectified) pair; its orientation selects how pairs are matched.
     stereo : StereoSettings, optional
-        Matcher settings (default: :class:`StereoSettings()`).
+        Matcher settings (default: :meth:`StereoSettings.for_rig(rig) <stereohead.stereo.StereoSettings.for_rig>`,
+        the search range the rig's heads need).
     detector : str
         Head detection method, a key of :data:`stereohead.detect.DETECTORS`.
     kind : {"gray", "depth", "depth+gray"}
@@ -79,7 +80,7 @@ class FrontEnd:
         if not isinstance(rig, StereoRig):
             raise TypeError(f"rig must be a StereoRig, got {type(rig).__name__}")
         self.rig = rig
-        self.stereo = stereo if stereo is not None else StereoSettings()
+        self.stereo = stereo if stereo is not None else StereoSettings.for_rig(rig)
         self.kind = kind
         check_kind(kind)
         if anchor not in ANCHORS:

@@ -36,6 +36,7 @@ import numpy as np
 from stereohead.rig import StereoRig
 
 __all__ = [
+    "NEAREST_DEPTH_M",
     "StereoSettings",
     "DisparityMap",
     "compute_disparity",
@@ -60,6 +61,9 @@ _BM_MIN_BLOCK = 5
 # A search range beyond this is no longer a stereo rig, it is a typo.
 _MAX_SEARCH_RANGE = 1024
 _MATCHER_CACHE_SIZE = 8
+#: Nearest depth (m) the rig-derived search range of :meth:`StereoSettings.for_rig` reaches:
+#: the scenarios put the head 1.4 m or farther from the camera.
+NEAREST_DEPTH_M = 1.2
 
 
 def _is_int(value) -> bool:
@@ -164,6 +168,25 @@ class StereoSettings:
         if (not isinstance(sigma, (int, float, np.floating)) or isinstance(sigma, bool)
                 or not math.isfinite(sigma) or sigma <= 0):
             raise ValueError(f"texture_sigma must be a positive finite number, not {sigma!r}")
+
+    @classmethod
+    def for_rig(cls, rig: StereoRig, nearest_m: float = NEAREST_DEPTH_M, **overrides) -> "StereoSettings":
+        """Settings whose search range reaches depth ``nearest_m`` for ``rig`` and no nearer.
+
+        The matcher's time grows with the search range, while the disparity of a depth
+        grows with the image width: 64 px searches down to 0.4 m at 320x240 and 0.8 m at
+        640x480 with the default rig, far nearer than a head is. This gives
+        ``max_disparity = ceil(disparity(nearest_m))`` rounded up to a multiple of 16
+        (at least 16), e.g. 32 at 320x240 and 48 at 640x480; ``overrides`` set any
+        field, ``max_disparity`` included. :class:`~stereohead.frontend.FrontEnd` and
+        :func:`~stereohead.patterns.build_patterns` use it for their defaults.
+        """
+        if not isinstance(rig, StereoRig):
+            raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")
+        if not (isinstance(nearest_m, (int, float)) and math.isfinite(nearest_m) and nearest_m > 0):
+            raise ValueError(f"nearest_m must be a positive number of metres, not {nearest_m!r}")
+        reach = min(_round_up_16(max(math.ceil(float(rig.depth_to_disparity(nearest_m))), 1)), _MAX_SEARCH_RANGE)
+        return cls(**{"max_disparity": reach, **overrides})
 
     @property
     def num_disparities(self) -> int:

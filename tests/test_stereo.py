@@ -11,6 +11,7 @@ import pytest
 
 from stereohead.rig import StereoRig
 from stereohead.stereo import (
+    NEAREST_DEPTH_M,
     DisparityMap,
     StereoSettings,
     bad_pixel_rate,
@@ -300,3 +301,20 @@ def test_middlebury_default_settings_beat_reference(scene_name):
         max_disparity=bench.search_range(scene.truth), fill_invalid=True))
     bad = 100 * bad_pixel_rate(dmap.disparity, scene.truth, scene.nonocc)
     assert bad <= bench.README_SGBM[scene_name]
+
+
+def test_search_range_for_a_rig_reaches_the_nearest_depth_and_no_further():
+    for (w, h), want in (((320, 240), 32), ((640, 480), 48)):
+        rig = StereoRig.from_lens(w, h)  # the renderer's default rig
+        settings = StereoSettings.for_rig(rig)
+        assert settings.num_disparities == want
+        reach = float(rig.depth_to_disparity(NEAREST_DEPTH_M))
+        assert reach < settings.num_disparities <= reach + 16  # the nearest depth is searched, little more
+        assert settings.to_dict() == {**StereoSettings().to_dict(), "max_disparity": want}
+    rig = StereoRig.from_lens(640, 480, orientation="vertical")
+    assert StereoSettings.for_rig(rig, nearest_m=0.5, block_size=7).num_disparities == 112  # 103.8 px
+    assert StereoSettings.for_rig(rig, max_disparity=16).num_disparities == 16
+    with pytest.raises(ValueError, match="nearest_m must be a positive"):
+        StereoSettings.for_rig(rig, nearest_m=0)
+    with pytest.raises(ValueError, match="rig must be a StereoRig"):
+        StereoSettings.for_rig("640x480")

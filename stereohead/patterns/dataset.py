@@ -428,8 +428,10 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
     crop : {"truth", "detector"}
         Head box from the rendered mask, or from the front end's detector (patterns of
         frames without a detection are stored as zeros with ``detected=False``).
-    stereo : StereoSettings, optional
-        Matcher settings (default ``StereoSettings()``, the estimator's).
+    stereo : StereoSettings or dict, optional
+        Matcher settings, or a dict of fields on top of the estimator's default for the
+        source's rig (:meth:`StereoSettings.for_rig <stereohead.stereo.StereoSettings.for_rig>`,
+        also the default).
     detector : str
         Detection method for ``crop="detector"`` (a key of ``stereohead.detect.DETECTORS``);
         not recorded for ``crop="truth"``.
@@ -456,10 +458,11 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
     from stereohead.stereo import StereoSettings
 
     _check_build_arguments(crop, detector, workers)
-    stereo = StereoSettings() if stereo is None else stereo
-    if not isinstance(stereo, StereoSettings):
-        raise ValueError(f"stereo must be a StereoSettings, got {type(stereo).__name__}")
+    if not (stereo is None or isinstance(stereo, (StereoSettings, dict))):
+        raise ValueError(f"stereo must be a StereoSettings or a dict of its fields, got {type(stereo).__name__}")
     src = _open_source(source)
+    if not isinstance(stereo, StereoSettings):
+        stereo = StereoSettings.for_rig(src.rig, **(stereo or {}))
     out = Path(out)
     if out.resolve() == src.path.resolve():
         raise ValueError(f"the pattern folder {out} is the source dataset itself; choose another --out")
