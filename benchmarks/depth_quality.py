@@ -3,7 +3,8 @@
 Usage::
 
     stereohead render --n 40 --identities 80:90 --resolution 640x480 --lux 230,110,35 --seed 11 --out V640
-    python benchmarks/depth_quality.py V640 [V320 ...] [--set block_size=7 --set sgbm_mode=hh] [--anchor cell-min]
+    python benchmarks/depth_quality.py V640 [V320 ...] [--set block_size=7 --set sgbm_mode=hh]
+    python benchmarks/depth_quality.py V640 --anchor percentile --set refine_window=0 --set max_disparity=64  # before
     python benchmarks/depth_quality.py SEQ --fuse 5          # a --sampler sequence dataset
 
 For every rendered pair the estimator's stereo (:func:`stereohead.stereo.compute_disparity`
@@ -39,6 +40,7 @@ from collections import defaultdict
 import numpy as np
 
 from stereohead.patterns import ANCHORS, DEFAULT_ANCHOR, HEAD_DEPTH_RANGE_M, extract_pattern
+from stereohead.refine import refine_disparity
 from stereohead.render import open_dataset
 from stereohead.stereo import StereoSettings, compute_disparity, depth_from_disparity
 
@@ -115,7 +117,8 @@ def evaluate(paths: list[str], overrides: dict, anchor: str, fuse: int = 1,
                 continue
             t0 = time.perf_counter()
             dmap = compute_disparity(s.left, s.right, settings=settings, orientation=ds.rig.orientation)
-            z = depth_from_disparity(dmap.disparity, ds.rig)
+            d = refine_disparity(s.left, s.right, dmap.disparity, s.head_box, settings, ds.rig.orientation)
+            z = depth_from_disparity(d, ds.rig)
             seconds += time.perf_counter() - t0
             pairs += 1
             ps = extract_pattern(s.left, z, s.head_box, "depth", anchor=anchor)[0]
@@ -156,9 +159,9 @@ def main(argv=None) -> None:
     overrides = parse_settings(args.settings)
     groups, per_pair = evaluate(args.datasets, overrides, args.anchor, args.fuse, args.limit)
     print(f"settings {overrides or 'default for the rig'}, anchor {args.anchor}, fuse {args.fuse}; "
-          f"stereo {1e3 * per_pair:.1f} ms a pair (compute_disparity + depth)")
+          f"stereo {1e3 * per_pair:.1f} ms a pair (compute_disparity + refine_disparity + depth)")
     header = (f"{'resolution':<11}{'scenario':<10}{'lighting':<10}{'lux':>5}{'n':>4}{'pattern':>9}{'offset':>8}"
-              f"{'shape':>7}{'miss':>6}{'extra':>6}{'noise':>7}{'valid':>6}")
+              f"{'shape':>7}{'miss':>6}{'extra':>6}{'noise':>9}{'valid':>6}")
     print(header)
 
     def line(key, rows):
@@ -166,7 +169,7 @@ def main(argv=None) -> None:
         res, scen, light, lux = key
         lux = "" if lux is None else f"{lux:.0f}"
         print(f"{res:<11}{scen:<10}{light:<10}{lux:>5}{len(rows):>4}{f['pattern']:>7.2f}mm{f['offset']:>8.2f}"
-              f"{f['shape']:>7.2f}{f['miss']:>6.3f}{f['extra']:>6.3f}{f['noise']:>5.2f}mm{f['valid']:>6.3f}")
+              f"{f['shape']:>7.2f}{f['miss']:>6.3f}{f['extra']:>6.3f}{f['noise']:>7.2f}mm{f['valid']:>6.3f}")
 
     if not args.brief:
         for key in sorted(groups):

@@ -15,6 +15,7 @@ import numpy as np
 from .detect import DEFAULT_DETECTOR, HeadDetection, make_detector
 from .fusion import PatternFusion
 from .patterns.extract import ANCHORS, DEFAULT_ANCHOR, check_kind, extract_pattern
+from .refine import refine_disparity
 from .rig import StereoRig
 from .stereo import DisparityMap, StereoSettings, compute_disparity, depth_from_disparity
 
@@ -30,7 +31,8 @@ class FrontEndResult:
     dmap : DisparityMap
         Disparity (pixels, NaN invalid) and matching confidence of the left image.
     depth : (H, W) float32
-        Left-camera depth in metres, NaN where the disparity is invalid.
+        Left-camera depth in metres, NaN where the disparity is invalid; in and around
+        the head box from the refined disparity (``StereoSettings.refine_window``).
     detection : HeadDetection
         The head found (or ``found=False``).
     pattern : (C, 32, 24) float32 or None
@@ -113,6 +115,11 @@ class FrontEnd:
         detection = self.detector.detect(left, dmap)
         pattern = None
         if detection.found:
+            if self.stereo.refine_window:
+                # Sub-pixel refinement where the pattern reads depth (detection works on the raw match).
+                refined = refine_disparity(left, right, dmap.disparity, detection.box, self.stereo,
+                                           self.rig.orientation)
+                depth = depth_from_disparity(refined, self.rig)
             pattern = extract_pattern(left, depth, detection.box, self.kind, anchor=self.anchor)
             if self.fusion is not None:
                 pattern = self.fusion.update(pattern)

@@ -61,6 +61,7 @@ _BM_MIN_BLOCK = 5
 # A search range beyond this is no longer a stereo rig, it is a typo.
 _MAX_SEARCH_RANGE = 1024
 _MATCHER_CACHE_SIZE = 8
+_MAX_REFINE_WINDOW = 31
 #: Nearest depth (m) the rig-derived search range of :meth:`StereoSettings.for_rig` reaches:
 #: the scenarios put the head 1.4 m or farther from the camera.
 NEAREST_DEPTH_M = 1.2
@@ -113,6 +114,13 @@ class StereoSettings:
     texture_sigma : float
         Local gray-level standard deviation (0..255 scale) at which the texture
         confidence is 0.5.
+    refine_window : int
+        Window (odd, pixels) of the sub-pixel refinement of the head's disparity
+        (:func:`stereohead.refine.refine_disparity`, which the front end and pattern
+        building run in the head box after :func:`compute_disparity`); 0 turns it off.
+        11 px scored best of 5-15 px on renders of unseen people at 640x480 (see
+        docs/benchmarks.md, "Depth quality").
+        :func:`compute_disparity` itself does not refine.
     """
 
     method: str = "sgbm"
@@ -128,6 +136,7 @@ class StereoSettings:
     use_colour: bool = False
     fill_invalid: bool = False
     texture_sigma: float = 4.0
+    refine_window: int = 11
 
     def __post_init__(self) -> None:
         if self.method not in _METHODS:
@@ -164,6 +173,10 @@ class StereoSettings:
                 raise ValueError(f"{name} must be a bool, not {getattr(self, name)!r}")
         if self.use_colour and self.method == "bm":
             raise ValueError("use_colour=True needs method='sgbm': StereoBM matches gray images only")
+        if not _is_int(self.refine_window) or not (self.refine_window == 0 or (
+                self.refine_window % 2 == 1 and 3 <= self.refine_window <= _MAX_REFINE_WINDOW)):
+            raise ValueError(f"refine_window must be 0 (off) or an odd int in [3, {_MAX_REFINE_WINDOW}], "
+                             f"not {self.refine_window!r}")
         sigma = self.texture_sigma
         if (not isinstance(sigma, (int, float, np.floating)) or isinstance(sigma, bool)
                 or not math.isfinite(sigma) or sigma <= 0):

@@ -53,8 +53,8 @@ from stereohead import storage
 from stereohead.render.dataset import SAMPLE_FIELDS
 from stereohead.rig import StereoRig
 
-from .extract import (CHANNELS, DEFAULT_ANCHOR, HEAD_DEPTH_RANGE_M, PATTERN_HEIGHT, PATTERN_SCALING, PATTERN_WIDTH, check_kind,
-                      extract_pattern, select_channels)
+from .extract import (CHANNELS, DEFAULT_ANCHOR, HEAD_DEPTH_RANGE_M, PATTERN_HEIGHT, PATTERN_SCALING, PATTERN_WIDTH,
+                      check_kind, extract_pattern, select_channels)
 
 __all__ = [
     "FORMAT", "FORMAT_VERSION", "CROPS", "PATTERN_FIELDS", "PATTERN_SPEC", "ENCODINGS",
@@ -311,8 +311,12 @@ class _ShardBuilder:
 
         if not (box[0] >= 0 and box[2] > box[0] and box[3] > box[1]):
             return None, box
-        dmap = compute_disparity(left, right, settings=self.stereo, orientation=self.source.rig.orientation)
-        return extract_pattern(left, depth_from_disparity(dmap.disparity, self.source.rig), box), box
+        from stereohead.refine import refine_disparity
+
+        rig = self.source.rig
+        dmap = compute_disparity(left, right, settings=self.stereo, orientation=rig.orientation)
+        disparity = refine_disparity(left, right, dmap.disparity, box, self.stereo, rig.orientation)
+        return extract_pattern(left, depth_from_disparity(disparity, rig), box), box
 
     def _detector_pattern(self, left: np.ndarray, right: np.ndarray):
         result = self.frontend.process(left, right)

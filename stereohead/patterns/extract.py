@@ -35,8 +35,8 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
-    "PATTERN_HEIGHT", "PATTERN_WIDTH", "PATTERN_ASPECT", "PATTERN_SCALING", "CHANNELS", "KINDS", "HEAD_DEPTH_RANGE_M",
-    "ANCHORS", "DEFAULT_ANCHOR", "MEDIAN_ANCHOR_OFFSET_M", "check_kind", "pattern_box", "extract_pattern", "select_channels", "equalize_histogram",
+    "PATTERN_HEIGHT", "PATTERN_WIDTH", "PATTERN_ASPECT", "PATTERN_SCALING", "CHANNELS", "KINDS",
+    "HEAD_DEPTH_RANGE_M", "ANCHORS", "DEFAULT_ANCHOR", "MEDIAN_ANCHOR_OFFSET_M", "check_kind", "pattern_box", "extract_pattern", "select_channels", "equalize_histogram",
 ]
 
 PATTERN_HEIGHT = 32

@@ -1,0 +1,73 @@
+"""Sub-pixel refinement of the head's disparity: accuracy on a slanted surface, where it acts, orientation."""
+
+import numpy as np
+import pytest
+
+from stereohead.refine import MAX_STEP_PX, refine_disparity
+from stereohead.stereo import StereoSettings, compute_disparity
+
+H, W = 120, 200
+A, B = 14.3, 0.02  # disparity of the slanted plane: d = A + B * x_left (a face turned a little)
+
+
+def _texture(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """A smooth, band-limited texture, exact at any sub-pixel position."""
+    return (128 + 40 * np.sin(0.7 * x + 0.3 * y) + 30 * np.sin(0.23 * x - 0.5 * y + 1)
+            + 20 * np.sin(1.3 * x + 0.9 * y + 2))
+
+
+def _pair(noise: float = 1.0):
+    """Left / right views of the textured plane, and its true disparity in the left image."""
+    y, x = np.mgrid[0:H, 0:W].astype(np.float64)
+    rng = np.random.default_rng(0)
+    left = _texture(x, y) + rng.normal(0, noise, (H, W))
+    # x_right = x_left - (A + B x_left)  =>  x_left = (x_right + A) / (1 - B)
+    right = _texture((x + A) / (1 - B), y) + rng.normal(0, noise, (H, W))
+    to_u8 = lambda im: np.clip(np.round(im), 0, 255).astype(np.uint8)  # noqa: E731
+    return to_u8(left), to_u8(right), A + B * x
+
+
+def test_refinement_removes_most_of_sgbms_sub_pixel_error_inside_the_box_only():
+    left, right, truth = _pair()
+    settings = StereoSettings(max_disparity=32, refine_window=7)
+    raw = compute_disparity(left, right, settings=settings).disparity
+    box = np.array([90, 40, 150, 100])
+    refined = refine_disparity(left, right, raw, box, settings)
+    inner = np.zeros((H, W), bool)
+    inner[50:90, 100:140] = True
+    inner &= np.isfinite(raw)
+    before = np.median(np.abs(raw - truth)[inner])
+    after = np.median(np.abs(refined - truth)[inner])
+    assert before > 0.03 and after < 0.5 * before, (before, after)
+    # Far outside the (grown) box nothing changes; NaN stays NaN; steps are bounded.
+    np.testing.assert_array_equal(refined[:, :40], raw[:, :40])
+    np.testing.assert_array_equal(np.isnan(refined), np.isnan(raw))
+    assert np.nanmax(np.abs(refined - raw)) <= MAX_STEP_PX + 1e-6
+    off = refine_disparity(left, right, raw, box, StereoSettings(max_disparity=32, refine_window=0))
+    np.testing.assert_array_equal(off, raw)  # refine_window=0: a copy
+
+
+def test_vertical_rig_is_the_horizontal_problem_turned():
+    left, right, _ = _pair()
+    settings = StereoSettings(max_disparity=32, refine_window=7)
+    raw = compute_disparity(left, right, settings=settings).disparity
+    box = np.array([90, 40, 150, 100])
+    horizontal = refine_disparity(left, right, raw, box, settings)
+    # A vertical rig whose second camera is below: y_second = y_reference - d. Turning the
+    # horizontal scene 90 deg clockwise gives exactly that geometry.
+    turn = lambda im: np.ascontiguousarray(np.rot90(im, -1))  # noqa: E731
+    x0, y0, x1, y1 = box
+    turned_box = np.array([H - y1, x0, H - y0, x1])
+    vertical = refine_disparity(turn(left), turn(right), turn(raw), turned_box, settings, "vertical")
+    np.testing.assert_allclose(vertical, turn(horizontal), atol=1e-5)
+
+
+def test_bad_arguments_are_named():
+    left, right, truth = _pair()
+    settings = StereoSettings(refine_window=7)
+    with pytest.raises(ValueError, match="must share one"):
+        refine_disparity(left, right[:10], truth, np.array([0, 0, 10, 10]), settings)
+    with pytest.raises(ValueError, match="orientation"):
+        refine_disparity(left, right, truth, np.array([0, 0, 10, 10]), settings, "diagonal")
+    with pytest.raises(ValueError, match="refine_window must be 0"):
+        StereoSettings(refine_window=4)
