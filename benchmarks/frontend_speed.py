@@ -6,7 +6,7 @@ Usage::
 
 Runs :class:`stereohead.frontend.FrontEnd` on the dataset's pairs in this process
 with OpenCV limited to one thread, twice over the same pairs after a warm-up: once
-the whole front end, once the disparity call alone. Prints frames per second, the
+the whole front end, once the disparity call alone (then each other stage alone). Prints frames per second, the
 time per stage, and the share of the front end's time spent outside the disparity
 call. With ``--cpu-time`` the times are the process's CPU time instead of wall time:
 on a machine shared with other jobs that is close to what the front end would take
@@ -23,6 +23,7 @@ import numpy as np
 
 from stereohead.frontend import FrontEnd
 from stereohead.patterns import extract_pattern
+from stereohead.refine import refine_disparity
 from stereohead.render import open_dataset
 from stereohead.stereo import compute_disparity, depth_from_disparity
 
@@ -70,6 +71,10 @@ def main(argv=None) -> None:
         for (left, _), r in zip(pairs, found):
             extract_pattern(left, r.depth, r.detection.box, front.kind)
 
+    def run_refine():
+        for (left, right), r in zip(pairs, found):
+            refine_disparity(left, right, r.dmap.disparity, r.detection.box, front.stereo, ds.rig.orientation)
+
     def run_depth():
         for r in results:
             depth_from_disparity(r.dmap.disparity, ds.rig)
@@ -77,12 +82,14 @@ def main(argv=None) -> None:
     t_front, t_disp = best(run_front), best(run_disparity)
     t_detect, t_depth = best(run_detect), best(run_depth)
     t_extract = best(run_extract) * len(pairs) / max(len(found), 1) if found else float("nan")
+    t_refine = best(run_refine) * len(pairs) / max(len(found), 1) if found else float("nan")
     print(f"{len(pairs)} pairs {ds.rig.width}x{ds.rig.height}, detector {args.detector}, one OpenCV thread; "
           f"head found in {len(found)}; {'CPU' if args.cpu_time else 'wall'} time")
     print(f"front end      {1e3 * t_front:7.2f} ms/frame  {1 / t_front:6.1f} frames/s")
     print(f"  disparity    {1e3 * t_disp:7.2f} ms  (compute_disparity incl. confidence)")
     print(f"  depth        {1e3 * t_depth:7.2f} ms")
     print(f"  detection    {1e3 * t_detect:7.2f} ms")
+    print(f"  refinement   {1e3 * t_refine:7.2f} ms  (per detected head, refine_window {front.stereo.refine_window})")
     print(f"  pattern      {1e3 * t_extract:7.2f} ms  (per detected head)")
     print(f"share of the front end outside the disparity call: {100 * (t_front - t_disp) / t_front:.1f} %  "
           f"({100 * (t_front - t_disp) / t_disp:.1f} % on top of it)")
