@@ -27,12 +27,19 @@ def _pair(noise: float = 1.0):
     return to_u8(left), to_u8(right), A + B * x
 
 
-def test_refinement_removes_most_of_sgbms_sub_pixel_error_inside_the_box_only():
+BOX = np.array([90, 40, 150, 100])
+SETTINGS = StereoSettings(max_disparity=32, refine_window=7)
+
+
+def _matched():
+    """The pair, SGBM's disparity of it and the refined one (box BOX), and the truth."""
     left, right, truth = _pair()
-    settings = StereoSettings(max_disparity=32, refine_window=7)
-    raw = compute_disparity(left, right, settings=settings).disparity
-    box = np.array([90, 40, 150, 100])
-    refined = refine_disparity(left, right, raw, box, settings)
+    raw = compute_disparity(left, right, settings=SETTINGS).disparity
+    return left, right, raw, refine_disparity(left, right, raw, BOX, SETTINGS), truth
+
+
+def test_refinement_removes_most_of_sgbms_sub_pixel_error_inside_the_box_only():
+    left, right, raw, refined, truth = _matched()
     inner = np.zeros((H, W), bool)
     inner[50:90, 100:140] = True
     inner &= np.isfinite(raw)
@@ -43,22 +50,18 @@ def test_refinement_removes_most_of_sgbms_sub_pixel_error_inside_the_box_only():
     np.testing.assert_array_equal(refined[:, :40], raw[:, :40])
     np.testing.assert_array_equal(np.isnan(refined), np.isnan(raw))
     assert np.nanmax(np.abs(refined - raw)) <= MAX_STEP_PX + 1e-6
-    off = refine_disparity(left, right, raw, box, StereoSettings(max_disparity=32, refine_window=0))
+    off = refine_disparity(left, right, raw, BOX, StereoSettings(max_disparity=32, refine_window=0))
     np.testing.assert_array_equal(off, raw)  # refine_window=0: a copy
 
 
 def test_vertical_rig_is_the_horizontal_problem_turned():
-    left, right, _ = _pair()
-    settings = StereoSettings(max_disparity=32, refine_window=7)
-    raw = compute_disparity(left, right, settings=settings).disparity
-    box = np.array([90, 40, 150, 100])
-    horizontal = refine_disparity(left, right, raw, box, settings)
+    left, right, raw, horizontal, _ = _matched()
     # A vertical rig whose second camera is below: y_second = y_reference - d. Turning the
     # horizontal scene 90 deg clockwise gives exactly that geometry.
     turn = lambda im: np.ascontiguousarray(np.rot90(im, -1))  # noqa: E731
-    x0, y0, x1, y1 = box
+    x0, y0, x1, y1 = BOX
     turned_box = np.array([H - y1, x0, H - y0, x1])
-    vertical = refine_disparity(turn(left), turn(right), turn(raw), turned_box, settings, "vertical")
+    vertical = refine_disparity(turn(left), turn(right), turn(raw), turned_box, SETTINGS, "vertical")
     np.testing.assert_allclose(vertical, turn(horizontal), atol=1e-5)
 
 
