@@ -14,7 +14,7 @@ import numpy as np
 
 from .detect import DEFAULT_DETECTOR, HeadDetection, make_detector
 from .fusion import PatternFusion
-from .patterns.extract import ANCHORS, DEFAULT_ANCHOR, check_kind, extract_pattern
+from .patterns.extract import DEFAULT_ANCHOR, check_anchor, check_kind, extract_pattern
 from .refine import refine_disparity
 from .rig import StereoRig
 from .stereo import DisparityMap, StereoSettings, compute_disparity, depth_from_disparity
@@ -84,10 +84,7 @@ class FrontEnd:
         self.rig = rig
         self.stereo = stereo if stereo is not None else StereoSettings.for_rig(rig)
         self.kind = kind
-        check_kind(kind)
-        if anchor not in ANCHORS:
-            raise ValueError(f"unknown depth anchor {anchor!r}; choose one of {', '.join(ANCHORS)}")
-        self.anchor = anchor
+        self.anchor = check_anchor(anchor)
         # Only the depth channel is fused; a gray-only pattern has none.
         channels = check_kind(kind)
         self.fusion = PatternFusion(fuse, depth_channel=channels.index("depth")) if "depth" in channels else None

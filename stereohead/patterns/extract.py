@@ -36,7 +36,8 @@ import numpy as np
 
 __all__ = [
     "PATTERN_HEIGHT", "PATTERN_WIDTH", "PATTERN_ASPECT", "PATTERN_SCALING", "CHANNELS", "KINDS",
-    "HEAD_DEPTH_RANGE_M", "ANCHORS", "DEFAULT_ANCHOR", "MEDIAN_ANCHOR_OFFSET_M", "check_kind", "pattern_box", "extract_pattern", "select_channels", "equalize_histogram",
+    "HEAD_DEPTH_RANGE_M", "ANCHORS", "DEFAULT_ANCHOR", "MEDIAN_ANCHOR_OFFSET_M",
+    "check_anchor", "check_kind", "pattern_box", "extract_pattern", "select_channels", "equalize_histogram",
 ]
 
 PATTERN_HEIGHT = 32
@@ -50,7 +51,8 @@ KINDS = {"gray": ("gray",), "depth": ("depth",), "depth+gray": ("depth", "gray")
 #: How the box is scaled to the pattern (recorded by pattern datasets: patterns scaled
 #: otherwise are other inputs).
 PATTERN_SCALING = "area-mean of head samples"
-#: Depth behind the nose tip mapped to 0: the visible head surface spans ~0.15 m.
+#: Depth behind the nose tip that is still head (farther samples are background), and the
+#: depth over which the depth channel falls from 1 to 0: the visible head surface spans ~0.15 m.
 HEAD_DEPTH_RANGE_M = 0.25
 #: Points more than this in front of the head's median depth are occluders or stereo
 #: outliers, not head.
@@ -76,6 +78,13 @@ def check_kind(kind: str) -> tuple[str, ...]:
         return KINDS[kind]
     except (KeyError, TypeError):
         raise ValueError(f"unknown pattern kind {kind!r}; choose one of {', '.join(KINDS)}") from None
+
+
+def check_anchor(anchor: str) -> str:
+    """``anchor`` if it is one of :data:`ANCHORS`; ValueError naming the choices if not."""
+    if anchor not in ANCHORS:
+        raise ValueError(f"unknown depth anchor {anchor!r}; choose one of {', '.join(ANCHORS)}")
+    return anchor
 
 
 def pattern_box(box: np.ndarray) -> np.ndarray:
@@ -198,8 +207,7 @@ def extract_pattern(image_rgb: np.ndarray, depth: np.ndarray, box: np.ndarray,
         Values in [0, 1]; all zero if the box holds no head depth.
     """
     channels = check_kind(kind)
-    if anchor not in ANCHORS:
-        raise ValueError(f"unknown depth anchor {anchor!r}; choose one of {', '.join(ANCHORS)}")
+    check_anchor(anchor)
     image = np.asarray(image_rgb)
     depth = np.asarray(depth)
     if image.ndim not in (2, 3) or image.shape[:2] != depth.shape:
