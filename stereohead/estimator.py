@@ -31,13 +31,14 @@ import numpy as np
 from .cog import COG_CONFIDENCE, cog_yaw
 from .detect import DEFAULT_DETECTOR
 from .frontend import FrontEnd, FrontEndResult
+from .patterns import DEFAULT_ANCHOR
 from .rig import StereoRig
 from .storage import MANIFEST_NAME
 from .stereo import StereoSettings, morphological_feature
 from .tracking import FilterSettings, PoseFilter
 
 __all__ = ["Estimator", "EstimateResult", "METHODS", "BACKENDS", "CSV_COLUMNS", "RECOMMENDED_MODEL",
-           "as_rig", "model_stereo_settings"]
+           "as_rig", "model_stereo_settings", "model_pattern_anchor"]
 
 #: ``network``: the pose network on the pattern; ``cog``: the second paper's centre-of-gravity yaw (pan only).
 METHODS = ("network", "cog")
@@ -149,11 +150,16 @@ def _dataset_rig(folder: Path) -> StereoRig:
         raise ValueError(f"{manifest} records no usable rig ({exc})") from None
 
 
-def _stereo_dicts(training: dict) -> list:
-    found = [d.get("settings", {}).get("stereo") for d in training.get("data", []) if isinstance(d, dict)]
+def _data_settings(training: dict) -> list:
+    """The pattern-dataset settings of a model's training data (ensemble members' too)."""
+    found = [d.get("settings") for d in training.get("data", []) if isinstance(d, dict)]
     for member in training.get("members", []):
-        found += _stereo_dicts(member)
+        found += _data_settings(member)
     return found
+
+
+def _agreed(values: list):
+    return values[0] if values and all(v is not None and v == values[0] for v in values) else None
 
 
 def model_stereo_settings(metadata: dict) -> StereoSettings | None:
@@ -162,10 +168,21 @@ def model_stereo_settings(metadata: dict) -> StereoSettings | None:
     The estimator matches with them, so that its depth patterns are made as the
     model's training patterns were. None when unrecorded (older models) or mixed.
     """
-    found = _stereo_dicts(metadata.get("training", {}) or {})
-    if not found or any(d is None or d != found[0] for d in found):
-        return None
-    return StereoSettings.from_dict(found[0])
+    stereo = _agreed([(s or {}).get("stereo") for s in _data_settings(metadata.get("training", {}) or {})])
+    return None if stereo is None else StereoSettings.from_dict(stereo)
+
+
+def model_pattern_anchor(metadata: dict) -> str | None:
+    """The depth anchor of the patterns a model was trained on (None: unrecorded or mixed).
+
+    Pattern datasets made before the anchor was recorded used the nearest-point
+    percentile anchor, so a recorded pattern layout without one means ``"percentile"``.
+    """
+    anchors = []
+    for s in _data_settings(metadata.get("training", {}) or {}):
+        pattern = (s or {}).get("pattern")
+        anchors.append(None if pattern is None else pattern.get("anchor", "percentile"))
+    return _agreed(anchors)
 
 
 class Estimator:
@@ -184,7 +201,9 @@ class Estimator:
         each frame's own angles.
     stereo : StereoSettings, optional
         Matcher settings; default: those the model's training patterns were made
-        with (:func:`model_stereo_settings`), else :class:`StereoSettings()`.
+        with (:func:`model_stereo_settings`), else the rig's defaults
+        (:meth:`StereoSettings.for_rig`). The depth anchor likewise follows the
+        model's patterns (:func:`model_pattern_anchor`).
     detector : str
         Head detector (``stereohead.detect.DETECTORS``).
     backend : {"auto", "onnx", "torch"}
@@ -204,10 +223,13 @@ class Estimator:
             raise ValueError("method 'network' needs a model (or use method 'cog')")
         self.rig = as_rig(rig)
         self.method, self.model = method, model if method == "network" else None
-        if stereo is None and self.model is not None:
-            stereo = model_stereo_settings(self.model.metadata)
+        anchor = DEFAULT_ANCHOR
+        if self.model is not None:
+            # the front end the model's training patterns were made with
+            stereo = stereo if stereo is not None else model_stereo_settings(self.model.metadata)
+            anchor = model_pattern_anchor(self.model.metadata) or DEFAULT_ANCHOR
         kind = self.model.inputs if self.model is not None else "gray"
-        self.frontend = FrontEnd(self.rig, stereo, detector=detector, kind=kind)
+        self.frontend = FrontEnd(self.rig, stereo, detector=detector, kind=kind, anchor=anchor)
         self.backend = "none" if self.model is None else self._choose_backend(backend, threads)
         settings = filter if isinstance(filter, FilterSettings) else FilterSettings()
         self.filter = PoseFilter(settings, n=3 if method == "network" else 1) if filter is not False else None

@@ -14,7 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .detect import DEFAULT_DETECTOR, HeadDetection, make_detector
-from .patterns.extract import check_kind, extract_pattern
+from .fusion import PatternFusion
+from .patterns.extract import DEFAULT_ANCHOR, check_anchor, check_kind, extract_pattern
+from .refine import refine_disparity
 from .rig import StereoRig
 from .stereo import DisparityMap, StereoSettings, compute_disparity, depth_from_disparity
 
@@ -30,7 +32,8 @@ class FrontEndResult:
     dmap : DisparityMap
         Disparity (pixels, NaN invalid) and matching confidence of the left image.
     depth : (H, W) float32
-        Left-camera depth in metres, NaN where the disparity is invalid.
+        Left-camera depth in metres, NaN where the disparity is invalid; in and around
+        the head box from the refined disparity (``StereoSettings.refine_window``).
     detection : HeadDetection
         The head found (or ``found=False``).
     pattern : (C, 32, 24) float32 or None
@@ -51,33 +54,48 @@ class FrontEnd:
     rig : StereoRig
         Calibration of the (rectified) pair; its orientation selects how pairs are matched.
     stereo : StereoSettings, optional
-        Matcher settings (default: :class:`StereoSettings()`).
+        Matcher settings (default: :meth:`StereoSettings.for_rig(rig) <stereohead.stereo.StereoSettings.for_rig>`,
+        the search range the rig's heads need).
     detector : str
         Head detection method, a key of :data:`stereohead.detect.DETECTORS`.
     kind : {"gray", "depth", "depth+gray"}
         Channels of the patterns produced.
+    anchor : str
+        Depth anchor of the patterns (:data:`stereohead.patterns.ANCHORS`); it must be
+        the one the pose network was trained with (``"percentile"`` for nets trained on
+        pattern datasets whose manifest records no anchor).
+    fuse : int
+        Frames over which the depth channel is averaged (:class:`~stereohead.fusion.PatternFusion`);
+        1 (default) gives single-frame patterns, as pattern datasets hold.
     **detector_options
         Passed to the detector's constructor.
 
     Notes
     -----
-    The detector may adapt over a sequence (the skin colour model does); call
-    :meth:`reset` when a new sequence or person starts.
+    The detector may adapt over a sequence (the skin colour model does), and so does
+    the depth fusion; call :meth:`reset` when a new sequence or person starts. A frame
+    without a head restarts the fusion.
     """
 
     def __init__(self, rig: StereoRig, stereo: StereoSettings | None = None,
-                 detector: str = DEFAULT_DETECTOR, kind: str = "depth+gray", **detector_options):
+                 detector: str = DEFAULT_DETECTOR, kind: str = "depth+gray", anchor: str = DEFAULT_ANCHOR,
+                 fuse: int = 1, **detector_options):
         if not isinstance(rig, StereoRig):
             raise TypeError(f"rig must be a StereoRig, got {type(rig).__name__}")
         self.rig = rig
-        self.stereo = stereo if stereo is not None else StereoSettings()
+        self.stereo = stereo if stereo is not None else StereoSettings.for_rig(rig)
         self.kind = kind
-        check_kind(kind)
+        self.anchor = check_anchor(anchor)
+        # Only the depth channel is fused; a gray-only pattern has none.
+        channels = check_kind(kind)
+        self.fusion = PatternFusion(fuse, depth_channel=channels.index("depth")) if "depth" in channels else None
         self.detector = make_detector(detector, rig, **detector_options)
 
     def reset(self) -> None:
-        """Forget what the detector adapted to (start of a new sequence)."""
+        """Forget what the detector and the depth fusion adapted to (start of a new sequence)."""
         self.detector.reset()
+        if self.fusion is not None:
+            self.fusion.reset()
 
     def disparity(self, left: np.ndarray, right: np.ndarray) -> DisparityMap:
         """Disparity of a pair from this rig, checked against its image size."""
@@ -100,7 +118,18 @@ class FrontEnd:
         t1 = time.perf_counter()
         detection = self.detector.detect(left, dmap)
         t2 = time.perf_counter()
-        pattern = extract_pattern(left, depth, detection.box, self.kind) if detection.found else None
+        pattern = None
+        if detection.found:
+            if self.stereo.refine_window:
+                # Sub-pixel refinement where the pattern reads depth (detection works on the raw match).
+                refined = refine_disparity(left, right, dmap.disparity, detection.box, self.stereo,
+                                           self.rig.orientation)
+                depth = depth_from_disparity(refined, self.rig)
+            pattern = extract_pattern(left, depth, detection.box, self.kind, anchor=self.anchor)
+            if self.fusion is not None:
+                pattern = self.fusion.update(pattern)
+        elif self.fusion is not None:
+            self.fusion.reset()
         if timings is not None:
             timings.update(disparity=1e3 * (t1 - t0), detection=1e3 * (t2 - t1),
                            pattern=1e3 * (time.perf_counter() - t2))

@@ -36,6 +36,7 @@ import numpy as np
 from stereohead.rig import StereoRig
 
 __all__ = [
+    "NEAREST_DEPTH_M",
     "StereoSettings",
     "DisparityMap",
     "search_range",
@@ -61,6 +62,10 @@ _BM_MIN_BLOCK = 5
 # A search range beyond this is no longer a stereo rig, it is a typo.
 _MAX_SEARCH_RANGE = 1024
 _MATCHER_CACHE_SIZE = 8
+_MAX_REFINE_WINDOW = 31
+#: Nearest depth (m) the rig-derived search range of :meth:`StereoSettings.for_rig` reaches:
+#: the scenarios put the head 1.4 m or farther from the camera.
+NEAREST_DEPTH_M = 1.2
 
 
 def _is_int(value) -> bool:
@@ -119,6 +124,13 @@ class StereoSettings:
         see (nearer the border than its disparity) meets only the copied
         columns, all alike, which the uniqueness test rejects. Off: the band is
         left without disparity (NaN).
+    refine_window : int
+        Window (odd, pixels) of the sub-pixel refinement of the head's disparity
+        (:func:`stereohead.refine.refine_disparity`, which the front end and pattern
+        building run in the head box after :func:`compute_disparity`); 0 turns it off.
+        11 px scored best of 5-15 px on renders of unseen people at 640x480 (see
+        docs/benchmarks.md, "Depth quality").
+        :func:`compute_disparity` itself does not refine.
     """
 
     method: str = "sgbm"
@@ -135,6 +147,7 @@ class StereoSettings:
     fill_invalid: bool = False
     texture_sigma: float = 4.0
     match_border: bool = True
+    refine_window: int = 11
 
     def __post_init__(self) -> None:
         if self.method not in _METHODS:
@@ -171,10 +184,33 @@ class StereoSettings:
                 raise ValueError(f"{name} must be a bool, not {getattr(self, name)!r}")
         if self.use_colour and self.method == "bm":
             raise ValueError("use_colour=True needs method='sgbm': StereoBM matches gray images only")
+        if not _is_int(self.refine_window) or not (self.refine_window == 0 or (
+                self.refine_window % 2 == 1 and 3 <= self.refine_window <= _MAX_REFINE_WINDOW)):
+            raise ValueError(f"refine_window must be 0 (off) or an odd int in [3, {_MAX_REFINE_WINDOW}], "
+                             f"not {self.refine_window!r}")
         sigma = self.texture_sigma
         if (not isinstance(sigma, (int, float, np.floating)) or isinstance(sigma, bool)
                 or not math.isfinite(sigma) or sigma <= 0):
             raise ValueError(f"texture_sigma must be a positive finite number, not {sigma!r}")
+
+    @classmethod
+    def for_rig(cls, rig: StereoRig, nearest_m: float = NEAREST_DEPTH_M, **overrides) -> "StereoSettings":
+        """Settings whose search range reaches depth ``nearest_m`` for ``rig`` and no nearer.
+
+        The matcher's time grows with the search range, while the disparity of a depth
+        grows with the image width: 64 px searches down to 0.4 m at 320x240 and 0.8 m at
+        640x480 with the default rig, far nearer than a head is. This gives
+        ``max_disparity = ceil(disparity(nearest_m))`` rounded up to a multiple of 16
+        (at least 16), e.g. 32 at 320x240 and 48 at 640x480; ``overrides`` set any
+        field, ``max_disparity`` included. :class:`~stereohead.frontend.FrontEnd` and
+        :func:`~stereohead.patterns.build_patterns` use it for their defaults.
+        """
+        if not isinstance(rig, StereoRig):
+            raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")
+        if not (isinstance(nearest_m, (int, float)) and math.isfinite(nearest_m) and nearest_m > 0):
+            raise ValueError(f"nearest_m must be a positive number of metres, not {nearest_m!r}")
+        reach = _round_up_16(search_range(rig, nearest_m))
+        return cls(**{"max_disparity": reach, **overrides})
 
     @property
     def num_disparities(self) -> int:

@@ -11,7 +11,7 @@ import pytest
 from stereohead import Estimator
 from stereohead.cli import main
 from stereohead.detect import box_iou
-from stereohead.estimator import CSV_COLUMNS, model_stereo_settings
+from stereohead.estimator import CSV_COLUMNS, model_pattern_anchor, model_stereo_settings
 from stereohead.eval.estimator import FrameRecords, summarize_frames
 from stereohead.eval.gate import Thresholds, check_identities, training_identities, validate_model
 from stereohead.models import load_model
@@ -124,6 +124,11 @@ def test_model_records_the_stereo_settings_of_its_training_patterns():
     assert model_stereo_settings(meta) is None  # mixed: the defaults are used
     assert model_stereo_settings({"training": {"members": [{"data": [{"settings": {"stereo": full}}]}]}}) == \
         StereoSettings(block_size=7)
+    pattern = {"height": 32, "width": 24}
+    assert model_pattern_anchor({"training": {"data": [{"settings": {"pattern": {**pattern, "anchor": "median"}}}]}}) \
+        == "median"
+    assert model_pattern_anchor({"training": {"data": [{"settings": {"pattern": pattern}}]}}) == "percentile"
+    assert model_pattern_anchor({"training": {}}) is None
 
 
 # --------------------------------------------------------------------------- stereohead estimate

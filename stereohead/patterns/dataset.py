@@ -15,7 +15,7 @@ shard ``k`` (same ``shard_size``, same sample ranges). The manifest holds::
 
     format "stereohead-patterns", format_version, complete, n, shard_size,
     settings {crop, detector (None for crop "truth"), stereo (StereoSettings.to_dict()),
-              pattern {height, width, channels, head_depth_range_m}},
+              pattern {height, width, channels, head_depth_range_m, scaling, anchor}},
     source {path, format, n, complete, manifest_sha256, identity_sha256},
     source_identity, rig, fields, storage, versions,
     shards {k: {index, start, stop, file, sha256, bytes, source_sha256, detected}}
@@ -53,8 +53,8 @@ from stereohead import storage
 from stereohead.render.dataset import SAMPLE_FIELDS
 from stereohead.rig import StereoRig
 
-from .extract import (CHANNELS, HEAD_DEPTH_RANGE_M, PATTERN_HEIGHT, PATTERN_SCALING, PATTERN_WIDTH, check_kind,
-                      extract_pattern, select_channels)
+from .extract import (CHANNELS, DEFAULT_ANCHOR, HEAD_DEPTH_RANGE_M, PATTERN_HEIGHT, PATTERN_SCALING, PATTERN_WIDTH,
+                      check_kind, extract_pattern, select_channels)
 
 __all__ = [
     "FORMAT", "FORMAT_VERSION", "CROPS", "PATTERN_FIELDS", "PATTERN_SPEC", "ENCODINGS",
@@ -69,7 +69,7 @@ CROPS = ("truth", "detector")
 
 #: The pattern layout every pattern dataset stores (checked on resume and by readers).
 PATTERN_SPEC = {"height": PATTERN_HEIGHT, "width": PATTERN_WIDTH, "channels": list(CHANNELS),
-                "head_depth_range_m": HEAD_DEPTH_RANGE_M, "scaling": PATTERN_SCALING}
+                "head_depth_range_m": HEAD_DEPTH_RANGE_M, "scaling": PATTERN_SCALING, "anchor": DEFAULT_ANCHOR}
 
 #: Labels carried over from the source samples.
 _LABELS = ("pose", "identity", "lighting", "lux", "scenario", "sequence", "frame")
@@ -311,8 +311,12 @@ class _ShardBuilder:
 
         if not (box[0] >= 0 and box[2] > box[0] and box[3] > box[1]):
             return None, box
-        dmap = compute_disparity(left, right, settings=self.stereo, orientation=self.source.rig.orientation)
-        return extract_pattern(left, depth_from_disparity(dmap.disparity, self.source.rig), box), box
+        from stereohead.refine import refine_disparity
+
+        rig = self.source.rig
+        dmap = compute_disparity(left, right, settings=self.stereo, orientation=rig.orientation)
+        disparity = refine_disparity(left, right, dmap.disparity, box, self.stereo, rig.orientation)
+        return extract_pattern(left, depth_from_disparity(disparity, rig), box), box
 
     def _detector_pattern(self, left: np.ndarray, right: np.ndarray):
         result = self.frontend.process(left, right)
@@ -428,8 +432,10 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
     crop : {"truth", "detector"}
         Head box from the rendered mask, or from the front end's detector (patterns of
         frames without a detection are stored as zeros with ``detected=False``).
-    stereo : StereoSettings, optional
-        Matcher settings (default ``StereoSettings()``, the estimator's).
+    stereo : StereoSettings or dict, optional
+        Matcher settings, or a dict of fields on top of the estimator's default for the
+        source's rig (:meth:`StereoSettings.for_rig <stereohead.stereo.StereoSettings.for_rig>`,
+        also the default).
     detector : str
         Detection method for ``crop="detector"`` (a key of ``stereohead.detect.DETECTORS``);
         not recorded for ``crop="truth"``.
@@ -456,10 +462,11 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
     from stereohead.stereo import StereoSettings
 
     _check_build_arguments(crop, detector, workers)
-    stereo = StereoSettings() if stereo is None else stereo
-    if not isinstance(stereo, StereoSettings):
-        raise ValueError(f"stereo must be a StereoSettings, got {type(stereo).__name__}")
+    if not (stereo is None or isinstance(stereo, (StereoSettings, dict))):
+        raise ValueError(f"stereo must be a StereoSettings or a dict of its fields, got {type(stereo).__name__}")
     src = _open_source(source)
+    if not isinstance(stereo, StereoSettings):
+        stereo = StereoSettings.for_rig(src.rig, **(stereo or {}))
     out = Path(out)
     if out.resolve() == src.path.resolve():
         raise ValueError(f"the pattern folder {out} is the source dataset itself; choose another --out")
