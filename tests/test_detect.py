@@ -361,3 +361,7 @@ def test_disparity_detector_on_rendered_robot_scenario(tmp_path_factory, mi):
     ds = _rendered(tmp_path_factory, "robot", n=6, scenario=["robot"], resolution="640x480", seed=6)
     ious = _detected(ds)
     assert sum(iou >= 0.5 for iou in ious) >= 5, ious
+    # Sample 3's head starts 39 px from the left border, inside the band of 64 columns that
+    # has no disparity unless it is matched (the detector missed it before it was).
+    band = [i for i in range(len(ds)) if ds[i].head_box[0] < StereoSettings().num_disparities]
+    assert band and all(ious[i] >= 0.5 for i in band), (band, ious)
