@@ -118,7 +118,9 @@ class DisparityHeadDetector:
 
     Steps: feature map (eq. 1) -> neighbourhood noise filter -> median filter ->
     masses (connected feature pixels, cut where the disparity jumps) -> for each
-    mass, the head hypothesis at its top (:class:`HeadCandidate`): depth from the
+    mass, the head hypothesis at its top (:class:`HeadCandidate`; if that fails,
+    at the top of the mass's nearest layer, for masses that a smooth depth ramp
+    such as the floor joins to things farther back): depth from the
     median disparity of the head band, width from the columns the mass fills in
     that band, height from the head-size model at that depth -> the tests of
     :meth:`plausible` -> of the plausible heads, those standing clearly in front
@@ -466,11 +468,46 @@ class DisparityHeadDetector:
         limit = math.inf
         for label in big:
             c = self.candidate(labels, stats, disparity, int(label), region, beyond=limit)
+            if c is not None and not self.plausible(c):
+                # A mass can join things at very different depths over a smooth ramp: a seated
+                # person, the chair, the floor and, along it, the shelf behind, whose top is then
+                # the mass's top. The head is the top of the mass's nearest layer.
+                layer = self._near_layer(labels, stats, disparity, int(label))
+                if layer is not None:
+                    stats = layer[1]
+                    c = self.candidate(labels, stats, disparity, layer[0], region, beyond=limit) or c
             if c is None:
                 continue
             if prune and self.plausible(c) and self._clear(c):
                 limit = min(limit, c.depth * (1.0 + self.depth_tier))
             yield c
+
+    def _near_layer(self, labels: np.ndarray, stats: np.ndarray, disparity: np.ndarray,
+                    label: int) -> tuple[int, np.ndarray] | None:
+        """The largest connected part of mass ``label``'s nearest layer, as a new label.
+
+        The layer is the mass's pixels within twice ``jump`` of its nearest
+        disparity (98th percentile). Returns the new label, written into
+        ``labels``, and ``stats`` with its row appended; None when the layer is
+        the whole mass or too small to hold a head.
+        """
+        x, y, w, h, area = (int(v) for v in stats[label])
+        sub = labels[y:y + h, x:x + w] == label
+        d = disparity[y:y + h, x:x + w]
+        values = d[sub]
+        k = int(0.98 * (values.size - 1))
+        near = float(np.partition(values, k)[k])
+        layer = (sub & (d >= near * (1.0 - 2.0 * self.jump))).view(np.uint8)
+        if int(layer.sum()) >= area or int(layer.sum()) < self.min_mass:
+            return None
+        _, parts, part_stats, _ = cv2.connectedComponentsWithStats(layer, 8, cv2.CV_32S)
+        largest = 1 + int(np.argmax(part_stats[1:, cv2.CC_STAT_AREA]))
+        new = stats.shape[0]
+        labels[y:y + h, x:x + w][parts == largest] = new
+        row = part_stats[largest].copy()
+        row[cv2.CC_STAT_LEFT] += x
+        row[cv2.CC_STAT_TOP] += y
+        return new, np.vstack([stats, row[None, :].astype(stats.dtype)])
 
     def detect(self, left_rgb: np.ndarray, dmap: DisparityMap) -> HeadDetection:
         """Find the head in one frame.

@@ -199,6 +199,28 @@ def _silhouette_map(disparity_px: float, scale: float = 1.0) -> DisparityMap:
     return DisparityMap(d, np.ones_like(d))
 
 
+def test_disparity_detector_finds_a_head_whose_mass_reaches_a_farther_top():
+    # A seated person: head on a torso that stands on the floor, whose smooth depth ramp runs
+    # back to a shelf 4.5 m away. It is all one mass, and its top is the shelf's top (too wide,
+    # too far for a head); the head is the top of the mass's nearest layer.
+    v, u = np.mgrid[0:RIG.height, 0:RIG.width].astype(np.float32)
+    head_d, wall_d = float(RIG.depth_to_disparity(2.0)), float(RIG.depth_to_disparity(4.5))
+    a, b, cx, cy = 16.0, 20.0, 180.0, 100.0  # the pixel size of a mean head 2 m away
+    d = np.zeros(u.shape, np.float32)
+    floor = v >= 170
+    d[floor] = wall_d + (head_d - wall_d) * (v[floor] - 170) / (RIG.height - 1 - 170)
+    d[(u >= 40) & (u < 110) & (v >= 40) & (v < 172)] = wall_d  # the shelf, standing on the floor
+    head = ((u - cx) / a) ** 2 + ((v - cy) / b) ** 2 <= 1.0
+    d[head | ((np.abs(u - cx) <= 2.2 * a) & (v >= cy + 0.9 * b))] = head_d
+    dmap = DisparityMap(np.where(d > 0, d, np.nan).astype(np.float32), (d > 0).astype(np.float32))
+    detector = DisparityHeadDetector(RIG)
+    n, _, _ = detector.masses(detector.feature_disparity(dmap))
+    assert n == 2  # background and one mass
+    det = detector.detect(np.zeros((RIG.height, RIG.width), np.uint8), dmap)
+    assert det.found and box_iou(det.box, [cx - a, cy - b, cx + a + 1, cy + b + 1]) >= 0.8
+    assert det.depth == pytest.approx(2.0, rel=0.03)
+
+
 def test_disparity_detector_rejects_implausible_sizes(scene):
     detector = DisparityHeadDetector(RIG)
     two_metres = float(RIG.depth_to_disparity(2.0))
