@@ -23,9 +23,11 @@ is in :mod:`stereohead.detect_base`; this module is the one to import from, and
 holds the registry (:data:`DETECTORS`, :func:`make_detector`).
 
 Both report "no head" (``found=False``) rather than inventing one. The disparity
-method cannot see a head where the matcher gives no disparity, e.g. in the band
-of ``num_disparities`` columns at the left border (64 px with the default
-StereoSettings): a head touching that band is reported as not found. Boxes are
+method cannot see a head where the matcher gives no disparity: left of the
+column a head's own disparity away from the left border (the right camera does
+not see it there), or, with ``StereoSettings(match_border=False)``, in the whole
+band of ``num_disparities`` columns at the left border, where a head is then
+reported as not found. Boxes are
 ``x0, y0, x1, y1`` int32 with exclusive ends, in left-image pixels, meant to
 cover the whole head (hair and ears included, neck excluded) like the
 ground-truth ``head_box`` of :mod:`stereohead.render.dataset`.

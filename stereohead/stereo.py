@@ -117,8 +117,10 @@ class StereoSettings:
         copied from its border column before matching. A point the second camera
         sees gets its disparity however near the border it lies; one it cannot
         see (nearer the border than its disparity) meets only the copied
-        columns, all alike, which the uniqueness test rejects. Off: the band is
-        left without disparity (NaN).
+        columns, all alike: the uniqueness test rejects such matches, and any
+        disparity pointing into the copies is dropped. Costs the matching of
+        ``num_disparities`` more columns. Off: the band is left without
+        disparity (NaN).
     """
 
     method: str = "sgbm"
