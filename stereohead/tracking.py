@@ -46,7 +46,7 @@ class FilterSettings:
         Standard deviation of the unknown velocity when a track starts, deg/s.
     """
 
-    acceleration: float = 400.0
+    acceleration: float = 200.0
     measurement: float = 8.0
     fps: float = 25.0
     max_predicted: int = 5
