@@ -26,3 +26,29 @@ def _head_cache_in_tmp(tmp_path_factory):
         os.environ.pop(CACHE_ENV, None)
     else:
         os.environ[CACHE_ENV] = before
+
+
+@pytest.fixture(scope="session")
+def render_small(mi):
+    """``render_small(out, **settings)``: render a tiny dataset (160x120, 4 spp, small heads) into ``out``."""
+    from stereohead.render.config import load_config
+    from stereohead.render.runner import render_dataset
+
+    def render(out, **settings):
+        defaults = {"resolution": "160x120", "spp": 4, "head_detail": "test", "sampler": "sequence"}
+        render_dataset(load_config(None, **{**defaults, **settings}, out=str(out)), progress=False)
+        return out
+
+    return render
+
+
+@pytest.fixture(scope="session")
+def model_dir(tmp_path_factory):
+    """A small perceptron trained on synthetic patterns of identities 0-7 (behaviour, not accuracy); not validated."""
+    from stereohead.train import TrainConfig, save_model, train_pose_model
+    from stereohead.train.synthetic import synthetic_patterns
+
+    d = synthetic_patterns(400, kind="depth+gray", n_identities=8)
+    model = train_pose_model(d["patterns"], d["pose"], d["identity"],
+                             TrainConfig(inputs="depth+gray", hidden=8, epochs=2, val_identities=0.25))
+    return save_model(model, tmp_path_factory.mktemp("model") / "m")

@@ -22,28 +22,10 @@ from stereohead.validation import NotValidatedError, check_validated, rig_differ
 
 
 @pytest.fixture(scope="module")
-def renders(mi, tmp_path_factory) -> Path:
+def renders(render_small, tmp_path_factory) -> Path:
     """Two 6-frame sequences of unseen people, 160x120 at 4 spp (small, fast heads)."""
-    from stereohead.render.config import load_config
-    from stereohead.render.runner import render_dataset
-
-    out = tmp_path_factory.mktemp("est") / "renders"
-    config = load_config(None, n=12, identities="900:903", resolution="160x120", spp=4, head_detail="test",
-                         sampler="sequence", sequence_length=6, lighting="daylight,neon", out=str(out), shard_size=6)
-    render_dataset(config, progress=False)
-    return out
-
-
-@pytest.fixture(scope="module")
-def model_dir(tmp_path_factory) -> Path:
-    """A small perceptron trained on synthetic patterns of identities 0-7 (behaviour, not accuracy)."""
-    from stereohead.train import TrainConfig, save_model, train_pose_model
-    from stereohead.train.synthetic import synthetic_patterns
-
-    d = synthetic_patterns(400, kind="depth+gray", n_identities=8)
-    model = train_pose_model(d["patterns"], d["pose"], d["identity"],
-                             TrainConfig(inputs="depth+gray", hidden=8, epochs=2, val_identities=0.25))
-    return save_model(model, tmp_path_factory.mktemp("model") / "m")
+    return render_small(tmp_path_factory.mktemp("est") / "renders", n=12, identities="900:903", sequence_length=6,
+                        lighting="daylight,neon", shard_size=6)
 
 
 def _read_csv(path):

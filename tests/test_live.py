@@ -24,28 +24,10 @@ from stereohead.rigfile import StereoCalibration, save_rig
 
 
 @pytest.fixture(scope="module")
-def renders(mi, tmp_path_factory) -> Path:
+def renders(render_small, tmp_path_factory) -> Path:
     """One 6-frame sequence of an unseen person, 160x120 at 4 spp (small, fast head)."""
-    from stereohead.render.config import load_config
-    from stereohead.render.runner import render_dataset
-
-    out = tmp_path_factory.mktemp("live") / "renders"
-    config = load_config(None, n=6, identities="900:901", resolution="160x120", spp=4, head_detail="test",
-                         sampler="sequence", sequence_length=6, lighting="daylight", out=str(out), shard_size=6)
-    render_dataset(config, progress=False)
-    return out
-
-
-@pytest.fixture(scope="module")
-def model_dir(tmp_path_factory) -> Path:
-    """A small perceptron trained on synthetic patterns (behaviour, not accuracy); not validated."""
-    from stereohead.train import TrainConfig, save_model, train_pose_model
-    from stereohead.train.synthetic import synthetic_patterns
-
-    d = synthetic_patterns(300, kind="depth+gray", n_identities=8)
-    model = train_pose_model(d["patterns"], d["pose"], d["identity"],
-                             TrainConfig(inputs="depth+gray", hidden=8, epochs=1, val_identities=0.25))
-    return save_model(model, tmp_path_factory.mktemp("model") / "m")
+    return render_small(tmp_path_factory.mktemp("live") / "renders", n=6, identities="900:901", sequence_length=6,
+                        lighting="daylight", shard_size=6)
 
 
 @pytest.fixture(scope="module")
