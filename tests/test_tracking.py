@@ -29,10 +29,14 @@ def test_filter_lowers_error_and_jitter_on_a_noisy_turn():
 
 def test_filter_follows_a_constant_velocity_without_lag():
     truth, _ = _ramp(noise=0.0)
-    f = PoseFilter()
+    f = PoseFilter(FilterSettings(acceleration=600.0, measurement=6.0))
     out = np.array([f.update(m).angles for m in truth])
     np.testing.assert_allclose(out[50:, 0], truth[50:, 0], atol=0.05)  # constant velocity is the model: no lag
     np.testing.assert_allclose(out[50:, 1], truth[50:, 1], atol=0.2)   # a slow sine: a small lag
+    smooth = PoseFilter(FilterSettings(acceleration=50.0, measurement=6.0))
+    lagged = np.array([smooth.update(m).angles for m in truth])
+    np.testing.assert_allclose(lagged[50:, 0], truth[50:, 0], atol=0.05)  # any tuning: a ramp is followed
+    assert np.max(np.abs(lagged[50:, 1] - truth[50:, 1])) > np.max(np.abs(out[50:, 1] - truth[50:, 1]))
 
 
 def test_dropouts_are_predicted_then_the_track_is_dropped():
