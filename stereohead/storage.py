@@ -185,7 +185,14 @@ def _leaf_text(obj: Any, limit: int = 160) -> str:
 
 
 def differences(old: Any, new: Any, prefix: str) -> list[str]:
-    """Dotted keys whose values differ between two JSON-like trees, as readable lines."""
+    """Dotted keys whose values differ between two JSON-like trees, as readable lines.
+
+    A key the old tree lacks and the new one leaves unset (None) is no difference:
+    an optional setting added in a later version, not used, must not stop a dataset
+    made before it existed from being extended.
+    """
+    if old is MISSING and new is None:
+        return []
     if isinstance(old, dict) and isinstance(new, dict):
         out: list[str] = []
         for key in sorted(set(old) | set(new), key=str):

@@ -268,3 +268,13 @@ def test_preview(tmp_path):
     assert out == path / "preview.png"
     width3, height3 = png_size(out)
     assert width3 == width and height3 > height
+
+
+def test_an_unset_setting_added_later_is_no_difference():
+    from stereohead.storage import differences
+
+    old = {"settings": {"spp": 16}}
+    assert differences(old, {"settings": {"spp": 16, "rig_file": None}}, "m") == []
+    assert differences(old, {"settings": {"spp": 16, "rig_file": {"format": "stereohead-rig"}}}, "m") == \
+        ['m.settings.rig_file: <missing> vs {"format": "stereohead-rig"}']
+    assert differences({"settings": {"spp": 16, "x": None}}, old, "m") == ["m.settings.x: null vs <missing>"]
