@@ -86,6 +86,7 @@ class PoseModel:
             inference_net = TestTimeAverage(inference_net, self.mirror_average, self.shift_average)
         self.inference_net = inference_net.to(self.dtype).eval()
         self.inputs = metadata["inputs"]["kind"]
+        self._onnx_predictors: dict = {}
         self.channels = check_kind(self.inputs)
         if net.n_inputs != len(self.channels) * PATTERN_HEIGHT * PATTERN_WIDTH:
             raise ValueError(f"network has {net.n_inputs} inputs but kind {self.inputs!r} patterns have "
@@ -157,7 +158,20 @@ class PoseModel:
         ------
         OnnxMismatchError
             The graph's angles differ from PyTorch's by more than :attr:`onnx_tolerance_deg`.
+
+        Notes
+        -----
+        Predictors are kept per setting: exporting and checking the graph takes
+        about 1.6 s, and a validation builds one estimator per dataset from the
+        same model. The weights never change after construction, so a kept
+        predictor stays right.
         """
+        key = (threads, n_check, seed)
+        if key not in self._onnx_predictors:
+            self._onnx_predictors[key] = self._new_onnx_predictor(threads, n_check, seed)
+        return self._onnx_predictors[key]
+
+    def _new_onnx_predictor(self, threads: int, n_check: int, seed: int) -> Callable[[np.ndarray], np.ndarray]:
         import onnxruntime
 
         options = onnxruntime.SessionOptions()
