@@ -63,6 +63,11 @@ _BM_MIN_BLOCK = 5
 _MAX_SEARCH_RANGE = 1024
 _MATCHER_CACHE_SIZE = 8
 _MAX_REFINE_WINDOW = 31
+#: Sub-pixel refinement methods (see :mod:`stereohead.refine`).
+REFINE_METHODS = ("plane", "step")
+#: What settings recorded before a field existed (a model's or a pattern dataset's) were made
+#: with: the field's value that reproduces them, not today's default.
+_BEFORE_RECORDED = {"match_border": False, "refine_window": 0, "refine_method": "step"}
 #: Nearest depth (m) the rig-derived search range of :meth:`StereoSettings.for_rig` reaches:
 #: the scenarios put the head 1.4 m or farther from the camera.
 NEAREST_DEPTH_M = 1.2
@@ -133,6 +138,10 @@ class StereoSettings:
         11 px scored best of 5-15 px on renders of unseen people at 640x480 (see
         docs/benchmarks.md, "Depth quality").
         :func:`compute_disparity` itself does not refine.
+    refine_method : {"plane", "step"}
+        ``plane``: iterated Gauss-Newton with a plane fit per window (the default);
+        ``step``: one plain Gauss-Newton step, the earlier default (see
+        :mod:`stereohead.refine` and docs/benchmarks.md).
     """
 
     method: str = "sgbm"
@@ -150,6 +159,7 @@ class StereoSettings:
     texture_sigma: float = 4.0
     match_border: bool = True
     refine_window: int = 11
+    refine_method: str = "plane"
 
     def __post_init__(self) -> None:
         if self.method not in _METHODS:
@@ -190,6 +200,8 @@ class StereoSettings:
                 self.refine_window % 2 == 1 and 3 <= self.refine_window <= _MAX_REFINE_WINDOW)):
             raise ValueError(f"refine_window must be 0 (off) or an odd int in [3, {_MAX_REFINE_WINDOW}], "
                              f"not {self.refine_window!r}")
+        if self.refine_method not in REFINE_METHODS:
+            raise ValueError(f"refine_method must be one of {REFINE_METHODS}, not {self.refine_method!r}")
         sigma = self.texture_sigma
         if (not isinstance(sigma, (int, float, np.floating)) or isinstance(sigma, bool)
                 or not math.isfinite(sigma) or sigma <= 0):
@@ -238,12 +250,17 @@ class StereoSettings:
 
     @classmethod
     def from_dict(cls, d: dict) -> "StereoSettings":
-        """Settings from :meth:`to_dict` output; missing keys take their defaults."""
+        """Settings from :meth:`to_dict` output, as recorded with a model or pattern dataset.
+
+        A key recorded before its field existed takes the value that reproduces what was
+        done then (``match_border`` False, ``refine_window`` 0, ``refine_method``
+        ``"step"``); other missing keys take their defaults.
+        """
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
             raise ValueError(f"unknown StereoSettings keys: {unknown}")
-        return cls(**d)
+        return cls(**{**_BEFORE_RECORDED, **d})
 
 
 def search_range(rig: StereoRig, min_depth: float) -> int:
