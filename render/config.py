@@ -56,6 +56,9 @@ class RenderConfig:
     resolution: tuple[int, int] = (320, 240)
     spp: int = 16
     max_depth: int = 2  # direct light only; the presets carry fill sources for the bounce light (see README)
+    # Light samples per camera sample with Mitsuba's direct integrator (needs max_depth 2); None: the
+    # path tracer's one. Cheaper than spp against the light-sampling noise that dominates 16-spp renders.
+    emitter_samples: int | None = None
     identities: tuple[int, int] = (0, 80)
     sampler: str = "random"
     sequence_length: int = 300
@@ -97,6 +100,11 @@ class RenderConfig:
             raise ValueError(f"spp must be in [1, 4096], got {self.spp}")
         if not (1 <= self.max_depth <= 32):
             raise ValueError(f"max_depth must be in [1, 32], got {self.max_depth}")
+        if self.emitter_samples is not None:
+            if not (1 <= self.emitter_samples <= 256):
+                raise ValueError(f"emitter_samples must be in [1, 256], got {self.emitter_samples}")
+            if self.max_depth != 2:
+                raise ValueError(f"emitter_samples renders direct light only and needs max_depth 2, got {self.max_depth}")
         w, h = self.resolution
         if not (16 <= w <= 4096 and 16 <= h <= 4096):
             raise ValueError(f"resolution {w}x{h} is outside 16..4096 pixels")

@@ -87,10 +87,14 @@ class StereoScene:
         The wavelength grid (nm) of every emitter spectrum (spectral variants update values on it).
     max_depth : int
         Path length of the path tracer (3 = direct light plus one bounce).
+    emitter_samples : int or None
+        None: the path tracer. A count: Mitsuba's ``direct`` integrator with that many light
+        samples (and one BSDF sample, MIS-weighted) per camera sample; the same image in
+        expectation as ``max_depth=2``, with less light-sampling noise per unit of time.
     """
 
     def __init__(self, mi, rig: StereoRig, surfaces: list[Surface], n_lights: int, wavelengths: np.ndarray,
-                 max_depth: int = 2):
+                 max_depth: int = 2, emitter_samples: int | None = None):
         if abs(rig.fx - rig.fy) > 1e-6 * rig.fx:
             raise ValueError(f"Mitsuba's perspective camera needs square pixels; rig has fx={rig.fx}, fy={rig.fy}")
         import drjit as dr
@@ -103,7 +107,13 @@ class StereoScene:
         self._wavelengths = np.asarray(wavelengths, dtype=np.float64)
         self._spectrum_rgb: dict = {}
         self._spectral = "spectral" in mi.variant()
-        scene_dict: dict = {"type": "scene", "integrator": {"type": "path", "max_depth": max_depth}}
+        if emitter_samples is None:
+            integrator = {"type": "path", "max_depth": max_depth}
+        elif max_depth == 2:
+            integrator = {"type": "direct", "emitter_samples": int(emitter_samples), "bsdf_samples": 1}
+        else:
+            raise ValueError(f"emitter_samples renders direct light only and needs max_depth 2, got {max_depth}")
+        scene_dict: dict = {"type": "scene", "integrator": integrator}
         right0 = np.eye(4)
         right0[:3, 3] = rig.second_camera_offset
         scene_dict["stereo"] = self._sensor_dict(np.eye(4), right0)

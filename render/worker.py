@@ -181,7 +181,8 @@ class Worker:
         key = (tuple((s.name, len(s.vertices), len(s.faces), s.albedo.shape) for s in surfaces),
                len(lights))
         if key not in self._scenes:
-            self._scenes[key] = StereoScene(self.mi, self.rig, surfaces, len(lights), WAVELENGTHS_NM, self.config.max_depth)
+            self._scenes[key] = StereoScene(self.mi, self.rig, surfaces, len(lights), WAVELENGTHS_NM,
+                                            self.config.max_depth, self.config.emitter_samples)
         return self._scenes[key]
 
     # -- one sample -----------------------------------------------------------------------------

@@ -17,6 +17,8 @@ RENDER_FLAGS = {
     "--resolution": ("resolution", "image size WIDTHxHEIGHT (320x240; 640x480)"),
     "--spp": ("spp", "samples per pixel"),
     "--max-depth": ("max_depth", "path length of the path tracer"),
+    "--emitter-samples": ("emitter_samples", "light samples per camera sample (Mitsuba's direct integrator, "
+                                             "max-depth 2): less render noise than more spp for the time"),
     "--identities": ("identities", "identity ids lo:hi (hi exclusive), e.g. 0:80 for training, 80:100 for new users"),
     "--sampler": ("sampler", "pose sampler: random, grid or sequence"),
     "--sequence-length": ("sequence_length", "frames per sequence for --sampler sequence"),
@@ -44,7 +46,7 @@ RENDER_FLAGS = {
                              "(pip install 'stereohead[ray]')"),
     "--address": ("address", "Ray cluster to join: auto or HOST:PORT (default: start a local Ray instance)"),
 }
-_INT_FIELDS = {"seed", "spp", "max_depth", "sequence_length", "shard_size", "workers", "threads"}
+_INT_FIELDS = {"seed", "spp", "max_depth", "emitter_samples", "sequence_length", "shard_size", "workers", "threads"}
 _FLOAT_FIELDS = {"baseline", "focal_length_mm", "sensor_width_mm", "camera_height", "camera_tilt"}
 
 

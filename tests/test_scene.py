@@ -184,3 +184,38 @@ def _ybar(wavelengths):
 
     cmfs = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"]
     return np.interp(wavelengths, cmfs.wavelengths, cmfs.values[:, 1])
+
+
+def test_emitter_samples_same_image_less_noise(mi):
+    """The direct integrator with 8 light samples renders the path tracer's image (max_depth 2) with less noise."""
+    rig = StereoRig.from_fov(64, 48)
+    right = np.eye(4)
+    right[:3, 3] = rig.second_camera_offset
+    lamps = [_lamp([0.4, 0.2, 0.5], scale=0.6, size=0.3), _lamp([-0.5, -0.1, 0.2], scale=0.4, size=0.3)]
+
+    def render(emitter_samples, spp, seed):
+        _, ball = _ball([0.0, 0.0, 1.5])
+        sc = StereoScene(mi, rig, [_wall(), ball], 2, WAVELENGTHS, max_depth=2, emitter_samples=emitter_samples)
+        sc.update_cameras(np.eye(4), right)
+        sc.update_lights(lamps)
+        sc.commit()
+        return sc.render(seed=seed, spp=spp)[0]
+
+    reference = render(None, 1024, 0)
+    path = render(None, 4, 1)
+    direct = render(8, 4, 1)
+    lit = reference.mean(-1) > 0.05 * reference.mean(-1).max()
+    # Same expectation: converged, the two integrators agree far closer than either 4-spp image.
+    assert render(8, 256, 2)[lit].mean() == pytest.approx(reference[lit].mean(), rel=0.005)
+    noise_path = np.abs(path - reference)[lit].mean()
+    noise_direct = np.abs(direct - reference)[lit].mean()
+    assert noise_direct < 0.6 * noise_path
+
+
+def test_emitter_samples_need_direct_light_only():
+    from stereohead.render.config import RenderConfig
+
+    with pytest.raises(ValueError, match="max_depth 2"):
+        RenderConfig(emitter_samples=4, max_depth=3)
+    with pytest.raises(ValueError, match="emitter_samples"):
+        RenderConfig(emitter_samples=0)
