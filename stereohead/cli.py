@@ -179,6 +179,9 @@ STEREO_FLAGS = {
     "--fill-invalid": ("fill_invalid", _on_off, "fill invalid disparities along scanlines: on or off"),
     "--texture-sigma": ("texture_sigma", float, "gray-level std at which the texture confidence is 0.5"),
     "--match-border": ("match_border", _on_off, "also match the left band the search range leaves: on or off"),
+    "--refine-window": ("refine_window", int, "window (odd, px) of the sub-pixel refinement in the head box, 0 = off"),
+    "--refine-method": ("refine_method", str, "sub-pixel refinement: plane (iterated, the default) or step "
+                                              "(one plain step, the earlier default)"),
 }
 
 
