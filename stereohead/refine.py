@@ -128,7 +128,9 @@ def _window_sum(a: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 
 def _refine_plane_horizontal(left: np.ndarray, right: np.ndarray, disparity: np.ndarray, box: np.ndarray,
                              window: int) -> np.ndarray:
-    x0, y0, x1, y1 = _region(box, disparity.shape, 2 * window + 2)
+    # Two iterations of window-wide sums reach one window beyond the box; the pixels there
+    # feed the box's results, their own results (truncated windows) matter to nobody.
+    x0, y0, x1, y1 = _region(box, disparity.shape, window + 1)
     out = disparity.astype(np.float32, copy=True)
     if x1 <= x0 or y1 <= y0:
         return out
@@ -223,7 +225,7 @@ def _refine_strip(left: np.ndarray, right: np.ndarray, disparity: np.ndarray, bo
                   refine) -> np.ndarray:
     """``refine`` on the rows it reads (both methods' regions lie inside the plane's), so that
     the gray conversion and the gradients cost a strip of the frame, not all of it."""
-    _, y0, _, y1 = _region(box, disparity.shape, 2 * window + 2)
+    _, y0, _, y1 = _region(box, disparity.shape, window + 1)
     out = disparity.astype(np.float32, copy=True)
     if y1 > y0:
         rows = slice(y0, y1)
