@@ -401,6 +401,10 @@ def test_cli(source, reference, tmp_path, capsys):
     assert main(["patterns", str(tmp_path / "missing"), "--quiet"]) == 2
     assert main(["patterns", str(source), "--out", str(out), "--quiet", "--block-size", "4"]) == 2
     assert "block_size" in capsys.readouterr().err
+    # Patterns of another refinement are other patterns: the dataset is not extended with them.
+    assert main(["patterns", str(source), "--out", str(out), "--quiet", "--max-disparity", "32",
+                 "--refine-method", "step"]) == 2
+    assert 'settings.stereo.refine_method: "plane" vs "step"' in capsys.readouterr().err
     with pytest.raises(SystemExit) as exit_info:
         main(["patterns", str(source), "--crop", "sideways"])
     assert exit_info.value.code == 2
