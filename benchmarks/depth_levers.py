@@ -6,6 +6,7 @@ Usage::
     python benchmarks/depth_levers.py V640 --lever presmooth --sigma 1.0
     python benchmarks/depth_levers.py V640 --lever wls --wls-lambda 2000 --wls-sigma 0.8   # needs cv2.ximgproc
     python benchmarks/depth_levers.py V640 --lever diagnose                                 # where the error lies
+    python benchmarks/depth_levers.py V640 --lever oracle --window 11                       # the images' floor
 
 Each lever changes the disparity of the front end's default matcher
 (``StereoSettings.for_rig``, before the sub-pixel refinement the front end then
@@ -24,6 +25,12 @@ time the lever adds per pair:
     OpenCV-contrib's edge-aware weighted-least-squares disparity filter
     (``cv2.ximgproc.createDisparityWLSFilterGeneric``, guided by the left image; the
     package ``opencv-contrib-python-headless`` of the same version as OpenCV).
+``oracle``
+    The floor the images set: the front end's sub-pixel refinement
+    (:func:`stereohead.refine.refine_disparity`, window ``--window``) started from the
+    renderer's exact disparity instead of SGBM's. What is left is the error a window
+    matcher makes on these images even when it starts at the answer: render and sensor
+    noise, and the window's own averaging.
 ``diagnose``
     No change; prints SGBM's signed disparity error by the truth's fractional
     disparity (pixel locking) and by local texture strength.
@@ -34,6 +41,7 @@ These are measurement tools for the record, not estimator code.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import cv2
@@ -41,10 +49,11 @@ import numpy as np
 
 from depth_quality import depth_noise, pattern_error
 from stereohead.patterns import extract_pattern, pattern_box
+from stereohead.refine import refine_disparity
 from stereohead.render import open_dataset
 from stereohead.stereo import StereoSettings, _matcher, compute_disparity, depth_from_disparity
 
-LEVERS = ("none", "refine-lk", "presmooth", "wls", "diagnose")
+LEVERS = ("none", "refine-lk", "presmooth", "wls", "oracle", "diagnose")
 
 
 def _gray(image: np.ndarray) -> np.ndarray:
@@ -151,6 +160,10 @@ def main(argv=None) -> None:
                 left, right = (cv2.GaussianBlur(x, (0, 0), args.sigma) for x in (left, right))
             if args.lever == "wls":
                 d = wls(left, right, settings, args.wls_lambda, args.wls_sigma)
+                t_lever = time.perf_counter() - t0
+            elif args.lever == "oracle":
+                exact = np.where(np.isfinite(s.disparity), s.disparity, np.nan).astype(np.float32)
+                d = refine_disparity(left, right, exact, s.head_box, dataclasses.replace(settings, refine_window=args.window))
                 t_lever = time.perf_counter() - t0
             else:
                 t1 = time.perf_counter()
