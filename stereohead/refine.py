@@ -128,8 +128,8 @@ def _window_sum(a: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 
 def _refine_plane_horizontal(left: np.ndarray, right: np.ndarray, disparity: np.ndarray, box: np.ndarray,
                              window: int) -> np.ndarray:
-    # Two iterations of window-wide sums reach one window beyond the box; the pixels there
-    # feed the box's results, their own results (truncated windows) matter to nobody.
+    # Two iterations of window-wide sums reach one window beyond the box: the pixels there feed
+    # the box's results. Their own results come from truncated windows; the pattern reads none.
     x0, y0, x1, y1 = _region(box, disparity.shape, window + 1)
     out = disparity.astype(np.float32, copy=True)
     if x1 <= x0 or y1 <= y0:
