@@ -110,21 +110,20 @@ class FrontEnd:
         """Run the front end on one rectified pair (uint8 RGB or gray, the rig's size).
 
         ``timings``, if given, receives the milliseconds spent in ``disparity``
-        (matching and depth), ``detection`` and ``pattern``.
+        (matching), ``detection`` and ``pattern`` (refinement, depth and pattern).
         """
         t0 = time.perf_counter()
         dmap = self.disparity(left, right)
-        depth = depth_from_disparity(dmap.disparity, self.rig)
         t1 = time.perf_counter()
         detection = self.detector.detect(left, dmap)
         t2 = time.perf_counter()
         pattern = None
+        disparity = dmap.disparity
+        if detection.found and self.stereo.refine_window:
+            # Sub-pixel refinement where the pattern reads depth (detection works on the raw match).
+            disparity = refine_disparity(left, right, dmap.disparity, detection.box, self.stereo, self.rig.orientation)
+        depth = depth_from_disparity(disparity, self.rig)  # once a frame, from the disparity the pattern reads
         if detection.found:
-            if self.stereo.refine_window:
-                # Sub-pixel refinement where the pattern reads depth (detection works on the raw match).
-                refined = refine_disparity(left, right, dmap.disparity, detection.box, self.stereo,
-                                           self.rig.orientation)
-                depth = depth_from_disparity(refined, self.rig)
             pattern = extract_pattern(left, depth, detection.box, self.kind, anchor=self.anchor)
             if self.fusion is not None:
                 pattern = self.fusion.update(pattern)

@@ -113,11 +113,14 @@ class StereoRig:
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(z > 0, self.disparity_focal * self.baseline / z, np.nan)
 
-    def disparity_to_depth(self, d: np.ndarray) -> np.ndarray:
-        """Depth in metres from disparity in pixels; NaN where d is not positive."""
-        d = np.asarray(d, dtype=np.float64)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(d > 0, self.disparity_focal * self.baseline / d, np.nan)
+    def disparity_to_depth(self, d: np.ndarray, dtype=np.float64) -> np.ndarray:
+        """Depth in metres from disparity in pixels, computed in ``dtype``; NaN where d is not positive."""
+        d = np.asarray(d, dtype=dtype)
+        out = np.full(d.shape, np.nan, dtype=dtype)
+        with np.errstate(invalid="ignore"):
+            positive = d > 0
+        np.divide(d.dtype.type(self.disparity_focal * self.baseline), d, out=out, where=positive)
+        return out
 
     def project(self, points_cam: np.ndarray) -> np.ndarray:
         """Project (N, 3) left-camera points to (N, 2) pixel coordinates (x, y)."""

@@ -544,14 +544,9 @@ def depth_from_disparity(disparity: np.ndarray, rig: StereoRig) -> np.ndarray:
     """Depth in metres (float32) of each disparity via ``rig``; NaN where the disparity is invalid."""
     if not isinstance(rig, StereoRig):
         raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")
-    # In float32 throughout (the result's precision): a frame's worth in a fifth of a
-    # millisecond instead of one, and the front end runs it twice a frame.
-    d = np.asarray(disparity, dtype=np.float32)
-    out = np.full(d.shape, np.nan, dtype=np.float32)
-    with np.errstate(invalid="ignore"):
-        positive = d > 0
-    np.divide(np.float32(rig.disparity_focal * rig.baseline), d, out=out, where=positive)
-    return out
+    # In float32 throughout (the result's precision): a frame's worth in a fifth of the time
+    # float64 takes.
+    return rig.disparity_to_depth(disparity, dtype=np.float32)
 
 
 def bad_pixel_rate(disparity: np.ndarray, truth: np.ndarray, evaluate: np.ndarray, threshold: float = 1.0) -> float:
