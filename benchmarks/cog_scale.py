@@ -6,7 +6,7 @@ and ``s`` is the least-squares slope of the true pan on it (through the
 origin), over frames whose detection overlaps the true head (IoU >= 0.5).
 Prints ``s``, the resulting pan MAE and the correlation, per window height and
 confidence threshold of the feature.
-Use training identities only (the value becomes :data:`stereohead.cog.COG_SCALE_DEG`).
+Use training identities only (the value becomes :data:`stereohead.frontend.cog.COG_SCALE_DEG`).
 
     python benchmarks/cog_scale.py T --n 600
 """
@@ -17,11 +17,11 @@ import argparse
 
 import numpy as np
 
-from stereohead.cog import COG_LIMIT_DEG, COG_WINDOW, cog_yaw
-from stereohead.detect import box_iou
-from stereohead.frontend import FrontEnd
-from stereohead.render import open_dataset
-from stereohead.stereo import morphological_feature
+from stereohead.data.renders import open_dataset
+from stereohead.frontend.cog import COG_LIMIT_DEG, COG_WINDOW, cog_yaw
+from stereohead.frontend.detect.base import box_iou
+from stereohead.frontend.pipeline import FrontEnd
+from stereohead.frontend.stereo import morphological_feature
 
 
 def main() -> None:

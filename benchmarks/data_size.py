@@ -1,9 +1,9 @@
-"""New-user error against the amount of training data: how far more renders would go.
+r"""New-user error against the amount of training data: how far more renders would go.
 
 Usage::
 
     python benchmarks/data_size.py --train T-truth --new-users N-truth --sizes 1250,2500,5000
-    python benchmarks/data_size.py --train T-truth --new-users N-truth --kind gray --network cnn \\
+    python benchmarks/data_size.py --train T-truth --new-users N-truth --kind gray --network cnn \
         --optimizer adam --lr 0.002 --shift 2
 
 For each size N, trains on the first N patterns of ``--train`` (renders are drawn
@@ -23,8 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from stereohead.cli import add_train_config_flags, train_config_from_args
-from stereohead.train import evaluate, load_pattern_sets, train_pose_model
+from stereohead.cli.train import add_train_config_flags, train_config_from_args
+from stereohead.train.core import evaluate, train_pose_model
+from stereohead.train.data import load_pattern_sets
 
 
 def plot(rows: list[dict], path: Path, title: str) -> None:

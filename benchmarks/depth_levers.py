@@ -10,8 +10,8 @@ Usage::
 
 Each lever changes the disparity of the front end's default matcher
 (``StereoSettings.for_rig``, before the sub-pixel refinement the front end then
-runs, which is measured with ``depth_quality.py --set refine_window=N``) and is scored as in ``benchmarks/depth_quality.py``
-(depth-pattern error and head depth noise against exact depth, ground-truth box,
+runs, which is measured with ``depth_quality.py --set refine_window=N``) and is scored as in
+``benchmarks/depth_quality.py`` (depth-pattern error and head depth noise against exact depth, ground-truth box,
 default anchor), plus the median absolute disparity error on head pixels and the
 time the lever adds per pair:
 
@@ -27,7 +27,7 @@ time the lever adds per pair:
     package ``opencv-contrib-python-headless`` of the same version as OpenCV).
 ``oracle``
     The floor the images set: the front end's sub-pixel refinement
-    (:func:`stereohead.refine.refine_disparity`, window ``--window``) started from the
+    (:func:`stereohead.frontend.refine.refine_disparity`, window ``--window``) started from the
     renderer's exact disparity instead of SGBM's. What is left is the error a window
     matcher makes on these images even when it starts at the answer: render and sensor
     noise, and the window's own averaging.
@@ -46,12 +46,12 @@ import time
 
 import cv2
 import numpy as np
-
 from depth_quality import depth_noise, pattern_error
-from stereohead.patterns import extract_pattern, pattern_box
-from stereohead.refine import refine_disparity
-from stereohead.render import open_dataset
-from stereohead.stereo import StereoSettings, _matcher, compute_disparity, depth_from_disparity
+
+from stereohead.data.renders import open_dataset
+from stereohead.frontend.pattern import extract_pattern, pattern_box
+from stereohead.frontend.refine import refine_disparity
+from stereohead.frontend.stereo import StereoSettings, _matcher, compute_disparity, depth_from_disparity
 
 LEVERS = ("none", "refine-lk", "presmooth", "wls", "oracle", "diagnose")
 
@@ -163,7 +163,8 @@ def main(argv=None) -> None:
                 t_lever = time.perf_counter() - t0
             elif args.lever == "oracle":
                 exact = np.where(np.isfinite(s.disparity), s.disparity, np.nan).astype(np.float32)
-                d = refine_disparity(left, right, exact, s.head_box, dataclasses.replace(settings, refine_window=args.window))
+                d = refine_disparity(left, right, exact, s.head_box,
+                                     dataclasses.replace(settings, refine_window=args.window))
                 t_lever = time.perf_counter() - t0
             else:
                 t1 = time.perf_counter()

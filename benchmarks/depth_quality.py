@@ -7,12 +7,13 @@ Usage::
     python benchmarks/depth_quality.py V640 --anchor percentile --set refine_window=0 --set max_disparity=64  # before
     python benchmarks/depth_quality.py SEQ --fuse 5          # a --sampler sequence dataset
 
-For every rendered pair the estimator's stereo (:func:`stereohead.stereo.compute_disparity`
+For every rendered pair the estimator's stereo (:func:`stereohead.frontend.stereo.compute_disparity`
 with the front end's default settings for the dataset's rig,
-:meth:`~stereohead.stereo.StereoSettings.for_rig`, changed by ``--set``) gives a depth map; the benchmark compares it with the renderer's exact depth:
+:meth:`~stereohead.frontend.stereo.StereoSettings.for_rig`, changed by ``--set``) gives a depth map; the
+benchmark compares it with the renderer's exact depth:
 
 ``pattern``
-    The depth pattern (:func:`stereohead.patterns.extract_pattern`, ground-truth head
+    The depth pattern (:func:`stereohead.frontend.pattern.extract_pattern`, ground-truth head
     box) from stereo depth against the one from exact depth, same box and anchor: mean
     absolute difference over the cells that are head in both, in mm
     (``HEAD_DEPTH_RANGE_M`` x the channel difference). ``offset`` is the median signed
@@ -24,7 +25,7 @@ with the front end's default settings for the dataset's rig,
     that have a stereo depth, in mm; ``valid`` the share of head pixels with one.
 
 With ``--fuse N`` the stereo pattern of each frame is first passed through
-:class:`stereohead.fusion.PatternFusion` (window ``N``) over the frames of its sequence,
+:class:`stereohead.frontend.fusion.PatternFusion` (window ``N``) over the frames of its sequence,
 in frame order, and compared with the exact pattern of that frame.
 
 Rows: per resolution, scenario, lighting and lux; then the mean over each resolution and
@@ -39,10 +40,10 @@ from collections import defaultdict
 
 import numpy as np
 
-from stereohead.patterns import ANCHORS, DEFAULT_ANCHOR, HEAD_DEPTH_RANGE_M, extract_pattern
-from stereohead.refine import refine_disparity
-from stereohead.render import open_dataset
-from stereohead.stereo import StereoSettings, compute_disparity, depth_from_disparity
+from stereohead.data.renders import open_dataset
+from stereohead.frontend.pattern import ANCHORS, DEFAULT_ANCHOR, HEAD_DEPTH_RANGE_M, extract_pattern
+from stereohead.frontend.refine import refine_disparity
+from stereohead.frontend.stereo import StereoSettings, compute_disparity, depth_from_disparity
 
 
 def _value(text: str):
@@ -100,7 +101,7 @@ def evaluate(paths: list[str], overrides: dict, anchor: str, fuse: int = 1,
 
     ``overrides``: StereoSettings fields on top of ``StereoSettings.for_rig(rig)`` of each dataset.
     """
-    from stereohead.fusion import PatternFusion
+    from stereohead.frontend.fusion import PatternFusion
 
     groups: dict[tuple, list[dict]] = defaultdict(list)
     seconds, pairs = 0.0, 0

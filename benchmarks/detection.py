@@ -1,13 +1,13 @@
-"""How well do the head detectors find the rendered heads? Detection, false-detection and miss rates.
+r"""How well do the head detectors find the rendered heads? Detection, false-detection and miss rates.
 
 Usage::
 
-    python benchmarks/detection.py data/newuser data/robot data/studio \\
+    python benchmarks/detection.py data/newuser data/robot data/studio \
         [--methods disparity,skin] [--n N] [--min-depth M | --max-disparity N] [--match-border on|off]
 
-For every sample the pair goes through :func:`stereohead.stereo.compute_disparity`
+For every sample the pair goes through :func:`stereohead.frontend.stereo.compute_disparity`
 (default :class:`StereoSettings`; ``--min-depth`` sets the search range from each
-dataset's rig, :func:`stereohead.stereo.search_range`) and each detector; a detector is reset whenever
+dataset's rig, :func:`stereohead.frontend.stereo.search_range`) and each detector; a detector is reset whenever
 the sample's sequence changes (in a random dataset every sample is its own
 sequence, so the skin detector initialises from Viola-Jones on every frame).
 The result is scored against the ground-truth ``head_box`` (used here only):
@@ -36,9 +36,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from stereohead.detect import DETECTORS, box_iou, make_detector
-from stereohead.render import open_dataset
-from stereohead.stereo import StereoSettings, compute_disparity, search_range
+from stereohead.data.renders import open_dataset
+from stereohead.frontend.detect import DETECTORS, make_detector
+from stereohead.frontend.detect.base import box_iou
+from stereohead.frontend.stereo import StereoSettings, compute_disparity, search_range
 
 IOU_HIT = 0.5
 

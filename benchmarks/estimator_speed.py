@@ -14,7 +14,7 @@ import argparse
 import time
 
 from stereohead import Estimator
-from stereohead.render import open_dataset
+from stereohead.data.renders import open_dataset
 
 
 def main() -> None:

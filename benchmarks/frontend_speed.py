@@ -19,13 +19,12 @@ import argparse
 import time
 
 import cv2
-import numpy as np
 
-from stereohead.frontend import FrontEnd
-from stereohead.patterns import extract_pattern
-from stereohead.refine import refine_disparity
-from stereohead.render import open_dataset
-from stereohead.stereo import compute_disparity, depth_from_disparity
+from stereohead.data.renders import open_dataset
+from stereohead.frontend.pattern import extract_pattern
+from stereohead.frontend.pipeline import FrontEnd
+from stereohead.frontend.refine import refine_disparity
+from stereohead.frontend.stereo import compute_disparity, depth_from_disparity
 
 
 def main(argv=None) -> None:

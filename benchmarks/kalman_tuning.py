@@ -1,10 +1,10 @@
 """Choose the Kalman filter's noise levels on rendered sequences of *training* people.
 
 Runs the estimator once per sequence frame (front end and network), keeping each
-frame's own angles, then replays them through :class:`stereohead.tracking.PoseFilter`
+frame's own angles, then replays them through :class:`stereohead.runtime.tracking.PoseFilter`
 for every (acceleration, measurement) pair of the grid: MAE per angle and the
 frame-to-frame pan jitter, with and without the filter. The best pair by pan MAE
-becomes :class:`~stereohead.tracking.FilterSettings`' default. Never run it on
+becomes :class:`~stereohead.runtime.tracking.FilterSettings`' default. Never run it on
 test people.
 
     python benchmarks/kalman_tuning.py TSEQ --model M
@@ -18,8 +18,8 @@ import itertools
 import numpy as np
 
 from stereohead import Estimator
-from stereohead.render import open_dataset
-from stereohead.tracking import FilterSettings, PoseFilter
+from stereohead.data.renders import open_dataset
+from stereohead.runtime.tracking import FilterSettings, PoseFilter
 
 
 def _replay(raw: np.ndarray, sequence: np.ndarray, settings: FilterSettings | None) -> np.ndarray:

@@ -17,10 +17,9 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
-import numpy as np
 
+from stereohead.data.renders import head_box_from_mask
 from stereohead.render.config import load_config, parse_list
-from stereohead.render.dataset import head_box_from_mask
 from stereohead.render.mitsuba_env import load_mitsuba
 from stereohead.render.recipe import sample_spec
 from stereohead.render.worker import Worker
@@ -58,9 +57,11 @@ def main(argv=None) -> None:
                               f"{sample['meta']['exposure_s'] * 1000:.0f} ms", fontsize=7)
             if c == 0:
                 p = sample["pose"]
-                ax_full.set_ylabel(f"#{index} id {sample['identity']}\npan {p[0]:+.0f} tilt {p[1]:+.0f} roll {p[2]:+.0f}",
+                ax_full.set_ylabel(f"#{index} id {sample['identity']}\n"
+                                   f"pan {p[0]:+.0f} tilt {p[1]:+.0f} roll {p[2]:+.0f}",
                                    fontsize=7)
-    fig.suptitle(f"{args.scenario}: the same samples under each lighting preset and illuminance at the face", fontsize=10)
+    fig.suptitle(f"{args.scenario}: the same samples under each lighting preset and illuminance at the face",
+                 fontsize=10)
     fig.tight_layout()
     fig.savefig(args.out, dpi=110)
     print(args.out)

@@ -1,13 +1,13 @@
-"""Changed lighting: nets trained under some lights, tested under the others (the paper's Figure 3).
+r"""Changed lighting: nets trained under some lights, tested under the others (the paper's Figure 3).
 
 Usage::
 
-    stereohead render --n 1500 --identities 0:80 --lighting daylight --lux 230,110,35 --resolution 640x480 \\
+    stereohead render --n 1500 --identities 0:80 --lighting daylight --lux 230,110,35 --resolution 640x480 \
         --seed 31 --out D640
     stereohead render --n 300 --identities 700:740 --lux 230,110,35 --resolution 640x480 --seed 32 --out X640
     stereohead patterns D640 --out D640-truth && stereohead patterns X640 --out X640-truth
     for K in gray depth depth+gray; do stereohead train --inputs $K --data D640-truth --out L-$K ...; done
-    python benchmarks/lighting_transfer.py --trained-on daylight --data X640-truth \\
+    python benchmarks/lighting_transfer.py --trained-on daylight --data X640-truth \
         --model gray=L-gray --model depth=L-depth --model depth+gray=L-depth+gray --png lighting.png
 
 Prints, per net, the pan error under the training lights and under the others (with
@@ -19,8 +19,9 @@ from __future__ import annotations
 
 import argparse
 
-from stereohead.eval import evaluate_patterns, format_lighting_transfer, lighting_transfer, plot_lighting_transfer
-from stereohead.train import load_model
+from stereohead.eval.evaluate import evaluate_patterns
+from stereohead.eval.lighting import format_lighting_transfer, lighting_transfer, plot_lighting_transfer
+from stereohead.model.loading import load_model
 
 
 def main(argv=None) -> None:

@@ -28,10 +28,10 @@ import cv2
 import numpy as np
 
 from stereohead import Estimator
-from stereohead.capture import live_rig, side_by_side_video_frames
-from stereohead.outputs import run_estimator
-from stereohead.render import open_dataset
-from stereohead.rigfile import StereoCalibration, save_rig
+from stereohead.camera.rigfile import StereoCalibration, save_rig
+from stereohead.data.renders import open_dataset
+from stereohead.live.capture import live_rig, side_by_side_video_frames
+from stereohead.live.outputs import run_estimator
 
 
 def write_side_by_side(dataset, path: Path, frames: int) -> None:
@@ -46,7 +46,9 @@ def write_side_by_side(dataset, path: Path, frames: int) -> None:
 def synthetic_model(folder: Path, kind: str) -> Path:
     if (folder / "model.json").is_file():
         return folder
-    from stereohead.train import TrainConfig, save_model, train_pose_model
+    from stereohead.train.config import TrainConfig
+    from stereohead.train.core import train_pose_model
+    from stereohead.train.io import save_model
     from stereohead.train.synthetic import synthetic_patterns
 
     d = synthetic_patterns(400, kind=kind, n_identities=8)
@@ -60,7 +62,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("dataset", help="rendered dataset (e.g. a 640x480 sequence)")
     ap.add_argument("--model", default=None, help="model folder (default: the recommended model)")
-    ap.add_argument("--synthetic-model", default=None, help="train (once) a recipe-shaped net on synthetic patterns here")
+    ap.add_argument("--synthetic-model", default=None,
+                    help="train (once) a recipe-shaped net on synthetic patterns here")
     ap.add_argument("--kind", default="depth+gray", help="pattern kind of the synthetic model")
     ap.add_argument("--frames", type=int, default=120, help="frames in the video (the dataset's, repeated)")
     ap.add_argument("--work", default=None, help="folder for the video, rig and CSV (default: DATASET-live)")
@@ -86,7 +89,7 @@ def main() -> None:
     t0 = time.perf_counter()
     view = None
     if args.view_save:
-        from stereohead.liveview import RerunView
+        from stereohead.live.view import RerunView
 
         view = RerunView(rig, save=args.view_save, max_disparity=est.frontend.stereo.num_disparities)
     stats = run_estimator(est, source, out, fps=25.0, progress=False, view=view)
@@ -99,7 +102,8 @@ def main() -> None:
     n = stats["frames"]
     load = os.getloadavg()[0]
     print(f"{video} ({ds.rig.width}x{ds.rig.height} per camera, {n} frames), model "
-          f"{model or 'recommended'} ({est.backend}){', Rerun view saved' if view else ''}; load average {load:.1f} on {os.cpu_count()} cores")
+          f"{model or 'recommended'} ({est.backend}){', Rerun view saved' if view else ''}; "
+          f"load average {load:.1f} on {os.cpu_count()} cores")
     print(f"end to end: {n / wall:.1f} frames/s ({1e3 * wall / n:.1f} ms a frame): estimator "
           f"{est_ms / n:.1f} ms, decode + rectify + write {(1e3 * wall - est_ms) / n:.1f} ms; "
           f"head found in {stats['found']} of {n}")

@@ -1,4 +1,4 @@
-"""Middlebury (v2) bad-1 scores of :mod:`stereohead.stereo` against plain OpenCV, and its speed.
+"""Middlebury (v2) bad-1 scores of :mod:`stereohead.frontend.stereo` against plain OpenCV, and its speed.
 
 Usage::
 
@@ -41,7 +41,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from stereohead.stereo import StereoSettings, _matcher, bad_pixel_rate, compute_disparity
+from stereohead.frontend.stereo import StereoSettings, _matcher, bad_pixel_rate, compute_disparity
 
 SCENES = ("tsukuba", "venus", "teddy", "cones")
 REPO_ROOT = Path(__file__).resolve().parents[1]

@@ -1,9 +1,9 @@
-"""The first paper's Tables 1 and 2 on rendered patterns: multi-user and new-user errors.
+r"""The first paper's Tables 1 and 2 on rendered patterns: multi-user and new-user errors.
 
 Usage::
 
     python benchmarks/paper_tables.py --train T-truth --new-users N-truth
-    python benchmarks/paper_tables.py --train T-truth --new-users N-truth --network cnn \\
+    python benchmarks/paper_tables.py --train T-truth --new-users N-truth --network cnn \
         --optimizer adam --lr 0.002 --shift 2 --out results/cnn
 
 For each input kind (gray, depth, depth+gray) two models are trained with the
@@ -37,9 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
-from stereohead.cli import add_train_config_flags, train_config_from_args
+from stereohead.cli.train import add_train_config_flags, train_config_from_args
 from stereohead.eval.metrics import angle_errors
-from stereohead.train import TrainConfig, load_pattern_sets, train_pose_model
+from stereohead.train.config import TrainConfig
+from stereohead.train.core import train_pose_model
+from stereohead.train.data import load_pattern_sets
 
 PAPER_TABLE1 = {"gray": {"multi-user": (4.2, 2.9), "new user": (9.6, 8.8)},
                 "depth": {"multi-user": (5.1, 3.8), "new user": (11.0, 7.6)},

@@ -10,7 +10,7 @@ Prints, per lighting preset and lux, the share of head pixels with a disparity
 (``valid``), the share whose disparity (sub-pixel, 1/16 px) lies within 0.25 px and
 1 px of the truth (pixels without a disparity count as misses), and the median
 absolute error. By default the matcher is plain OpenCV StereoSGBM (how matchable
-the renders are); ``--estimator`` uses :func:`stereohead.stereo.compute_disparity`
+the renders are); ``--estimator`` uses :func:`stereohead.frontend.stereo.compute_disparity`
 with its default settings (3-way SGBM, left-right check, speckle filter).
 """
 
@@ -22,8 +22,8 @@ from collections import defaultdict
 import cv2
 import numpy as np
 
-from stereohead.render import open_dataset
-from stereohead.stereo import compute_disparity
+from stereohead.data.renders import open_dataset
+from stereohead.frontend.stereo import compute_disparity
 
 
 def sgbm(left_gray: np.ndarray, right_gray: np.ndarray, num_disparities: int = 32, block: int = 7) -> np.ndarray:

@@ -6,8 +6,8 @@ Usage::
 
 Renders ``n`` samples of the default recipe in this process (one worker, all
 cores, nothing written to disk), after building every identity's head and
-rendering ``warmup`` samples that load the scenes and compile the kernels. Reports pairs per second, the ratio of the whole
-per-sample loop's time to the time spent inside ``mi.render`` alone, resident
+rendering ``warmup`` samples that load the scenes and compile the kernels. Reports pairs per second, the ratio of
+the whole per-sample loop's time to the time spent inside ``mi.render`` alone, resident
 memory at the end of warm-up and at the end, and the projected time for
 ``stereohead render --n 50000``.
 """
@@ -54,7 +54,8 @@ def main(argv=None) -> None:
     for i in range(args.n):
         worker.render_sample(sample_spec(config, i))
         if args.report_every and (i + 1) % args.report_every == 0:
-            print(f"  {i + 1:6d} samples  rss {rss_mib():8.1f} MiB  {(i + 1) / (time.perf_counter() - t0):.2f} pairs/s", flush=True)
+            print(f"  {i + 1:6d} samples  rss {rss_mib():8.1f} MiB  "
+                  f"{(i + 1) / (time.perf_counter() - t0):.2f} pairs/s", flush=True)
     wall = time.perf_counter() - t0
     rss1 = rss_mib()
     rate = args.n / wall
@@ -62,9 +63,11 @@ def main(argv=None) -> None:
           f"lighting {','.join(config.lighting)}")
     print(f"pairs/s: {rate:.2f}  ({wall / args.n * 1000:.0f} ms per pair)")
     print(f"loop / mi.render time: {worker.timing.total / worker.timing.render:.3f}  "
-          f"(mi.render {worker.timing.render / args.n * 1000:.0f} ms, whole loop {worker.timing.total / args.n * 1000:.0f} ms per pair)")
+          f"(mi.render {worker.timing.render / args.n * 1000:.0f} ms, "
+          f"whole loop {worker.timing.total / args.n * 1000:.0f} ms per pair)")
     print(f"wall / mi.render time: {wall / worker.timing.render:.3f}")
-    print(f"RSS after warm-up {rss0:.1f} MiB, after {args.n} pairs {rss1:.1f} MiB: growth {100 * (rss1 / rss0 - 1):+.1f} %")
+    print(f"RSS after warm-up {rss0:.1f} MiB, after {args.n} pairs {rss1:.1f} MiB: "
+          f"growth {100 * (rss1 / rss0 - 1):+.1f} %")
     print(f"projected time for --n 50000 (one process): {50000 / rate / 3600:.2f} h")
 
 

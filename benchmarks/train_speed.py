@@ -29,8 +29,12 @@ import time
 import numpy as np
 import torch
 
-from stereohead.train import (TrainConfig, export_onnx, load_model, load_pattern_sets, synthetic_patterns,
-                              train_pose_model)
+from stereohead.model.loading import load_model
+from stereohead.train.config import TrainConfig
+from stereohead.train.core import train_pose_model
+from stereohead.train.data import load_pattern_sets
+from stereohead.train.export import export_onnx
+from stereohead.train.synthetic import synthetic_patterns
 
 
 def median_ms(fn, repeats: int, budget_s: float = 20.0) -> float:

@@ -19,12 +19,11 @@ from typing import Sequence
 
 import numpy as np
 
-from stereohead import storage
-from stereohead.modelformat import VALIDATION_NAME, read_metadata
+from stereohead.data import storage
+from stereohead.eval.frames import GROUPS, FrameRecords, run_estimator_on, summarize_frames
+from stereohead.model.folder import VALIDATION_NAME, read_metadata
+from stereohead.model.validation import VALIDATION_FORMAT, VALIDATION_VERSION
 from stereohead.pose import ANGLES
-from stereohead.validation import VALIDATION_FORMAT, VALIDATION_VERSION
-
-from .estimator import GROUPS, FrameRecords, run_estimator_on, summarize_frames
 
 __all__ = ["Thresholds", "ValidationResult", "validate_model", "training_identities", "check_identities",
            "write_report"]
@@ -151,7 +150,8 @@ def _markdown(model_dir, metrics: dict, thresholds: Thresholds, failures: list[s
     if "sequences" in metrics:
         s = metrics["sequences"]
         lines += ["", "## Sequences: Kalman filter on and off", "",
-                  "| | frames answered | pan MAE | tilt MAE | roll MAE | pan jitter (deg/frame) |", "|---|---|---|---|---|---|"]
+                  "| | frames answered | pan MAE | tilt MAE | roll MAE | pan jitter (deg/frame) |",
+                  "|---|---|---|---|---|---|"]
         for name in ("kalman", "no_filter"):
             m = s[name]
             lines.append(f"| {name} | {m['n_answered']} of {m['n_frames']} | " +
@@ -160,7 +160,8 @@ def _markdown(model_dir, metrics: dict, thresholds: Thresholds, failures: list[s
     lines += ["", "## Speed", "", f"{sp['ms_per_frame']:.1f} ms a frame ({sp['frames_per_s']:.1f} frames/s); share: "
               + ", ".join(f"{k} {v:.0%}" for k, v in sp["share"].items()),
               "", "| dataset | ms a frame | frames/s |", "|---|---|---|"]
-    lines += [f"| {k} | {v['ms_per_frame']:.1f} | {v['frames_per_s']:.1f} |" for k, v in metrics["speed_by_dataset"].items()]
+    lines += [f"| {k} | {v['ms_per_frame']:.1f} | {v['frames_per_s']:.1f} |"
+              for k, v in metrics["speed_by_dataset"].items()]
     lines += ["", "Plots: `errors.png` (estimate against truth, MAE against true angle), `groups.png`."]
     return "\n".join(lines) + "\n"
 
@@ -191,13 +192,14 @@ def _plot_groups(metrics: dict, out_png: Path) -> None:
 def write_report(rec: FrameRecords, metrics: dict, out_dir: str | os.PathLike, model_dir, thresholds: Thresholds,
                  failures: list[str]) -> Path:
     """``metrics.json``, ``report.md``, ``errors.png`` and ``groups.png`` in ``out_dir``."""
-    from .validate import plot_errors
+    from stereohead.eval.evaluate import plot_errors
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     doc = {"model": str(model_dir), "datasets": rec.datasets, "thresholds": asdict(thresholds),
            "passed": not failures, "failures": failures, **metrics}
-    storage.atomic_write(out / "metrics.json", (json.dumps(doc, indent=1, default=storage.json_default) + "\n").encode(),
+    storage.atomic_write(out / "metrics.json",
+                         (json.dumps(doc, indent=1, default=storage.json_default) + "\n").encode(),
                          prefix=".metrics.")
     (out / "report.md").write_text(_markdown(model_dir, metrics, thresholds, failures, rec.datasets))
     answered = np.isfinite(rec.estimate).all(axis=1)
@@ -229,9 +231,9 @@ def validate_model(model_dir: str | os.PathLike | None, datasets: Sequence[str |
         On a pass, write ``MODEL/validation.json`` (weights' and datasets'
         SHA-256, thresholds, results).
     """
-    from stereohead.estimator import Estimator, resolve_model_dir
-    from stereohead.models import load_model
-    from stereohead.render import open_dataset
+    from stereohead.data.renders import open_dataset
+    from stereohead.model.loading import load_model
+    from stereohead.runtime.estimator import Estimator, resolve_model_dir
 
     folder = resolve_model_dir(model_dir)
     metadata = read_metadata(folder)

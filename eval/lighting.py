@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .metrics import summarize_errors
+from stereohead.eval.metrics import summarize_errors
 
 #: Pan mean deviation under changed lighting, Seemann et al. 2004, Figure 3 (degrees).
 PAPER_FIGURE_3_PAN = {"gray": 13.9, "depth": 9.6, "depth+gray": 10.6}

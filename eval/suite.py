@@ -45,7 +45,7 @@ def render_suite(folder: str | os.PathLike | None = None, *, progress: bool = Tr
     dataset's settings; a folder rendered with other settings is refused by the
     renderer, so use another ``folder`` for them.
     """
-    from stereohead.render import open_dataset
+    from stereohead.data.renders import open_dataset
     from stereohead.render.config import load_config
     from stereohead.render.runner import render_dataset
 

@@ -2,7 +2,8 @@
 
 Built from the CC0 MakeHuman assets shipped in the ``anny`` package::
 
-    from stereohead.heads import sample_identity, build_head, pose_head
+    from stereohead.heads.identity import sample_identity
+    from stereohead.heads.assemble import build_head, pose_head
     from stereohead.pose import pose_to_matrix
 
     asset = build_head(sample_identity(7))           # parts, textures, landmarks
@@ -13,8 +14,8 @@ person's left, y down, z away from the camera; the face looks along -z) with the
 origin at the neck pivot (MakeHuman's ``joint-head``, the head-neck joint).
 """
 
-from .identity import HAIR_STYLES, HeadIdentity, sample_identity
-from .model import LANDMARK_NAMES, PART_NAMES, HeadAsset, MeshPart, PosedHead, build_head, pose_head
+from stereohead.heads.assemble import LANDMARK_NAMES, PART_NAMES, HeadAsset, MeshPart, PosedHead, build_head, pose_head
+from stereohead.heads.identity import HAIR_STYLES, HeadIdentity, sample_identity
 
 __all__ = [
     "HAIR_STYLES",

@@ -15,7 +15,7 @@ head about 0.6 MB. Entries are written atomically (temporary file, then
 ``os.replace``), so concurrent workers and killed runs leave only whole files,
 and the first one to finish wins with identical content.
 
-The file is a pickle of the :class:`~stereohead.heads.model.HeadAsset` (plain
+The file is a pickle of the :class:`~stereohead.heads.assemble.HeadAsset` (plain
 dataclasses of numpy arrays): loading it gives bit-identical arrays, so the
 rendered bytes do not depend on whether a head came from the cache. Pickles
 run code when loaded; the cache folder is the user's own, like any build cache.
@@ -30,8 +30,8 @@ import tempfile
 from functools import lru_cache
 from pathlib import Path
 
-from .identity import sample_identity
-from .model import HeadAsset, build_head
+from stereohead.heads.assemble import HeadAsset, build_head
+from stereohead.heads.identity import sample_identity
 
 __all__ = ["CACHE_ENV", "head_cache_dir", "head_model_version", "cached_head"]
 

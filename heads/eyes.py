@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import noise
+from stereohead.heads import noise
 
 #: Angular radius (degrees) of the pupil and iris on MakeHuman's 15 mm-radius
 #: eyeball (an 11.8 mm iris subtends about 23 degrees from its centre).

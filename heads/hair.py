@@ -29,7 +29,7 @@ from functools import lru_cache
 import numpy as np
 from scipy import ndimage
 
-from .template import smoothstep
+from stereohead.heads.template import smoothstep
 
 #: Styles whose shell is collapsed (hair painted on the scalp instead).
 PAINTED_STYLES = ("bald", "buzz")

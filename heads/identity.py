@@ -12,7 +12,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import makehuman as mh
+from stereohead.heads import makehuman as mh
 
 #: Salt of the identity random stream (change it and every identity changes).
 IDENTITY_SEED_SALT = 0x5E7E0EAD

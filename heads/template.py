@@ -25,7 +25,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import makehuman as mh
+from stereohead.heads import makehuman as mh
 
 #: Crop of the base mesh, base frame (decimetres, y up): keep body quads that lie
 #: entirely above this height (about 10 cm below the base of the neck, upper chest)...
@@ -70,6 +70,7 @@ def base_to_head(points_dm: np.ndarray, pivot_dm: np.ndarray) -> np.ndarray:
 
 
 def line_y(line: tuple, z: np.ndarray) -> np.ndarray:
+    """Height y of the straight line ``((z0, y0), (z1, y1))`` at depths ``z`` (linear, extrapolated past the ends)."""
     (z0, y0), (z1, y1) = line
     return y0 + (np.asarray(z) - z0) * (y1 - y0) / (z1 - z0)
 

@@ -22,11 +22,11 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import noise
-from .hair import ScalpFrame, hairline_y, scalp_frame, to_spherical
-from .identity import HeadIdentity, skin_base_color
-from .template import HEAD_LINE, SurfacePart, line_y, head_template, smoothstep
-from .uvbake import TexelMap, build_texel_map
+from stereohead.heads import noise
+from stereohead.heads.hair import ScalpFrame, hairline_y, scalp_frame, to_spherical
+from stereohead.heads.identity import HeadIdentity, skin_base_color
+from stereohead.heads.template import HEAD_LINE, SurfacePart, head_template, line_y, smoothstep
+from stereohead.heads.uvbake import TexelMap, build_texel_map
 
 
 @dataclass(frozen=True)

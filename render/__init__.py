@@ -1,16 +1,15 @@
-"""Rendering of labelled stereo head datasets (the reader below needs no Mitsuba)."""
+"""Rendering of labelled stereo head datasets with Mitsuba 3.
 
-from .dataset import (
-    CorruptShardError,
-    DatasetError,
-    DatasetMismatchError,
-    NotADatasetError,
-    RenderDataset,
-    Sample,
-    open_dataset,
-)
+:mod:`~stereohead.render.config` (the settings), :mod:`~stereohead.render.runner`
+(the resumable run), :mod:`~stereohead.render.worker` (one process's scene),
+:mod:`~stereohead.render.ray_backend` (shards on a Ray cluster). The dataset it
+writes is read by :func:`stereohead.open_dataset`, which needs no Mitsuba.
+"""
 
-__all__ = [
-    "CorruptShardError", "DatasetError", "DatasetMismatchError", "NotADatasetError",
-    "RenderDataset", "Sample", "open_dataset",
-]
+from stereohead._lazy import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "stereohead.render.config": ("RenderConfig", "load_config"),
+    "stereohead.render.runner": ("render_dataset",),
+    "stereohead.render.preview": ("preview",),
+})

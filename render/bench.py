@@ -53,7 +53,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .config import RenderConfig
+from stereohead.render.config import RenderConfig
 
 __all__ = ["BenchCase", "default_cases", "parse_cases", "bench_render", "format_table"]
 
@@ -70,6 +70,7 @@ class BenchCase:
 
     @property
     def name(self) -> str:
+        """Label of the case: ``local-WxT`` (W workers of T threads) or ``ray-Tt`` (T threads per task)."""
         return f"{self.backend}-{self.workers}x{self.threads}" if self.backend == "local" else f"ray-{self.threads}t"
 
 
@@ -95,7 +96,8 @@ def parse_cases(text: str, cores: int | None = None) -> list[BenchCase]:
                 w, t = item.split("x")
                 cases.append(BenchCase("local", int(w), int(t)))
         except ValueError:
-            raise ValueError(f"bad configuration {item!r}: expected WORKERSxTHREADS such as 2x1, or rayT such as ray1") from None
+            raise ValueError(f"bad configuration {item!r}: "
+                             "expected WORKERSxTHREADS such as 2x1, or rayT such as ray1") from None
         if cases[-1].workers < 1 or cases[-1].threads < 1:
             raise ValueError(f"bad configuration {item!r}: workers and threads must be >= 1")
     if not cases:
@@ -110,7 +112,7 @@ TICKS = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
 
 
 def _proc_table() -> dict[int, tuple[int, float]]:
-    """pid -> (parent pid, CPU seconds used so far: user + system) of every process."""
+    """Pid -> (parent pid, CPU seconds used so far: user + system) of every process."""
     table: dict[int, tuple[int, float]] = {}
     for entry in os.listdir("/proc"):
         if entry.isdigit():
@@ -170,7 +172,7 @@ class _PeakSampler(threading.Thread):
 def _run_case(config: RenderConfig, queue) -> None:
     """Child process: render ``config`` and send back the stats and wall seconds (or the error)."""
     try:
-        from .runner import render_dataset
+        from stereohead.render.runner import render_dataset
 
         t0 = time.perf_counter()
         stats = render_dataset(config, progress=False)
@@ -258,18 +260,19 @@ def bench_render(config: RenderConfig, cases: list[BenchCase], scratch: str | os
     list of dict
         One per case, see the module docstring; ``runs_pairs_per_s`` lists the rounds' rates.
     """
-    from ..heads.cache import cached_head
+    from stereohead.heads.cache import cached_head
 
     if repeat < 1:
         raise ValueError(f"repeat must be >= 1, got {repeat}")
     root = Path(scratch) if scratch else Path(tempfile.mkdtemp(prefix="stereohead-bench-"))
     root.mkdir(parents=True, exist_ok=True)
-    folders = {(c.name, r): root / (c.name if repeat == 1 else f"{c.name}-{r + 1}") for c in cases for r in range(repeat)}
+    folders = {(c.name, r): root / (c.name if repeat == 1 else f"{c.name}-{r + 1}")
+               for c in cases for r in range(repeat)}
     for folder in folders.values():
         if folder.exists():
             raise ValueError(f"{folder} exists; give an empty --out folder so every case renders from scratch")
     if any(c.backend == "ray" for c in cases):
-        from .ray_backend import import_ray
+        from stereohead.render.ray_backend import import_ray
 
         import_ray()  # a clear error before any work
     for identity in range(*config.identities):  # into the disk cache, so no case pays for building heads
@@ -291,7 +294,8 @@ def bench_render(config: RenderConfig, cases: list[BenchCase], scratch: str | os
 
 COLUMNS = (("name", "configuration", "{}"), ("pairs_per_s", "pairs/s", "{:.2f}"),
            ("pairs_per_s_rendering", "pairs/s excl. cluster start", "{:.2f}"),
-           ("render_share", "share in mi.render", "{:.1%}"), ("pairs_per_cpu_s", "pairs/CPU-s", "{:.3f}"), ("peak_rss_mib", "peak RSS MiB", "{:.0f}"),
+           ("render_share", "share in mi.render", "{:.1%}"), ("pairs_per_cpu_s", "pairs/CPU-s", "{:.3f}"),
+           ("peak_rss_mib", "peak RSS MiB", "{:.0f}"),
            ("bytes_per_pair", "bytes/pair", "{:,}"), ("projected_50k_h", "50k pairs h", "{:.2f}"),
            ("data_sha256", "data sha256", "{:.12}"))
 

@@ -12,13 +12,15 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..rig import StereoRig
+from stereohead.rig import StereoRig
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
-from ..scenes import SCENARIOS, PoseRanges, load_presets
+from stereohead.scenes.lighting import load_presets
+from stereohead.scenes.poses import PoseRanges
+from stereohead.scenes.scenario import SCENARIOS
 
 SAMPLERS = ("random", "grid", "sequence")
 DETAILS = ("full", "test")
@@ -104,7 +106,8 @@ class RenderConfig:
             if not (1 <= self.emitter_samples <= 256):
                 raise ValueError(f"emitter_samples must be in [1, 256], got {self.emitter_samples}")
             if self.max_depth != 2:
-                raise ValueError(f"emitter_samples renders direct light only and needs max_depth 2, got {self.max_depth}")
+                raise ValueError("emitter_samples renders direct light only and needs max_depth 2, "
+                                 f"got {self.max_depth}")
         w, h = self.resolution
         if not (16 <= w <= 4096 and 16 <= h <= 4096):
             raise ValueError(f"resolution {w}x{h} is outside 16..4096 pixels")
@@ -143,7 +146,7 @@ class RenderConfig:
 
     def _adopt_rig_file(self) -> None:
         """Take the geometry from the rig file; a differing explicit setting is an error, not overridden."""
-        from ..rigfile import load_rig
+        from stereohead.camera.rigfile import load_rig
 
         rig = load_rig(self.rig_file)
         if abs(rig.fx - rig.fy) > 1e-6 * rig.fx:
@@ -167,7 +170,8 @@ class RenderConfig:
         if self.focal_length_mm is None or self.sensor_width_mm is None:
             raise ValueError("focal_length_mm and sensor_width_mm are needed without a rig file")
         w, h = self.resolution
-        return StereoRig.from_lens(w, h, self.focal_length_mm, self.sensor_width_mm, self.baseline, self.rig_orientation)
+        return StereoRig.from_lens(w, h, self.focal_length_mm, self.sensor_width_mm, self.baseline,
+                                   self.rig_orientation)
 
     def settings(self) -> dict:
         """The JSON-able settings that define the data (all but the run-only fields)."""
@@ -189,6 +193,7 @@ class RenderConfig:
         return d
 
     def replace(self, **changes) -> "RenderConfig":
+        """A copy with the given fields changed (validated again, like any new config)."""
         return dataclasses.replace(self, **changes)
 
 
@@ -209,6 +214,7 @@ def parse_span(text: str, kind=float) -> tuple:
 
 
 def parse_resolution(text: str) -> tuple[int, int]:
+    """'WIDTHxHEIGHT' (case-insensitive x) -> (width, height)."""
     parts = str(text).lower().split("x")
     if len(parts) != 2:
         raise ValueError(f"expected a resolution WIDTHxHEIGHT such as 320x240, got {text!r}")
@@ -226,7 +232,8 @@ def _coerce(name: str, value, current):
     if name in ("lighting", "scenario") and isinstance(value, str):
         return parse_list(value)
     if name == "lux":
-        return parse_list(value, float) if isinstance(value, str) else [float(x) for x in (value if isinstance(value, list) else [value])]
+        return (parse_list(value, float) if isinstance(value, str)
+                else [float(x) for x in (value if isinstance(value, list) else [value])])
     if name == "grid_steps" and isinstance(value, str):
         return tuple(parse_list(value, float))
     if isinstance(current, tuple) and isinstance(value, list):
@@ -235,7 +242,7 @@ def _coerce(name: str, value, current):
 
 
 def load_config(path: str | Path | None = None, **overrides) -> RenderConfig:
-    """Build a :class:`RenderConfig` from an optional TOML file (a ``[render]`` table or top-level keys), then overrides.
+    """Build a :class:`RenderConfig` from an optional TOML file (``[render]`` table or top-level keys), then overrides.
 
     Unknown keys are an error naming the key, so a typo is never silently ignored.
     """

@@ -14,7 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .dataset import RenderDataset, Sample, open_dataset
+from stereohead.data.renders import RenderDataset, Sample, open_dataset
 
 COLUMNS = ("left", "right", "depth", "mask + landmarks", "labels")
 _MASK_RGB = np.array([255, 40, 40], dtype=np.float32)

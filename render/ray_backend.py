@@ -4,7 +4,7 @@ Ray (``pip install stereohead[ray]``) does the scheduling, the placement and the
 retries; this module only says what a task is. Each shard is one task that asks
 for ``threads`` CPUs and renders with that many Dr.Jit threads. Ray keeps its
 worker processes between tasks, and each process keeps its loaded Mitsuba
-scenes, compiled kernels and built heads in :mod:`stereohead.render.runner`'s
+scenes, compiled kernels and built heads in :mod:`stereohead.render.shard`'s
 worker, so only a process's first shard pays for loading them.
 
 The output folder is the only state. A task writes its shard file atomically
@@ -35,9 +35,10 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from . import runner
-from .config import RenderConfig
-from .dataset import MANIFEST_NAME, _read_manifest, package_versions
+from stereohead.data.renders import _read_manifest, package_versions
+from stereohead.data.storage import MANIFEST_NAME
+from stereohead.render import shard
+from stereohead.render.config import RenderConfig
 
 __all__ = ["RAY_HINT", "MAX_RETRIES", "import_ray", "render_on_ray", "ray_threads"]
 
@@ -93,9 +94,9 @@ def render_shard_task(config: RenderConfig, threads: int, task: tuple[int, int, 
     Returns the local backend's ``(shard info, seconds in mi.render, seconds in the loop)``.
     """
     _check_node(config)
-    if runner._worker is None or runner._worker.config != config:
-        runner._init_worker(config, threads)  # once per worker process (and dataset)
-    return runner._render_shard(task)
+    if shard.process_config() != config:
+        shard.init_process(config, threads)  # once per worker process (and dataset)
+    return shard.render_shard(task)
 
 
 def _start(ray, address: str | None) -> bool:

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..pose import Pose
-from ..scenes import PoseRanges, pose_for_index
-from .config import RenderConfig
+from stereohead.pose import Pose
+from stereohead.render.config import RenderConfig
+from stereohead.scenes.poses import PoseRanges, pose_for_index
 
 # Stream tags keep the generators of different aspects independent.
 _IDENTITY, _LIGHTING, _LUX, _SCENARIO, _SCENE, _RENDER, _NOISE = range(101, 108)
@@ -45,6 +45,7 @@ class SampleSpec:
 
 
 def pose_ranges(config: RenderConfig) -> PoseRanges:
+    """The pan, tilt and roll ranges (degrees) of ``config`` as :class:`PoseRanges`."""
     return PoseRanges(pan=tuple(config.pan), tilt=tuple(config.tilt), roll=tuple(config.roll))
 
 

@@ -12,17 +12,13 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import sys
-import time
-from pathlib import Path
 
-from .config import RenderConfig
-from .dataset import DatasetWriter, write_shard
-from .mitsuba_env import choose_variant, load_mitsuba
-from .recipe import sample_spec
-from .sensor import SensorModel
-from .worker import LANDMARK_NAMES, Worker
-
-_worker: Worker | None = None
+from stereohead.data.renders import DatasetWriter
+from stereohead.heads.assemble import LANDMARK_NAMES
+from stereohead.render.config import RenderConfig
+from stereohead.render.mitsuba_env import choose_variant
+from stereohead.render.sensor import SensorModel
+from stereohead.render.shard import init_process, render_shard
 
 
 def resolved_config(config: RenderConfig) -> RenderConfig:
@@ -38,32 +34,6 @@ def worker_threads(config: RenderConfig, workers: int) -> int:
     splits of a 2-core machine.
     """
     return config.threads or max(1, (os.cpu_count() or 1) // workers)
-
-
-def _init_worker(config: RenderConfig, threads: int) -> None:
-    global _worker
-    mi = load_mitsuba(config.variant)
-    import drjit as dr
-
-    # Only when it changes: resizing Dr.Jit's pool in a process that has rendered before made the
-    # next renders differ in the last bits (seen with drjit 1.5.0), and would break byte-identical resumes.
-    if dr.thread_count() != threads:
-        dr.set_thread_count(threads)
-    _worker = Worker(config, mi)
-
-
-def _render_shard(task: tuple[int, int, int], on_sample=None) -> tuple[dict, float, float]:
-    index, start, stop = task
-    assert _worker is not None
-    t0 = time.perf_counter()
-    before = _worker.timing.render
-    samples = []
-    for i in range(start, stop):
-        samples.append(_worker.render_sample(sample_spec(_worker.config, i)))
-        if on_sample is not None:
-            on_sample()
-    info = write_shard(_worker.config.out, index, start, stop, samples)
-    return info, _worker.timing.render - before, time.perf_counter() - t0
 
 
 def render_dataset(config: RenderConfig, progress: bool = True) -> dict:
@@ -86,7 +56,8 @@ def render_dataset(config: RenderConfig, progress: bool = True) -> dict:
     )
     pending = writer.pending_shards()
     todo = sum(stop - start for _, start, stop in pending)
-    stats = {"path": str(config.out), "rendered": 0, "skipped": config.n - todo, "render_seconds": 0.0, "loop_seconds": 0.0}
+    stats = {"path": str(config.out), "rendered": 0, "skipped": config.n - todo, "render_seconds": 0.0,
+             "loop_seconds": 0.0}
     bar = tqdm(total=config.n, initial=config.n - todo, unit="pair", desc="render", disable=not progress,
                dynamic_ncols=True, file=sys.stderr)
 
@@ -102,19 +73,19 @@ def render_dataset(config: RenderConfig, progress: bool = True) -> dict:
 
     try:
         if config.backend == "ray" and pending:
-            from .ray_backend import render_on_ray
+            from stereohead.render.ray_backend import render_on_ray
 
             stats.update(render_on_ray(config, pending, record))
         elif len(pending) == 1 or (pending and config.workers == 1):
-            _init_worker(config, threads=worker_threads(config, 1))
+            init_process(config, threads=worker_threads(config, 1))
             for task in pending:  # in-process: the bar moves with every sample
-                record(_render_shard(task, on_sample=lambda: bar.update(1)), counted=True)
+                record(render_shard(task, on_sample=lambda: bar.update(1)), counted=True)
         elif pending:
             # spawn: Dr.Jit's thread pool and JIT state do not survive fork.
             ctx = mp.get_context("spawn")
-            with ctx.Pool(config.workers, initializer=_init_worker,
+            with ctx.Pool(config.workers, initializer=init_process,
                           initargs=(config, worker_threads(config, config.workers))) as pool:
-                for result in pool.imap_unordered(_render_shard, pending):
+                for result in pool.imap_unordered(render_shard, pending):
                     record(result)
     except KeyboardInterrupt:
         bar.close()

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..rig import StereoRig
+from stereohead.rig import StereoRig
 
 #: Mitsuba's camera looks along +z with +x to the left and +y up; OpenCV's has x right, y down.
 _OPENCV_TO_MITSUBA_CAMERA = np.diag([-1.0, -1.0, 1.0, 1.0])
@@ -266,8 +266,11 @@ class StereoScene:
                 p[f"{slot}.emitter.radiance.value"] = self._rgb_of(e) * self.dr.opaque(mi.Float, float(e.scale))
 
     def _opaque_transform(self, matrix: np.ndarray):
-        """A Transform4f whose entries are data, not literals: Dr.Jit bakes literals into kernels, so
-        per-frame values as literals compiled a new kernel every frame (and the cache grew without end)."""
+        """A Transform4f whose entries are data, not literals.
+
+        Dr.Jit bakes literals into kernels, so per-frame values as literals compiled a new kernel
+        every frame (and the cache grew without end).
+        """
         t = self.mi.Transform4f(np.asarray(matrix, dtype=np.float64))
         self.dr.make_opaque(t)
         return t
@@ -283,7 +286,8 @@ class StereoScene:
         return rgb
 
     def update_cameras(self, left_to_world: np.ndarray, right_to_world: np.ndarray) -> None:
-        mi, p = self.mi, self.params
+        """Place the two cameras: camera-to-world matrices (OpenCV camera axes), applied at :meth:`commit`."""
+        p = self.params
         p["stereo.left.to_world"] = self._opaque_transform(np.asarray(left_to_world) @ _OPENCV_TO_MITSUBA_CAMERA)
         p["stereo.right.to_world"] = self._opaque_transform(np.asarray(right_to_world) @ _OPENCV_TO_MITSUBA_CAMERA)
         self._left_to_world = np.asarray(left_to_world, dtype=np.float64)

@@ -69,11 +69,13 @@ class SensorModel:
     def __post_init__(self) -> None:
         if self.white_balance not in ("gray-world", "none"):
             raise ValueError(f"white_balance must be 'gray-world' or 'none', not {self.white_balance!r}")
-        for name in ("electrons_per_nit_second", "full_well", "target_level", "max_exposure_s", "min_exposure_s", "max_gain"):
+        for name in ("electrons_per_nit_second", "full_well", "target_level", "max_exposure_s", "min_exposure_s",
+                     "max_gain"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"sensor parameter {name} must be positive, got {getattr(self, name)}")
 
     def to_dict(self) -> dict:
+        """The parameters as a plain dict, field name to value."""
         return asdict(self)
 
 

@@ -16,17 +16,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..heads import LANDMARK_NAMES, pose_head
-from ..heads.cache import cached_head
-from ..rig import StereoRig
-from ..scenes import (
-    WAVELENGTHS_NM, RigOptions, build_lights, face_point, load_presets, room_meshes, room_textures, sample_setup,
-    second_camera_to_world, spectrum_samples,
-)
-from .config import RenderConfig
-from .recipe import SampleSpec, rng_for
-from .scene import Emitter, StereoScene, Surface
-from .sensor import SensorModel, capture_pair
+from stereohead.heads.assemble import LANDMARK_NAMES, pose_head
+from stereohead.heads.cache import cached_head
+from stereohead.render.config import RenderConfig
+from stereohead.render.recipe import SampleSpec, rng_for
+from stereohead.render.scene import Emitter, StereoScene, Surface
+from stereohead.render.sensor import SensorModel, capture_pair
+from stereohead.rig import StereoRig
+from stereohead.scenes.frames import second_camera_to_world
+from stereohead.scenes.lighting import WAVELENGTHS_NM, build_lights, face_point, load_presets, spectrum_samples
+from stereohead.scenes.room import room_meshes
+from stereohead.scenes.scenario import RigOptions, sample_setup
+from stereohead.scenes.textures import room_textures
 
 _SETUP_STREAM, _LIGHT_STREAM = 201, 203
 
@@ -74,7 +75,8 @@ def emitters_for(lights, face: np.ndarray) -> list[Emitter]:
         u /= np.linalg.norm(u)
         v = np.cross(normal, u)
         to_world = np.eye(4)
-        to_world[:3, 0], to_world[:3, 1], to_world[:3, 2], to_world[:3, 3] = u * LAMP_SIZE_M / 2, v * LAMP_SIZE_M / 2, normal, position
+        to_world[:3, 0], to_world[:3, 1], to_world[:3, 2], to_world[:3, 3] = (
+            u * LAMP_SIZE_M / 2, v * LAMP_SIZE_M / 2, normal, position)
         out.append(Emitter(to_world, light.spectrum, wavelengths, values, float(light.intensity) / LAMP_SIZE_M ** 2))
     return out
 
@@ -93,6 +95,37 @@ class _LRU(OrderedDict):
         while len(self) > self.size:
             self.popitem(last=False)
         return value
+
+
+@dataclass
+class SampleLayout:
+    """Everything placed in the world for one sample, before it is loaded into the scene.
+
+    Attributes
+    ----------
+    surfaces : list of Surface
+        Head parts, then room pieces, in world coordinates.
+    texture_keys : dict
+        Per surface name, the key its texture is cached under.
+    head_faces : list of (F_k,) bool
+        Per surface, the triangles that count as head for the mask.
+    emitters : list of Emitter
+    left_to_world, right_to_world : (4, 4) float
+        Camera poses.
+    landmarks_world : (L, 3) float
+        The head's landmarks (order of ``LANDMARK_NAMES``).
+    placement : Placement
+        The scenario's placement of camera and person.
+    """
+
+    surfaces: list
+    texture_keys: dict
+    head_faces: list
+    emitters: list
+    left_to_world: np.ndarray
+    right_to_world: np.ndarray
+    landmarks_world: np.ndarray
+    placement: object
 
 
 @dataclass
@@ -139,14 +172,10 @@ class Worker:
     def _head(self, identity: int):
         return self._heads.get_or_make(identity, lambda: cached_head(identity, self.config.head_detail))
 
-    def layout(self, spec: SampleSpec):
-        """Geometry of a sample in world coordinates.
-
-        Returns ``(surfaces, texture_keys, head_faces, emitters, (left_to_world, right_to_world),
-        landmarks_world, placement)``; ``head_faces[k]`` flags the triangles of ``surfaces[k]`` that
-        count as head for the mask.
-        """
-        room, placement = sample_setup(spec.scenario, rng_for(spec.scene_seed, 0, _SETUP_STREAM), self.rig_options, self.rig)
+    def layout(self, spec: SampleSpec) -> SampleLayout:
+        """Geometry of a sample in world coordinates (:class:`SampleLayout`)."""
+        room, placement = sample_setup(spec.scenario, rng_for(spec.scene_seed, 0, _SETUP_STREAM), self.rig_options,
+                                       self.rig)
         rng_light = rng_for(spec.scene_seed, 0, _LIGHT_STREAM)
         left_to_world = placement.camera_to_world
         right_to_world = second_camera_to_world(left_to_world, self.rig)
@@ -170,11 +199,13 @@ class Worker:
                                     roughness=0.8, specular=0.2, tint=tuple(float(t) for t in piece.tint)))
             texture_keys[piece.name] = ("room", piece.material)
             head_faces.append(np.zeros(len(piece.faces), bool))
-        landmarks_world = np.array([pivot + R_world_body @ np.asarray(posed.landmarks[n], float) for n in LANDMARK_NAMES])
+        landmarks_world = np.array([pivot + R_world_body @ np.asarray(posed.landmarks[n], float)
+                                    for n in LANDMARK_NAMES])
         head_world = landmarks_world[LANDMARK_NAMES.index("head_centre")]
         lights = build_lights(self.presets[spec.lighting], spec.lux, room, head_world, camera_position, rng_light)
         emitters = emitters_for(lights, face_point(head_world, camera_position)[0])
-        return surfaces, texture_keys, head_faces, emitters, (left_to_world, right_to_world), landmarks_world, placement
+        return SampleLayout(surfaces, texture_keys, head_faces, emitters, left_to_world, right_to_world,
+                            landmarks_world, placement)
 
     def _scene_for(self, surfaces: list[Surface], lights: list[Emitter]) -> StereoScene:
         """The loaded scene for this mesh layout and light count (loaded on first use)."""
@@ -189,12 +220,12 @@ class Worker:
     def render_sample(self, spec: SampleSpec) -> dict:
         """Render one sample; returns the dataset writer's sample dict."""
         t0 = time.perf_counter()
-        surfaces, texture_keys, head_faces, lights, (left_to_world, right_to_world), landmarks_world, placement = \
-            self.layout(spec)
-        scene = self._scene_for(surfaces, lights)
-        scene.update_surfaces(surfaces, texture_keys)
-        scene.update_lights(lights)
-        scene.update_cameras(left_to_world, right_to_world)
+        layout = self.layout(spec)
+        head_faces, left_to_world, placement = layout.head_faces, layout.left_to_world, layout.placement
+        scene = self._scene_for(layout.surfaces, layout.emitters)
+        scene.update_surfaces(layout.surfaces, layout.texture_keys)
+        scene.update_lights(layout.emitters)
+        scene.update_cameras(left_to_world, layout.right_to_world)
         scene.commit()
         t1 = time.perf_counter()
         left_lin, right_lin = scene.render(spec.render_seed, self.config.spp)
@@ -207,7 +238,7 @@ class Worker:
                 mask[here] = faces[triangle[here]]
         left, right, exposure = capture_pair(left_lin, right_lin, self.sensor, np.random.default_rng(spec.noise_seed))
         world_to_cam = np.linalg.inv(left_to_world)
-        lm_cam = landmarks_world @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
+        lm_cam = layout.landmarks_world @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
         sample = {
             "left": left, "right": right, "depth": depth, "mask": mask,
             "pose": spec.pose.as_array().astype(np.float32),

@@ -15,25 +15,64 @@ scene. Conventions:
   functions of their generator / ``(seed, index)``.
 """
 
-from .frames import (
-    WORLD_UP, forward_from_yaw_tilt, look_at, pose_from_axes, project_world, rig_pose, rot_z,
-    second_camera_to_world, translation, world_to_camera, yaw_tilt_from_forward,
+from stereohead.scenes.frames import (
+    WORLD_UP,
+    forward_from_yaw_tilt,
+    look_at,
+    pose_from_axes,
+    project_world,
+    rig_pose,
+    rot_z,
+    second_camera_to_world,
+    translation,
+    world_to_camera,
+    yaw_tilt_from_forward,
 )
-from .lighting import (
-    DEFAULT_LUX, FACE_OFFSET_M, PRESETS_PATH, WAVELENGTHS_NM, Light, LightingPreset, SourceSpec,
-    available_spectra, build_lights, direct_illuminance, face_point, load_presets, luminous_integral,
-    parse_preset, spectrum_samples,
+from stereohead.scenes.lighting import (
+    DEFAULT_LUX,
+    FACE_OFFSET_M,
+    PRESETS_PATH,
+    WAVELENGTHS_NM,
+    Light,
+    LightingPreset,
+    SourceSpec,
+    available_spectra,
+    build_lights,
+    direct_illuminance,
+    face_point,
+    load_presets,
+    luminous_integral,
+    parse_preset,
+    spectrum_samples,
 )
-from .poses import DEFAULT_GRID_STEPS, FPS, SAMPLERS, PoseRanges, pose_for_index
-from .room import (
-    MESH_MATERIALS, MESH_NAMES, ROOM_SPECS, Box, Room, RoomMesh, RoomSpec, Window, mesh_counts,
-    nominal_room, room_meshes, sample_room, seated_chair,
+from stereohead.scenes.poses import DEFAULT_GRID_STEPS, FPS, SAMPLERS, PoseRanges, pose_for_index
+from stereohead.scenes.room import (
+    MESH_MATERIALS,
+    MESH_NAMES,
+    ROOM_SPECS,
+    Box,
+    Room,
+    RoomMesh,
+    RoomSpec,
+    Window,
+    mesh_counts,
+    nominal_room,
+    room_meshes,
+    sample_room,
+    seated_chair,
 )
-from .scenario import (
-    DISTANCE_RANGES, HEAD_CENTER_ABOVE_PIVOT, HEAD_RADIUS, SCENARIOS, Placement, RigOptions,
-    head_in_image, sample_placement, sample_setup,
+from stereohead.scenes.scenario import (
+    DISTANCE_RANGES,
+    HEAD_CENTER_ABOVE_PIVOT,
+    HEAD_RADIUS,
+    SCENARIOS,
+    Placement,
+    RigOptions,
+    head_in_image,
+    sample_placement,
+    sample_setup,
 )
-from .textures import MATERIALS, TEXTURE_SIZE, room_textures
+from stereohead.scenes.textures import MATERIALS, TEXTURE_SIZE, room_textures
 
 __all__ = [
     # frames

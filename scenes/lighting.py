@@ -46,8 +46,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .frames import translation
-from .room import Room
+from stereohead.scenes.frames import translation
+from stereohead.scenes.room import Room
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -270,8 +270,10 @@ _COMMON = ("name", "kind", "anchor", "spectrum", "share")
 
 @dataclass(frozen=True)
 class SourceSpec:
-    """One validated source of a preset; ``params`` holds the anchor's keys with defaults filled in
-    (ranges as ``(low, high)`` tuples)."""
+    """One validated source of a preset.
+
+    ``params`` holds the anchor's keys with defaults filled in (ranges as ``(low, high)`` tuples).
+    """
 
     name: str
     kind: str
@@ -283,6 +285,8 @@ class SourceSpec:
 
 @dataclass(frozen=True)
 class LightingPreset:
+    """A validated lighting preset: its name, description and sources (their shares sum to 1)."""
+
     name: str
     description: str
     sources: tuple[SourceSpec, ...]

@@ -41,7 +41,7 @@ from typing import Mapping
 
 import numpy as np
 
-from .frames import rot_z
+from stereohead.scenes.frames import rot_z
 
 #: Every mesh :func:`room_meshes` returns, in order.
 MESH_NAMES = (
@@ -127,6 +127,7 @@ class Box:
     yaw_deg: float = 0.0
 
     def axes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The box's local x, y and z axes in world coordinates (z is world +z)."""
         R = rot_z(self.yaw_deg)
         return R[:, 0], R[:, 1], R[:, 2]
 
@@ -138,6 +139,7 @@ class Box:
 
     @property
     def top(self) -> float:
+        """Height of the box's top face, world metres."""
         return float(self.position[2] + self.size[2])
 
 
@@ -156,6 +158,7 @@ class Window:
 
     @property
     def normal(self) -> np.ndarray:
+        """Unit normal of the window's wall, pointing into the room (a fresh copy)."""
         return WALL_NORMALS[self.wall].copy()
 
     def to_world(self, inset: float = 0.0, scale: float = 1.0) -> np.ndarray:
@@ -204,10 +207,12 @@ class Room:
 
     @property
     def size(self) -> np.ndarray:
+        """The room's extent ``(width, depth, height)`` along x, y and z, metres."""
         return np.array([self.width, self.depth, self.height])
 
     @property
     def ceiling_height(self) -> float:
+        """Height of the ceiling above the floor, metres (the room's ``height``)."""
         return self.height
 
     @property
@@ -221,6 +226,7 @@ class Room:
         return bool(np.all(p >= margin) and np.all(p <= self.size - margin))
 
     def in_person_zone(self, point: np.ndarray) -> bool:
+        """Whether the x, y of ``point`` lie in :attr:`person_zone` (edges included; z is not checked)."""
         x0, x1, y0, y1 = self.person_zone
         return bool(x0 <= point[0] <= x1 and y0 <= point[1] <= y1)
 
@@ -265,8 +271,10 @@ _BOX_FACES = (np.array([[0, 1, 2], [0, 2, 3]])[None] + 4 * np.arange(6)[:, None,
 
 
 def _box_geometry(box: Box, tile: tuple[float, float] | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """6 outward-facing quads (24 vertices, 12 triangles), the same as six :func:`_quad` calls, vectorised
-    because rooms are rebuilt for every rendered frame."""
+    """6 outward-facing quads (24 vertices, 12 triangles), the same as six :func:`_quad` calls.
+
+    Vectorised because rooms are rebuilt for every rendered frame.
+    """
     ex, ey, ez = box.axes()
     a, b, c = 0.5 * np.asarray(box.size, dtype=np.float64)
     centre = box.position + ez * c

@@ -27,9 +27,8 @@ import numpy as np
 
 from stereohead.pose import Pose
 from stereohead.rig import StereoRig
-
-from .frames import forward_from_yaw_tilt, rig_pose, rot_z, world_to_camera, yaw_tilt_from_forward
-from .room import Room, nominal_room, sample_room
+from stereohead.scenes.frames import forward_from_yaw_tilt, rig_pose, rot_z, world_to_camera, yaw_tilt_from_forward
+from stereohead.scenes.room import Room, nominal_room, sample_room
 
 SCENARIOS = ("portrait", "robot", "studio")
 
@@ -91,6 +90,7 @@ class Placement:
 
     @property
     def camera_position(self) -> np.ndarray:
+        """Optical centre of the camera, world (a copy)."""
         return self.camera_to_world[:3, 3].copy()
 
     @property
@@ -144,8 +144,10 @@ def _at(cam: np.ndarray, distance: float, pivot_z: float, heading_deg: float) ->
 
 def _aim(cam: np.ndarray, pivot: np.ndarray, yaw_jitter: float, tilt_jitter: float, opts: RigOptions,
          rng: np.random.Generator, min_tilt: float = -90.0) -> np.ndarray:
-    """Camera pose looking at the head centre, off by the jitter (tilt at least ``min_tilt``),
-    with the tilt override applied."""
+    """Camera pose looking at the head centre, off by the jitter (tilt at least ``min_tilt``).
+
+    The rig options' tilt override, when set, replaces the tilt.
+    """
     yaw, tilt = yaw_tilt_from_forward(pivot + [0.0, 0.0, HEAD_CENTER_ABOVE_PIVOT] - cam)
     yaw += rng.uniform(-yaw_jitter, yaw_jitter)
     tilt = max(min_tilt, tilt + rng.uniform(-tilt_jitter, tilt_jitter))

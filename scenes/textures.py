@@ -138,9 +138,9 @@ def _door(rng, n):
     grooves = np.zeros((n, n), bool)
     for v0, v1 in ((0.08, 0.45), (0.55, 0.92)):
         a, b = int(v0 * n), int(v1 * n)
-        l, r = int(0.15 * n), int(0.85 * n)
-        grooves[a:a + 2, l:r] = grooves[b - 2:b, l:r] = True
-        grooves[a:b, l:l + 2] = grooves[a:b, r - 2:r] = True
+        left, right = int(0.15 * n), int(0.85 * n)
+        grooves[a:a + 2, left:right] = grooves[b - 2:b, left:right] = True
+        grooves[a:b, left:left + 2] = grooves[a:b, right - 2:right] = True
     return img * np.where(grooves, 0.5, 1.0)[..., None]
 
 

@@ -7,19 +7,48 @@ Conventions (defined once, in :mod:`stereohead.pose` and :mod:`stereohead.rig`):
 * head pose: (pan, tilt, roll) of the head relative to the left camera frame,
   see :func:`stereohead.pose.pose_to_matrix`;
 * images: ``(rows, columns[, channels])`` numpy arrays, RGB channel order, uint8.
+
+The names a program imports are available here (``from stereohead import
+Estimator``); each is imported from its module on first use, so ``import
+stereohead`` loads no torch, OpenCV or Mitsuba. ``docs/api.md`` lists them.
 """
+
+from stereohead._lazy import lazy_exports
 
 __version__ = "0.1.0"
 
-__all__ = ["Estimator", "EstimateResult", "StereoRig", "load_model"]
-
-_LAZY = {"Estimator": ".estimator", "EstimateResult": ".estimator", "StereoRig": ".rig", "load_model": ".models"}
-
-
-def __getattr__(name: str):
-    # Imported on first use: ``import stereohead`` stays light (no torch, no OpenCV) for the CLI.
-    if name not in _LAZY:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    import importlib
-
-    return getattr(importlib.import_module(_LAZY[name], __name__), name)
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    # conventions
+    "stereohead.pose": ("Pose", "pose_to_matrix", "matrix_to_pose"),
+    "stereohead.rig": ("StereoRig",),
+    # the estimator (what runs on the robot)
+    "stereohead.runtime.estimator": ("Estimator", "EstimateResult"),
+    "stereohead.runtime.tracking": ("FilterSettings", "PoseFilter"),
+    "stereohead.frontend.pipeline": ("FrontEnd", "FrontEndResult"),
+    "stereohead.frontend.stereo": ("StereoSettings", "DisparityMap", "compute_disparity", "depth_from_disparity"),
+    "stereohead.frontend.refine": ("refine_disparity",),
+    "stereohead.frontend.pattern": ("extract_pattern", "pattern_box"),
+    "stereohead.frontend.detect": ("HeadDetection", "make_detector", "DETECTORS"),
+    "stereohead.model.loading": ("PoseModel", "load_model"),
+    "stereohead.model.validation": ("check_validated",),
+    # real cameras
+    "stereohead.camera.rigfile": ("StereoCalibration", "load_rig", "save_rig", "load_calibration"),
+    "stereohead.camera.calibrate": ("Board", "calibrate_stereo"),
+    "stereohead.camera.rectify": ("rectify_folder",),
+    "stereohead.camera.formats": ("read_calibration", "write_calibration"),
+    "stereohead.live.sources": ("ImagePairFrames", "DatasetFrames"),
+    "stereohead.live.capture": ("camera_frames", "video_pair_frames", "side_by_side_video_frames"),
+    "stereohead.live.outputs": ("run_estimator",),
+    # datasets (numpy only)
+    "stereohead.data.renders": ("RenderDataset", "open_dataset"),
+    "stereohead.data.patterns": ("PatternDataset", "PatternWriter", "open_patterns"),
+    "stereohead.data.errors": ("DatasetError", "DatasetMismatchError", "NotADatasetError", "CorruptShardError"),
+    # the data side: rendering, patterns, training, evaluation
+    "stereohead.render.config": ("RenderConfig", "load_config"),
+    "stereohead.render.runner": ("render_dataset",),
+    "stereohead.patterns.build": ("build_patterns",),
+    "stereohead.train.config": ("TrainConfig",),
+    "stereohead.train.core": ("train_pose_model",),
+    "stereohead.train.io": ("save_model",),
+    "stereohead.eval.gate": ("Thresholds", "validate_model"),
+})

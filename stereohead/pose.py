@@ -45,9 +45,11 @@ class Pose:
     roll: float
 
     def as_array(self) -> np.ndarray:
+        """``[pan, tilt, roll]`` as a float64 (3,) array, degrees."""
         return np.array([self.pan, self.tilt, self.roll], dtype=np.float64)
 
     def matrix(self) -> np.ndarray:
+        """The 3x3 rotation of this pose, head frame to camera frame (:func:`pose_to_matrix`)."""
         return pose_to_matrix(self.pan, self.tilt, self.roll)
 
 

@@ -94,6 +94,7 @@ class StereoRig:
 
     @property
     def K(self) -> np.ndarray:
+        """The 3x3 camera matrix ``[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`` (both cameras share it)."""
         return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1]], dtype=np.float64)
 
     @property
@@ -138,8 +139,10 @@ class StereoRig:
         }
 
     def to_dict(self) -> dict:
+        """The rig's fields as a plain dict, field name to value."""
         return asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> "StereoRig":
+        """Inverse of :meth:`to_dict`: the rig from a dict's rig fields (any other keys are ignored)."""
         return cls(**{k: d[k] for k in ("width", "height", "fx", "fy", "cx", "cy", "baseline", "orientation")})

@@ -3,7 +3,7 @@ import pytest
 
 @pytest.fixture(scope="session")
 def mi():
-    """mitsuba with an automatically chosen variant, or a skip naming what is missing."""
+    """Mitsuba with an automatically chosen variant, or a skip naming what is missing."""
     from stereohead.render.mitsuba_env import MitsubaUnavailableError, load_mitsuba
 
     try:
@@ -45,7 +45,9 @@ def render_small(mi):
 @pytest.fixture(scope="session")
 def model_dir(tmp_path_factory):
     """A small perceptron trained on synthetic patterns of identities 0-7 (behaviour, not accuracy); not validated."""
-    from stereohead.train import TrainConfig, save_model, train_pose_model
+    from stereohead.train.config import TrainConfig
+    from stereohead.train.core import train_pose_model
+    from stereohead.train.io import save_model
     from stereohead.train.synthetic import synthetic_patterns
 
     d = synthetic_patterns(400, kind="depth+gray", n_identities=8)

@@ -1,45 +1,33 @@
-"""Pose networks (Seemann, Nickel and Stiefelhagen 2004): training, storage, evaluation, ONNX.
+"""Pose networks (Seemann, Nickel and Stiefelhagen 2004): training, saving, ensembles, ONNX.
 
 Three-layer perceptrons from 32x24 gray, depth or depth+gray patterns to the head
 angles, one net per angle (or one joint net), trained by back-propagation, and a
-small CNN to compare against (``network="cnn"``)::
+small CNN (``network="cnn"``)::
 
-    from stereohead.train import TrainConfig, train_pose_model, save_model, load_model, evaluate
+    from stereohead import TrainConfig, load_model, open_patterns, save_model, train_pose_model
+    from stereohead.train import evaluate
 
-    model = train_pose_model(patterns, poses, identities, TrainConfig(inputs="depth+gray"))
+    a = open_patterns("data/train-patterns", kind="depth+gray").arrays(detected_only=True)
+    model = train_pose_model(a["patterns"], a["pose"], a["identity"], TrainConfig(inputs="depth+gray"))
     save_model(model, "models/depth+gray")
     model = load_model("models/depth+gray")
-    model.predict(patterns)            # (N, 3) pan, tilt, roll in degrees
-    evaluate(model, patterns, poses)   # MAE and RMSE per angle
+    model.predict(a["patterns"])             # (N, 3) pan, tilt, roll in degrees
+    evaluate(model, a["patterns"], a["pose"])  # MAE and RMSE per angle
 
-``stereohead train`` and ``stereohead export`` wrap these.
-
-The names are imported on first use, so that :mod:`stereohead.train.config` (the
-defaults the command line shows) loads without torch.
+``stereohead train``, ``ensemble`` and ``export`` wrap these. The networks and
+model loading themselves are robot-side code (:mod:`stereohead.model`). The names
+are imported on first use, so that :mod:`stereohead.train.config` (the defaults
+the command line shows) loads without torch.
 """
 
-from __future__ import annotations
+from stereohead._lazy import lazy_exports
 
-import importlib
-
-_EXPORTS = {
-    ".config": ("TrainConfig", "OPTIMIZERS", "SCHEDULES", "NETWORKS"),
-    ".core": ("train_pose_model", "split_identities", "evaluate"),
-    ".model": ("PoseModel", "StackedMLP", "PoseCNN", "PoseEnsemble", "ensemble_models", "check_patterns"),
-    ".io": ("save_model", "load_model", "ModelFormatError"),
-    ".export": ("export_onnx", "OnnxMismatchError"),
-    ".data": ("load_pattern_sets",),
-    ".synthetic": ("synthetic_patterns",),
-}
-_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
-__all__ = list(_MODULE_OF)
-
-
-def __getattr__(name: str):
-    if name not in _MODULE_OF:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(importlib.import_module(_MODULE_OF[name], __name__), name)
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "stereohead.train.config": ("TrainConfig", "OPTIMIZERS", "SCHEDULES", "NETWORKS"),
+    "stereohead.train.core": ("train_pose_model", "split_identities", "evaluate"),
+    "stereohead.train.ensemble": ("ensemble_models",),
+    "stereohead.train.io": ("save_model",),
+    "stereohead.train.export": ("export_onnx",),
+    "stereohead.train.data": ("load_pattern_sets",),
+    "stereohead.train.synthetic": ("synthetic_patterns",),
+})

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-from stereohead.modelformat import CNN_WIDTHS, MAX_SHIFT, NETWORKS, check_shift
-from stereohead.patterns import check_kind
+from stereohead.frontend.pattern import check_kind
+from stereohead.model.folder import CNN_WIDTHS, MAX_SHIFT, NETWORKS, check_shift
 from stereohead.pose import ANGLES
-from stereohead.scenes import PoseRanges
+from stereohead.scenes.poses import PoseRanges
 
 __all__ = ["TrainConfig", "DEVICES", "OPTIMIZERS", "SCHEDULES", "NETWORKS", "LOSSES", "LOSS_UNITS", "CNN_WIDTHS",
            "MAX_SHIFT", "MIN_INPUT_STD", "check_shift"]
@@ -43,7 +43,7 @@ class TrainConfig:
         Hidden units per net (the paper used 60 to 80).
     network : {"mlp", "cnn"}
         ``mlp``: the paper's three-layer perceptrons. ``cnn``: the small
-        convolutional net of :class:`~stereohead.train.model.PoseCNN` to compare
+        convolutional net of :class:`~stereohead.train.ensemble.PoseCNN` to compare
         against, always one joint net (``joint`` is set); ``hidden`` is then the
         width of its fully connected layer.
     conv_widths : tuple of 3 int
@@ -93,7 +93,7 @@ class TrainConfig:
     mirror_average : bool
         The model predicts with the mirror average: the angles of each pattern
         and, pan and roll negated, of its mirror image, averaged
-        (:class:`~stereohead.train.model.TestTimeAverage`). Exactly left-right
+        (:class:`~stereohead.train.ensemble.TestTimeAverage`). Exactly left-right
         symmetric predictions for twice the inference cost; recorded in
         ``model.json`` and built into the ONNX graph. Best with ``mirror``, which
         teaches the net both halves.

@@ -19,13 +19,13 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from stereohead import storage
+from stereohead.data import storage
 from stereohead.eval.metrics import angle_errors, summarize_errors
-from stereohead.patterns import PATTERN_HEIGHT, PATTERN_WIDTH
+from stereohead.frontend.pattern import PATTERN_HEIGHT, PATTERN_WIDTH
+from stereohead.model.loading import PoseModel
+from stereohead.model.networks import PoseCNN, StackedMLP, check_patterns, describe_network
 from stereohead.pose import ANGLES, MIRROR_SIGNS
-
-from .config import MIN_INPUT_STD, TrainConfig
-from .model import PoseCNN, PoseModel, StackedMLP, check_patterns, describe_network
+from stereohead.train.config import MIN_INPUT_STD, TrainConfig
 
 __all__ = ["split_identities", "train_pose_model", "evaluate", "mirrored", "shifted", "resolve_device"]
 
@@ -49,7 +49,8 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-def split_identities(identities: np.ndarray, val: float | Sequence[int], seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def split_identities(identities: np.ndarray, val: float | Sequence[int],
+                     seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Split identity ids into training and validation ids, whole identities only.
 
     Parameters
@@ -75,7 +76,8 @@ def split_identities(identities: np.ndarray, val: float | Sequence[int], seed: i
         chosen = np.unique(np.asarray(list(val), dtype=np.int64))
         unknown = np.setdiff1d(chosen, ids)
         if unknown.size:
-            raise ValueError(f"validation identities {unknown.tolist()} are not in the data (ids {ids.min()}..{ids.max()})")
+            raise ValueError(f"validation identities {unknown.tolist()} are not in the data "
+                             f"(ids {ids.min()}..{ids.max()})")
     val_ids = np.sort(chosen)
     train_ids = np.setdiff1d(ids, val_ids)
     if train_ids.size == 0:
@@ -317,7 +319,8 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
     metadata["inference"] = {"mirror_average": config.mirror_average, "shift_average": config.shift_average}
     metadata["training"] = {
         "config": config.to_dict(), "seed": config.seed, "data": list(sources or []),
-        "device": str(device), "n_train": int(len(x_train)), "n_val": int(len(x_val)), "train_identities": train_ids.tolist(),
+        "device": str(device), "n_train": int(len(x_train)), "n_val": int(len(x_val)),
+        "train_identities": train_ids.tolist(),
         "validation": None, "targets_clipped": clipped, "epochs_run": len(history),
         "best_epoch": (dict(zip(["all"] if config.joint else ANGLES, best_epoch.tolist()))
                        if config.early_stopping else None),

@@ -7,8 +7,8 @@ from typing import Sequence
 
 import numpy as np
 
-from stereohead import storage
-from stereohead.patterns import open_patterns
+from stereohead.data import storage
+from stereohead.data.patterns import open_patterns
 
 __all__ = ["load_pattern_sets"]
 

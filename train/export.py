@@ -5,9 +5,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from stereohead import storage
-from stereohead.models import (ONNX_INPUT as INPUT_NAME, ONNX_OUTPUT as OUTPUT_NAME, TOLERANCE_DEG,
-                               TOLERANCE_FLOAT32_DEG, OnnxMismatchError, PoseModel, onnx_graph)
+from stereohead.data import storage
+from stereohead.model.loading import ONNX_INPUT as INPUT_NAME
+from stereohead.model.loading import ONNX_OUTPUT as OUTPUT_NAME
+from stereohead.model.loading import TOLERANCE_DEG, TOLERANCE_FLOAT32_DEG, OnnxMismatchError, PoseModel, onnx_graph
 from stereohead.pose import ANGLES
 
 __all__ = ["OnnxMismatchError", "export_onnx", "TOLERANCE_DEG", "TOLERANCE_FLOAT32_DEG"]

@@ -1,4 +1,4 @@
-"""Writing model folders (layout: :mod:`stereohead.modelformat`; reading: :func:`stereohead.models.load_model`).
+"""Writing model folders (layout: :mod:`stereohead.model.folder`; reading: :func:`stereohead.model.loading.load_model`).
 
 A folder is written complete into a temporary sibling and renamed into place, so
 an interrupted save never leaves a half model, and an existing model is only
@@ -15,14 +15,13 @@ from pathlib import Path
 
 from safetensors.torch import save_file
 
-from stereohead import storage
-from stereohead.modelformat import CURVE_NAME, FORMAT, METADATA_NAME, WEIGHTS_NAME, ModelFormatError
-from stereohead.models import PoseModel, load_model
+from stereohead.data import storage
+from stereohead.model.folder import CURVE_NAME, FORMAT, METADATA_NAME, WEIGHTS_NAME, ModelFormatError
+from stereohead.model.loading import PoseModel, load_model
+from stereohead.train.plots import plot_learning_curve
 
-from .plots import plot_learning_curve
-
-__all__ = ["ModelFormatError", "save_model", "load_model", "check_model_dir", "METADATA_NAME", "WEIGHTS_NAME", "CURVE_NAME"]
-
+__all__ = ["ModelFormatError", "save_model", "load_model", "check_model_dir", "METADATA_NAME", "WEIGHTS_NAME",
+           "CURVE_NAME"]
 
 
 def _fsync(path: Path) -> None:

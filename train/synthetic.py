@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from stereohead.patterns import CHANNELS, PATTERN_HEIGHT, PATTERN_WIDTH, select_channels
+from stereohead.frontend.pattern import CHANNELS, PATTERN_HEIGHT, PATTERN_WIDTH, select_channels
 from stereohead.pose import pose_to_matrix
-from stereohead.scenes import PoseRanges
+from stereohead.scenes.poses import PoseRanges
 
 __all__ = ["synthetic_patterns"]
 

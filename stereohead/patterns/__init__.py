@@ -1,18 +1,13 @@
-"""Gray+depth network input patterns and labelled pattern datasets.
+"""Pattern datasets built from rendered datasets (the data side: renders in, training inputs out).
 
-``extract`` turns a head crop into a pattern; ``dataset`` turns rendered datasets
-into sharded, resumable pattern datasets (:func:`build_patterns`) and reads them
-(:func:`open_patterns`); ``preview`` draws contact sheets of them.
+:func:`~stereohead.patterns.build.build_patterns` runs the front end over a rendered
+dataset; :func:`~stereohead.patterns.preview.pattern_sheet` draws a contact sheet.
+The format they write is :mod:`stereohead.data.patterns`.
 """
 
-from .dataset import PatternDataset, PatternSample, PatternWriter, build_patterns, open_patterns
-from .extract import (ANCHORS, CHANNELS, DEFAULT_ANCHOR, HEAD_DEPTH_RANGE_M, KINDS, PATTERN_ASPECT, PATTERN_HEIGHT,
-                      PATTERN_WIDTH, check_kind, equalize_histogram, extract_pattern, pattern_box, select_channels)
-from .preview import pattern_sheet
+from stereohead._lazy import lazy_exports
 
-__all__ = [
-    "ANCHORS", "CHANNELS", "DEFAULT_ANCHOR", "HEAD_DEPTH_RANGE_M", "KINDS",
-    "PATTERN_ASPECT", "PATTERN_HEIGHT", "PATTERN_WIDTH",
-    "check_kind", "equalize_histogram", "extract_pattern", "pattern_box", "select_channels",
-    "PatternDataset", "PatternSample", "PatternWriter", "build_patterns", "open_patterns", "pattern_sheet",
-]
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "stereohead.patterns.build": ("build_patterns",),
+    "stereohead.patterns.preview": ("pattern_sheet",),
+})

@@ -15,11 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from stereohead import storage
+from stereohead.data import storage
+from stereohead.data.patterns import PatternDataset, open_patterns
+from stereohead.frontend.pattern import pattern_box
 from stereohead.render.preview import default_indices
-
-from .dataset import PatternDataset, open_patterns
-from .extract import pattern_box
 
 #: Patterns per row of the sheet (three panels each).
 PER_ROW = 4
@@ -47,7 +46,7 @@ def _left_images(source_dir: Path, source_indices: list[int]) -> dict[int, np.nd
     None when the source dataset cannot be read (moved, deleted): the sheet then
     shows the patterns alone.
     """
-    from stereohead.render.dataset import RenderDataset
+    from stereohead.data.renders import RenderDataset
 
     try:
         with warnings.catch_warnings():

@@ -1,0 +1,118 @@
+"""The package's layout as one PNG: its folders, their modules, and which folder imports which.
+
+Usage::
+
+    python benchmarks/layout_figure.py --out docs/layout.png
+
+Read from the source (every import, also those inside functions), so the figure
+shows what the code does. Left: the robot side (``stereohead/``); right: the data
+side (the pattern builder and the stage folders). An arrow A -> B: a module of A
+imports one of B.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import importlib
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+from matplotlib.figure import Figure  # noqa: E402
+
+STAGES = ("heads", "scenes", "render", "train", "eval")
+#: folder -> (x, y) in the figure; the conventions at the bottom, everything leans on them
+PLACES = {
+    "cli": (1.95, 5.15),
+    "live": (0.0, 4.1), "runtime": (1.0, 4.1),
+    "camera": (0.0, 2.9), "model": (1.0, 2.9), "frontend": (0.5, 1.75),
+    "data": (1.6, 0.9), "conventions": (0.5, 0.0),
+    "eval": (2.35, 4.1), "train": (3.3, 4.1), "patterns": (2.35, 2.9), "render": (3.3, 2.9),
+    "scenes": (2.85, 1.75), "heads": (3.3, 0.9),
+}
+
+
+def folder_of(module: str) -> str:
+    """The layout folder of a module name: a subpackage of stereohead, a stage, or the conventions."""
+    parts = module.split(".")
+    if len(parts) == 1 or parts[1] in ("pose", "rig", "_lazy"):
+        return "conventions"
+    return parts[1]
+
+
+def module_files() -> dict[str, Path]:
+    """Module name -> source file, for stereohead/ and the stage folders."""
+    found = {}
+    for package in ("stereohead", *(f"stereohead.{s}" for s in STAGES)):
+        root = Path(importlib.import_module(package).__path__[0])
+        for f in sorted(root.rglob("*.py")):
+            parts = f.relative_to(root).with_suffix("").parts
+            if package == "stereohead" and parts[0] in STAGES:
+                continue
+            found[".".join([package, *parts]).removesuffix(".__init__")] = f
+    return found
+
+
+def folder_edges(files: dict[str, Path]) -> set[tuple[str, str]]:
+    """(importer folder, imported folder) pairs, self-imports left out."""
+    edges = set()
+    for module, f in files.items():
+        for node in ast.walk(ast.parse(f.read_text())):
+            targets = ([node.module] if isinstance(node, ast.ImportFrom) and node.module
+                       else [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+            for target in targets:
+                if target.startswith("stereohead") and folder_of(target) != folder_of(module):
+                    edges.add((folder_of(module), folder_of(target)))
+    return edges
+
+
+def draw(files: dict[str, Path], edges: set[tuple[str, str]], out: Path) -> None:
+    """Boxes of folders with their modules, arrows for imports."""
+    members: dict[str, list[str]] = {}
+    for module in files:
+        leaf = module.split(".")[-1] if module.count(".") > 1 else module.split(".")[-1]
+        if leaf not in ("__init__", "__main__", "_lazy") and module.count(".") >= 1:
+            members.setdefault(folder_of(module), []).append(leaf)
+    members["conventions"] = ["pose", "rig"]
+    fig = Figure(figsize=(13, 9.5))
+    ax = fig.add_axes((0, 0, 1, 1))
+    ax.set_xlim(-0.55, 3.85)
+    ax.set_ylim(-0.5, 5.7)
+    ax.axis("off")
+    ax.axvline(1.95, color="0.7", ls="--", lw=1)
+    ax.text(0.5, 5.62, "robot side: stereohead/ (never imports the data side)", ha="center", fontsize=11)
+    ax.text(2.85, 5.62, "data side: pattern builder and stage folders", ha="center", fontsize=11)
+    for a, b in sorted(edges):
+        (x0, y0), (x1, y1) = PLACES[a], PLACES[b]
+        # the command line dispatches to both sides; any other robot -> data arrow is a fault, in red
+        colour = "0.8" if a == "cli" else "tab:red" if PLACES[a][0] < 1.95 <= PLACES[b][0] else "0.45"
+        ax.annotate("", xy=(x1, y1 + 0.25), xytext=(x0, y0 - 0.25),
+                    arrowprops={"arrowstyle": "->", "color": colour, "lw": 0.9, "shrinkA": 4, "shrinkB": 4,
+                                "connectionstyle": "arc3,rad=0.08"})
+    for name, (x, y) in PLACES.items():
+        label = "stereohead/ (pose, rig)" if name == "conventions" else f"{name}/"
+        names = sorted(set(members.get(name, [])) - {name})
+        lines = [", ".join(names[i:i + 4]) for i in range(0, len(names), 4)]
+        ax.text(x, y, label + ("\n" + "\n".join(lines) if lines else ""), ha="center", va="center", fontsize=8.5,
+                bbox={"boxstyle": "round,pad=0.4",
+                      "fc": "#eeeeee" if name == "cli" else "#eef3fb" if x < 1.95 else "#fbf3e6", "ec": "0.4"})
+    fig.savefig(out, dpi=110)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Write the layout figure."""
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default="docs/layout.png", help="PNG file (default docs/layout.png)")
+    args = ap.parse_args(argv)
+    files = module_files()
+    edges = folder_edges(files)
+    crossing = sorted((a, b) for a, b in edges if PLACES[a][0] < 1.95 <= PLACES[b][0] and a != "cli")
+    draw(files, edges, Path(args.out))
+    print(f"{args.out}: {len(files)} modules, {len(edges)} folder imports; robot side -> data side: "
+          f"{crossing or 'none'} (the cli dispatches to both)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,59 @@
+"""Rectifying folders of raw image pairs with a rig file (``stereohead rectify``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+
+from stereohead.camera.calibrate import pair_images
+from stereohead.camera.rigfile import load_calibration, load_rig, save_rig
+
+__all__ = ["rectify_folder"]
+
+
+def rectify_folder(rig_path: str | Path, left, right, out_dir: str | Path, progress: bool = False) -> dict:
+    """Rectify every image pair matching ``left`` / ``right`` into ``out_dir``.
+
+    Writes ``out_dir/left/STEM.png`` and ``out_dir/right/STEM.png`` (lossless; the stems of the
+    raw files) and ``out_dir/rig.json``: the rectified rig without a calibration, so that the
+    written images are taken as they are. Re-running rewrites the same bytes.
+
+    Returns
+    -------
+    dict
+        ``{"written": pairs written, "unpaired": images without a partner, "rig": StereoRig}``.
+
+    Raises
+    ------
+    ValueError
+        The rig file has no calibration (its images come rectified), an image cannot be read or
+        has another size than the calibration's.
+    """
+    from tqdm import tqdm
+
+    cal = load_calibration(rig_path)
+    if cal is None:
+        raise ValueError(f"rig file {rig_path} has no calibration: its images are rectified already")
+    rig = load_rig(rig_path)
+    pairs, unpaired = pair_images(left, right)
+    out = Path(out_dir)
+    for side in ("left", "right"):
+        (out / side).mkdir(parents=True, exist_ok=True)
+    written = 0
+    for lp, rp in tqdm(pairs, desc="rectify", unit="pair", disable=not progress):
+        images = [cv2.imread(str(p), cv2.IMREAD_UNCHANGED) for p in (lp, rp)]
+        for p, image in zip((lp, rp), images):
+            if image is None:
+                raise ValueError(f"cannot read image {p}")
+        try:
+            a, b = cal.rectify(*images)
+        except ValueError as exc:
+            raise ValueError(f"{lp} / {rp}: {exc}") from None
+        for side, p, image in (("left", lp, a), ("right", rp, b)):
+            target = out / side / f"{p.stem}.png"
+            if not cv2.imwrite(str(target), image):
+                raise ValueError(f"cannot write {target}")
+        written += 1
+    save_rig(out / "rig.json", rig)
+    return {"written": written, "unpaired": unpaired, "rig": rig}

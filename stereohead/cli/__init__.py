@@ -1,0 +1,50 @@
+"""The ``stereohead`` command line: a thin layer over the package's functions.
+
+One module per command group (:mod:`~stereohead.cli.render`,
+:mod:`~stereohead.cli.patterns`, :mod:`~stereohead.cli.train`,
+:mod:`~stereohead.cli.estimate`, :mod:`~stereohead.cli.camera`); :func:`main`
+imports only the group of the command it runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: Command -> the module of its group, which defines ``add_commands(subparsers)``.
+COMMANDS = {
+    "render": "render", "preview": "render", "bench": "render",
+    "patterns": "patterns",
+    "train": "train", "export": "train", "ensemble": "train", "evaluate": "train",
+    "estimate": "estimate", "validate": "estimate",
+    "calibrate": "camera", "rectify": "camera", "rig": "camera",
+}
+_GROUPS = tuple(dict.fromkeys(COMMANDS.values()))
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser; with ``command`` only that command's group is imported and added."""
+    parser = argparse.ArgumentParser(prog="stereohead", description="Synthetic stereo head-pose data and estimation.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    groups = (COMMANDS[command],) if command in COMMANDS else _GROUPS
+    for group in groups:
+        importlib.import_module(f"stereohead.cli.{group}").add_commands(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one ``stereohead`` command; returns its exit status (2: bad input, one line on stderr)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = next((a for a in argv if not a.startswith("-")), None)
+    args = build_parser(command).parse_args(argv)
+    from stereohead.data.errors import DatasetError
+    from stereohead.render.mitsuba_env import MitsubaUnavailableError
+
+    try:
+        return args.func(args)
+    except (ValueError, FileNotFoundError, NotADirectoryError, DatasetError, MitsubaUnavailableError) as exc:
+        print(f"stereohead {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130

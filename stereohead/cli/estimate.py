@@ -1,0 +1,177 @@
+"""The estimator's commands: ``estimate`` (pairs, cameras or videos in, poses out) and ``validate`` (the gate)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def _add_estimate(sub) -> None:
+    from stereohead.runtime.estimator import BACKENDS, METHODS
+
+    p = sub.add_parser("estimate", help="estimate head poses from stereo pairs or cameras (a row per frame)",
+                       description="Run the full estimator (disparity, head detection, pattern, pose network, "
+                                   "Kalman filter) over stereo pairs: a rendered dataset, image files, cameras "
+                                   "or videos. Camera and video runs need a model with a passing validation "
+                                   "record (stereohead validate MODEL) unless --unvalidated.")
+    p.add_argument("source", nargs="?", default=None, help="rendered dataset folder (its rig is used)")
+    p.add_argument("--left", default=None, help="glob of left images, e.g. 'cam/left*.png' (with --right, --rig)")
+    p.add_argument("--right", default=None, help="glob of right images, paired with --left in sorted order")
+    p.add_argument("--camera", default=None, metavar="DEV[,DEV]",
+                   help="live cameras: two devices left,right (e.g. 0,1), or one with --side-by-side; a device "
+                        "is a number, a /dev path or a stream URL")
+    p.add_argument("--side-by-side", action="store_true",
+                   help="with --camera: one device delivering left and right side by side in each frame")
+    p.add_argument("--video-pair", nargs=2, default=None, metavar=("LEFT", "RIGHT"), help="left and right video files")
+    p.add_argument("--side-by-side-video", default=None, metavar="VIDEO",
+                   help="one video file with left and right side by side")
+    p.add_argument("--rig", default=None, help="rig file (stereohead rig JSON) or dataset folder whose rig to use; "
+                                               "camera and video frames are rectified with its calibration")
+    p.add_argument("--rectified", action="store_true",
+                   help="camera/video frames are already rectified (renders, on-board rectification): "
+                        "take them as they are")
+    p.add_argument("--model", default=None, help="model folder (default: the recommended model that ships)")
+    p.add_argument("--unvalidated", action="store_true",
+                   help="run a camera/video source with a model that has no passing validation record")
+    p.add_argument("--method", choices=METHODS, default="network",
+                   help="network: the pose network; cog: the second paper's centre-of-gravity yaw (pan only)")
+    p.add_argument("--filter", choices=("kalman", "none"), default="kalman", help="Kalman filter over time")
+    p.add_argument("--backend", choices=BACKENDS, default="auto", help="how the network runs (auto: onnxruntime)")
+    p.add_argument("--out", default="poses.csv",
+                   help="CSV file (default poses.csv); '-' (or a .jsonl file) streams JSON lines, one per frame")
+    p.add_argument("--video", default=None, help="also write the annotated frames to this .mp4")
+    p.add_argument("--view", choices=("rerun",), default=None,
+                   help="live view in the Rerun viewer (pip install 'stereohead[view]')")
+    p.add_argument("--view-save", default=None, metavar="F.rrd",
+                   help="with --view rerun: save the view to this .rrd file instead of opening the viewer")
+    p.add_argument("--fps", type=float, default=None,
+                   help="frame rate of the sequence (filter and video; default: the video's own, else 25)")
+    p.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_estimate)
+
+
+def _cmd_estimate(args) -> int:
+    from stereohead.live.outputs import run_estimator
+    from stereohead.live.select import InputChoice
+    from stereohead.runtime.estimator import Estimator, resolve_model_dir
+    from stereohead.runtime.tracking import FilterSettings
+
+    choice = InputChoice(dataset=args.source, left=args.left, right=args.right, camera=args.camera,
+                         side_by_side=args.side_by_side, video_pair=tuple(args.video_pair) if args.video_pair else None,
+                         side_by_side_video=args.side_by_side_video, rig=args.rig, rectified=args.rectified)
+    choice.check()
+    if args.view_save and not args.view:
+        raise ValueError("--view-save needs --view rerun")
+    if args.max_frames is not None and args.max_frames < 1:
+        raise ValueError(f"--max-frames must be at least 1, got {args.max_frames}")
+    view = None
+    if args.view == "rerun":
+        from stereohead.live.view import import_rerun
+
+        import_rerun()  # the missing extra is one line, before any camera is opened
+    rig, calibration = choice.rig_and_calibration()
+    model_dir = None if args.method == "cog" else resolve_model_dir(args.model)
+    if choice.live and model_dir is not None:
+        _validation_gate(model_dir, rig, args.unvalidated)
+    source = choice.open(rig, calibration)
+    try:
+        fps = args.fps or getattr(source, "fps", None) or 25.0
+        filter_ = FilterSettings(fps=fps) if args.filter == "kalman" else False
+        est = Estimator.load(model_dir, rig, method=args.method, filter=filter_, backend=args.backend)
+        if args.view == "rerun":
+            from stereohead.live.view import RerunView
+
+            view = RerunView(rig, save=args.view_save, max_disparity=est.frontend.stereo.num_disparities)
+    except BaseException:
+        source.close()
+        raise
+    stats = run_estimator(est, source, args.out, video=args.video, fps=fps, progress=not args.quiet, view=view,
+                          max_frames=args.max_frames)
+    where = "standard output" if args.out == "-" else args.out
+    done = f"{stats['frames']} frame(s) in {where}"
+    if args.video:
+        done += f" and {args.video}"
+    if args.camera is not None:
+        done += f" ({stats['dropped']} dropped while busy)"
+    if stats["error"]:
+        raise ValueError(f"{stats['error']}; {done} (those before it)")
+    if stats["interrupted"]:
+        print(f"interrupted: {done}", file=sys.stderr)
+        return 130
+    rate = stats["frames"] / max(stats["seconds"], 1e-9)
+    print(f"{done}; head found in {stats['found']} ({stats['found'] / max(stats['frames'], 1):.1%}); "
+          f"{rate:.1f} frames/s ({est.method}, {est.backend})", file=sys.stderr)
+    return 0
+
+
+def _validation_gate(model_dir, rig, unvalidated: bool) -> None:
+    """Camera and video runs: refuse a model without a passing validation record, warn on another rig."""
+    from stereohead.model.validation import NotValidatedError, check_validated, rig_differences
+
+    try:
+        record = check_validated(model_dir)
+    except NotValidatedError:
+        if not unvalidated:
+            raise
+        print(f"stereohead estimate: warning: {model_dir} has no passing validation record; running it "
+              "anyway (--unvalidated)", file=sys.stderr)
+        return
+    for line in rig_differences(record, rig):
+        print(f"stereohead estimate: warning: the model was validated for another camera: {line}", file=sys.stderr)
+
+
+def _add_validate(sub) -> None:
+    from stereohead.runtime.estimator import BACKENDS, METHODS
+
+    p = sub.add_parser("validate", help="validate a model on the full estimator (the gate before a real camera)",
+                       description="Run the full estimator over rendered datasets of unseen people, score it "
+                                   "against their ground truth, and on a pass write MODEL/validation.json. "
+                                   "Exit 0: passed, 1: failed, 2: bad input.")
+    p.add_argument("model_dir", nargs="?", default=None, help="model folder (default: the recommended model)")
+    p.add_argument("--data", nargs="+", default=None,
+                   help="rendered datasets (default: the default suite, rendered once into --suite-dir)")
+    p.add_argument("--report", default=None, help="report folder (default MODEL/validation-report)")
+    p.add_argument("--suite-dir", default=None, help="where the default suite is cached "
+                                                    "(default $STEREOHEAD_CACHE or ~/.cache/stereohead)")
+    p.add_argument("--thresholds", default=None, help="TOML file with a [thresholds] table")
+    p.add_argument("--max-pan-mae", type=float, default=None, help="largest pan MAE to pass, deg (default 12)")
+    p.add_argument("--max-tilt-mae", type=float, default=None, help="largest tilt MAE to pass, deg (default 8)")
+    p.add_argument("--min-detection", type=float, default=None, help="smallest detection rate to pass (default 0.9)")
+    p.add_argument("--method", choices=METHODS, default="network")
+    p.add_argument("--backend", choices=BACKENDS, default="auto")
+    p.add_argument("--no-record", action="store_true", help="do not write MODEL/validation.json on a pass")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_validate)
+
+
+def _cmd_validate(args) -> int:
+    from stereohead.eval.gate import Thresholds, validate_model
+    from stereohead.eval.suite import render_suite
+    from stereohead.runtime.estimator import RECOMMENDED_MODEL, resolve_model_dir
+
+    folder = resolve_model_dir(args.model_dir)
+    given = {"max_pan_mae": args.max_pan_mae, "max_tilt_mae": args.max_tilt_mae, "min_detection": args.min_detection}
+    thresholds = (Thresholds.from_toml(args.thresholds, **given) if args.thresholds
+                  else Thresholds(**{k: v for k, v in given.items() if v is not None}))
+    data = args.data or render_suite(args.suite_dir, progress=not args.quiet)
+    report = Path(args.report) if args.report else (Path("validation-report") if folder == RECOMMENDED_MODEL
+                                                    else folder / "validation-report")
+    result = validate_model(folder, data, report, thresholds, method=args.method, backend=args.backend,
+                            write_record=not args.no_record, progress=not args.quiet)
+    m = result.metrics
+    print(f"{folder}: pan / tilt / roll MAE {m['pan_mae']:.2f} / {m['tilt_mae']:.2f} / {m['roll_mae']:.2f} deg, "
+          f"pan within 10 / 20 deg {m['drr10']:.1%} / {m['drr20']:.1%}, head found in {m['detection_rate']:.1%} "
+          f"of {m['n_frames']} frames; {m['speed']['frames_per_s']:.1f} frames/s")
+    print(f"report: {result.report_dir / 'report.md'}")
+    if result.passed:
+        print("PASSED" + (f"; recorded in {result.record_path}" if result.record_path else ""))
+        return 0
+    print("FAILED: " + "; ".join(result.failures))
+    return 1
+
+
+def add_commands(sub) -> None:
+    """``estimate`` and ``validate`` on the subparsers ``sub``."""
+    _add_estimate(sub)
+    _add_validate(sub)

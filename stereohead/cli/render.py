@@ -1,0 +1,160 @@
+"""Rendering commands: ``render``, ``preview`` and ``bench render``."""
+
+from __future__ import annotations
+
+import os
+import time
+
+RENDER_FLAGS = {
+    # flag: (config field, help)
+    "--seed": ("seed", "dataset seed: sample i depends only on (settings, seed, i)"),
+    "--lighting": ("lighting", "comma-separated lighting presets, e.g. daylight,neon,side-lamp"),
+    "--lux": ("lux", "illuminance at the face in lux; a comma-separated list is sampled uniformly (e.g. 230,110,35)"),
+    "--scenario": ("scenario", "comma-separated scenarios: portrait, robot, studio"),
+    "--resolution": ("resolution", "image size WIDTHxHEIGHT (320x240; 640x480)"),
+    "--spp": ("spp", "samples per pixel"),
+    "--max-depth": ("max_depth", "path length of the path tracer"),
+    "--emitter-samples": ("emitter_samples", "light samples per camera sample (Mitsuba's direct integrator, "
+                                             "max-depth 2): less render noise than more spp for the time"),
+    "--identities": ("identities", "identity ids lo:hi (hi exclusive), e.g. 0:80 for training, 80:100 for new users"),
+    "--sampler": ("sampler", "pose sampler: random, grid or sequence"),
+    "--sequence-length": ("sequence_length", "frames per sequence for --sampler sequence"),
+    "--grid-steps": ("grid_steps", "pan,tilt,roll steps in degrees for --sampler grid"),
+    "--pan": ("pan", "pan range lo:hi in degrees (default -90:90)"),
+    "--tilt": ("tilt", "tilt range lo:hi in degrees (default -40:40)"),
+    "--roll": ("roll", "roll range lo:hi in degrees (default -20:20)"),
+    "--baseline": ("baseline", "stereo baseline in metres (default 0.09)"),
+    "--rig-orientation": ("rig_orientation", "horizontal or vertical baseline"),
+    "--focal-length": ("focal_length_mm", "lens focal length in mm (default 6)"),
+    "--sensor-width": ("sensor_width_mm", "active sensor width in mm (default 6.66)"),
+    "--rig": ("rig_file", "rig file (stereohead calibrate, rig convert): render through that camera's rectified "
+                          "geometry (size, focal length, principal point, baseline, orientation) instead of "
+                          "--resolution, --focal-length, --sensor-width, --baseline and --rig-orientation"),
+    "--camera-height": ("camera_height", "camera height above the floor in metres (default: the scenario's)"),
+    "--camera-tilt": ("camera_tilt", "camera tilt in degrees, > 0 looks down (default: the scenario's)"),
+    "--head-detail": ("head_detail", "head model detail: full or test (small, fast)"),
+    "--lighting-file": ("lighting_file", "TOML file with extra or overriding lighting presets"),
+    "--variant": ("variant", "Mitsuba variant (default: cuda_ad_rgb on a GPU, else llvm_ad_rgb)"),
+    "--shard-size": ("shard_size", "samples per shard file"),
+    "--workers": ("workers", "worker processes of the local backend"),
+    "--threads": ("threads", "Dr.Jit threads per worker (local default: the cores shared among the workers; "
+                             "ray default 1, and each shard task asks Ray for that many CPUs)"),
+    "--backend": ("backend", "local: worker processes on this machine; ray: shards as tasks on a Ray cluster "
+                             "(pip install 'stereohead[ray]')"),
+    "--address": ("address", "Ray cluster to join: auto or HOST:PORT (default: start a local Ray instance)"),
+}
+
+
+_INT_FIELDS = {"seed", "spp", "max_depth", "emitter_samples", "sequence_length", "shard_size", "workers", "threads"}
+
+
+_FLOAT_FIELDS = {"baseline", "focal_length_mm", "sensor_width_mm", "camera_height", "camera_tilt"}
+
+
+def _add_render(sub) -> None:
+    p = sub.add_parser("render", help="render a labelled stereo dataset",
+                       description="Render labelled stereo pairs of heads into a sharded, resumable dataset.")
+    p.add_argument("--n", type=int, default=None, help="number of samples (default 200)")
+    p.add_argument("--out", default=None, help="dataset folder (default data/renders)")
+    p.add_argument("--config", default=None, help="TOML file with render settings ([render] table); flags override it")
+    p.add_argument("--spectral", action="store_true", default=None, help="use a spectral Mitsuba variant")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    for flag, (name, help_text) in RENDER_FLAGS.items():
+        kind = int if name in _INT_FIELDS else float if name in _FLOAT_FIELDS else str
+        p.add_argument(flag, dest=name, type=kind, default=None, help=help_text)
+    p.set_defaults(func=_cmd_render)
+
+
+def _cmd_render(args) -> int:
+    from stereohead.render.config import load_config
+    from stereohead.render.runner import render_dataset
+
+    overrides = {name: getattr(args, name) for _, (name, _h) in RENDER_FLAGS.items()}
+    overrides.update(n=args.n, out=args.out, spectral=args.spectral)
+    config = load_config(args.config, **overrides)
+    t0 = time.perf_counter()
+    stats = render_dataset(config, progress=not args.quiet)
+    wall = time.perf_counter() - t0
+    done = stats["rendered"]
+    print(f"{config.out}: {config.n} samples ({stats['skipped']} already there, {done} rendered in {wall:.1f} s)")
+    if done:
+        rate = done / wall
+        print(f"throughput {rate:.2f} pairs/s; loop/mi.render time ratio "
+              f"{stats['loop_seconds'] / max(stats['render_seconds'], 1e-9):.3f}; "
+              f"projected time for --n 50000: {50000 / rate / 3600:.1f} h")
+    return 0
+
+
+_RUN_FLAGS = ("--workers", "--threads", "--backend", "--address")  # chosen per configuration by the bench
+
+
+def _add_bench(sub) -> None:
+    bench = sub.add_parser("bench", help="measurements of this machine (bench render)")
+    group = bench.add_subparsers(dest="bench_command", required=True)
+    p = group.add_parser(
+        "render", help="pairs/s, mi.render share, peak memory and data size of each render backend and split",
+        description="Render the same small dataset with each backend and worker split this machine can run "
+                    "(local WORKERSxTHREADS splits of its cores, Ray local), each in a fresh process, and print "
+                    "pairs/s, the share of time inside mi.render, peak RSS, bytes per pair and the projected time "
+                    "for 50,000 pairs.")
+    p.add_argument("--n", type=int, default=80, help="pairs per configuration (default 80)")
+    p.add_argument("--cases", default=None, metavar="LIST",
+                   help="configurations, e.g. 1x2,2x1,ray1 (WORKERSxTHREADS local, rayT: Ray tasks of T threads); "
+                        "default: every local split of the cores, and ray1 where Ray is installed")
+    p.add_argument("--out", default=None, metavar="DIR", help="keep the datasets in DIR (default: a temporary folder)")
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the results as a JSON list to FILE")
+    p.add_argument("--repeat", type=int, default=1, metavar="R",
+                   help="rounds over all configurations, interleaved; figures are each one's medians (default 1)")
+    p.add_argument("--config", default=None, help="TOML file with render settings ([render] table); flags override it")
+    for flag, (name, help_text) in RENDER_FLAGS.items():
+        if flag not in _RUN_FLAGS:
+            kind = int if name in _INT_FIELDS else float if name in _FLOAT_FIELDS else str
+            p.add_argument(flag, dest=name, type=kind, default=10 if name == "shard_size" else None,
+                           help=help_text + (" (default 10 here)" if name == "shard_size" else ""))
+    p.set_defaults(func=_cmd_bench_render)
+
+
+def _cmd_bench_render(args) -> int:
+    import importlib.util
+    import json
+
+    from stereohead.render.bench import bench_render, default_cases, format_table, parse_cases
+    from stereohead.render.config import load_config
+
+    overrides = {name: getattr(args, name) for flag, (name, _h) in RENDER_FLAGS.items() if flag not in _RUN_FLAGS}
+    config = load_config(args.config, n=args.n, **overrides)
+    cases = parse_cases(args.cases) if args.cases else default_cases(ray=importlib.util.find_spec("ray") is not None)
+    print(f"{config.n} pairs per configuration, {config.resolution[0]}x{config.resolution[1]}, {config.spp} spp, "
+          f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the start", flush=True)
+    results = bench_render(config, cases, scratch=args.out, repeat=args.repeat,
+                           progress=lambda r: print(f"  {r['name']}: {r['pairs_per_s']:.2f} pairs/s, load average "
+                                                    f"{os.getloadavg()[0]:.2f}", flush=True))
+    print(format_table(results))
+    print(f"load average {os.getloadavg()[0]:.2f} at the end")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=2)
+        print(f"wrote {args.json}")
+    return 0
+
+
+def _add_preview(sub) -> None:
+    p = sub.add_parser("preview", help="write a PNG contact sheet of a dataset")
+    p.add_argument("path", help="dataset folder")
+    p.add_argument("--out", default=None, help="PNG file (default DIR/preview.png)")
+    p.add_argument("--n", type=int, default=8, help="number of samples shown")
+    p.set_defaults(func=_cmd_preview)
+
+
+def _cmd_preview(args) -> int:
+    from stereohead.render.preview import preview
+
+    print(preview(args.path, args.out, n=args.n))
+    return 0
+
+
+def add_commands(sub) -> None:
+    """``render``, ``preview`` and ``bench`` on the subparsers ``sub``."""
+    _add_render(sub)
+    _add_preview(sub)
+    _add_bench(sub)

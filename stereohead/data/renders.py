@@ -1,0 +1,488 @@
+"""Sharded, resumable, byte-deterministic storage of rendered stereo samples.
+
+No Mitsuba here: the reader (:func:`open_dataset`) works on any machine with numpy.
+
+On-disk layout
+--------------
+::
+
+    DIR/
+      manifest.json            # settings, rig + OpenCV calibration, seed, n, shard_size,
+                               # landmark_names, fields schema, storage, versions,
+                               # extra_meta, complete, shards {index: {start, stop, file,
+                               # sha256, bytes}}; no timestamps
+      shards/
+        shard-000000.npz       # samples [0, shard_size)
+        shard-000001.npz       # samples [shard_size, 2 * shard_size)
+        ...
+
+A shard file is a zip archive holding ``header.json`` (shard index, sample range,
+member encodings) and one ``.npy`` member per field (``index`` plus the fields of
+``SAMPLE_FIELDS``) with the samples stacked along axis 0, deflated at level 1. The
+archive is written by :mod:`stereohead.data.storage` with fixed member dates and attributes, so its
+bytes depend only on its samples (and the zlib/numpy versions the manifest records).
+Two fields are filtered before compression to make writing cheap and files small
+(see ``ENCODINGS``): the images are stored as row differences modulo 256 (the "up"
+predictor of PNG), deflated with Huffman-only coding when that is smaller (noisy
+sensor images: smaller and about twice as fast), and the depth maps byte-shuffled
+(the four bytes of each float32 in separate planes). Use :func:`read_shard` (or
+:func:`open_dataset`) to decode a shard; ``np.load`` opens the file too but returns
+the filtered arrays for those three fields.
+
+Guarantees
+----------
+* Sample ``i`` depends only on ``(seed, i)`` (the renderer's job); a shard file is a
+  deterministic function of its samples, so a resumed run ends with byte-identical
+  shard files and the same manifest as an uninterrupted one.
+* Shard files and the manifest are replaced atomically (temporary file in the same
+  folder, flush, fsync, ``os.replace``); a kill at any moment leaves either the old
+  or the new file, plus perhaps a stray ``.*.tmp`` file that the next writer removes.
+* A shard counts as done only once it is recorded in the manifest with its SHA-256;
+  shard files on disk that the manifest does not record are rewritten.
+* Reopening a folder with other settings, rig, shard size, landmark names, extra
+  metadata, storage format or package versions raises :class:`DatasetMismatchError`
+  before anything in the folder is touched. A non-empty folder without a manifest
+  raises :class:`NotADatasetError`, also without touching anything.
+* Only one writer at a time: the writer holds an exclusive ``flock`` on the dataset
+  folder (released automatically if the process dies).
+
+``n`` may change between runs with the same settings: a larger ``n`` extends the
+dataset (a previously partial last shard is redone with more samples); a smaller
+``n`` only requests fewer shards, nothing already written is deleted, and the
+reader still serves every complete shard.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stereohead.data import shards, storage
+from stereohead.data.shards import COMPRESSION_LEVEL
+from stereohead.data.storage import (
+    PoseAngles,
+    ShardedReader,
+    ShardedWriter,
+)
+from stereohead.data.storage import as_array as _as_array
+from stereohead.data.storage import as_float as _as_float
+from stereohead.data.storage import as_int as _as_int
+from stereohead.data.storage import canonical as _canonical
+from stereohead.data.storage import json_default as _json_default
+from stereohead.data.storage import rig_entry as _rig_entry
+from stereohead.rig import StereoRig
+
+__all__ = [
+    "FORMAT", "FORMAT_VERSION", "SAMPLE_FIELDS", "ENCODINGS",
+    "head_box_from_mask", "write_shard", "read_shard",
+    "DatasetWriter", "open_dataset", "RenderDataset", "Sample",
+]
+
+FORMAT = "stereohead-dataset"
+FORMAT_VERSION = 1
+
+#: Per-sample schema: what the renderer hands to :func:`write_shard` for each sample.
+#: ``H, W`` are the rig's ``height, width``; ``L = len(landmark_names)``.
+#: ``stored`` is the little-endian dtype in the shard file (stacked over samples).
+SAMPLE_FIELDS: dict[str, dict[str, Any]] = {
+    "left": {"dtype": "uint8", "shape": ["H", "W", 3], "stored": "|u1",
+             "doc": "left (reference) camera image, RGB"},
+    "right": {"dtype": "uint8", "shape": ["H", "W", 3], "stored": "|u1",
+              "doc": "second camera image, RGB (below the left one for a vertical rig)"},
+    "depth": {"dtype": "float32", "shape": ["H", "W"], "stored": "<f4",
+              "doc": "left-camera z in metres, NaN where no surface; any float dtype is cast "
+                     "to float32. Disparity is not stored: the reader computes it with "
+                     "StereoRig.depth_to_disparity"},
+    "mask": {"dtype": "bool", "shape": ["H", "W"], "stored": "|b1",
+             "doc": "head pixels in the left image (bool, or integers 0/1)"},
+    "pose": {"dtype": "float32", "shape": [3], "stored": "<f4",
+             "doc": "head pose pan, tilt, roll in degrees (stereohead.pose convention)"},
+    "landmarks_3d": {"dtype": "float32", "shape": ["L", 3], "stored": "<f4",
+                     "doc": "landmarks in the left-camera frame, metres, order of landmark_names"},
+    "landmarks_2d": {"dtype": "float32", "shape": ["L", 2], "stored": "<f4",
+                     "doc": "landmarks in left-image pixels (x, y), order of landmark_names"},
+    "identity": {"dtype": "int", "shape": [], "stored": "<i8", "doc": "head identity id"},
+    "lighting": {"dtype": "str", "shape": [], "stored": "<U", "doc": "lighting preset name"},
+    "lux": {"dtype": "float", "shape": [], "stored": "<f8", "doc": "illuminance at the head, lux"},
+    "scenario": {"dtype": "str", "shape": [], "stored": "<U", "doc": "scenario name"},
+    "sequence": {"dtype": "int", "shape": [], "stored": "<i8", "doc": "sequence id"},
+    "frame": {"dtype": "int", "shape": [], "stored": "<i8", "doc": "frame number in the sequence"},
+    "head_box": {"dtype": "int32", "shape": [4], "stored": "<i4", "optional": True,
+                 "doc": "x0, y0, x1, y1 (x1, y1 exclusive) of the mask, -1s if the mask is "
+                        "empty; computed by the writer from the mask (if given it must match)"},
+    "meta": {"dtype": "dict", "shape": [], "stored": "<U", "optional": True,
+             "doc": "JSON-able per-sample extras (exposure, gain, person position, room id...), "
+                    "stored as JSON text with sorted keys; default {}"},
+}
+#: Fields the renderer must provide in every sample dict.
+REQUIRED_FIELDS = tuple(k for k, v in SAMPLE_FIELDS.items() if not v.get("optional"))
+
+#: Filters applied before deflate, by stored member name (others: "raw").
+ENCODINGS = {"left": "up-delta", "right": "up-delta", "depth": "byte-shuffle"}
+
+
+# --------------------------------------------------------------------------- small helpers
+
+
+def head_box_from_mask(mask: np.ndarray) -> np.ndarray:
+    """Bounding box ``(x0, y0, x1, y1)`` (exclusive end) of a boolean mask, -1s if empty.
+
+    Parameters
+    ----------
+    mask : (H, W) bool array
+
+    Returns
+    -------
+    (4,) int32 array
+    """
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return np.full(4, -1, dtype=np.int32)
+    cols = np.flatnonzero(mask.any(axis=0))
+    return np.array([cols[0], rows[0], cols[-1] + 1, rows[-1] + 1], dtype=np.int32)
+
+
+def package_versions() -> dict[str, str | None]:
+    """Versions that can change the bytes of a dataset (python, numpy, zlib, renderer)."""
+    return storage.package_versions("mitsuba", "drjit")
+
+
+def _read_manifest(path: Path) -> dict[str, Any]:
+    """Load and sanity-check ``path/manifest.json``."""
+    return storage.read_manifest(path, FORMAT, FORMAT_VERSION)
+
+
+# --------------------------------------------------------------------------- shard encoding
+
+
+def _sample_columns(samples: list[dict], height: int, width: int, n_landmarks: int) -> dict[str, list]:
+    """Validate the sample dicts and gather each field into a list (one entry per sample)."""
+    cols: dict[str, list] = {k: [] for k in SAMPLE_FIELDS}
+    for pos, sample in enumerate(samples):
+        missing = [k for k in REQUIRED_FIELDS if k not in sample]
+        unknown = [k for k in sample if k not in SAMPLE_FIELDS]
+        if missing or unknown:
+            raise ValueError(f"sample {pos} of the shard: missing fields {missing}, unknown fields {unknown}")
+        mask = _as_array(sample["mask"], "mask", (height, width), "bool")
+        box = head_box_from_mask(mask)
+        if sample.get("head_box") is not None and not np.array_equal(np.asarray(sample["head_box"]), box):
+            raise ValueError(f"sample {pos}: head_box {np.asarray(sample['head_box']).tolist()} does not "
+                             f"match the mask's box {box.tolist()}")
+        meta = sample.get("meta") or {}
+        if not isinstance(meta, dict):
+            raise TypeError(f"sample {pos}: meta must be a dict, got {type(meta).__name__}")
+        cols["left"].append(_as_array(sample["left"], "left", (height, width, 3), "u8"))
+        cols["right"].append(_as_array(sample["right"], "right", (height, width, 3), "u8"))
+        cols["depth"].append(_as_array(sample["depth"], "depth", (height, width), "float"))
+        cols["mask"].append(mask)
+        cols["pose"].append(_as_array(sample["pose"], "pose", (3,), "float"))
+        cols["landmarks_3d"].append(_as_array(sample["landmarks_3d"], "landmarks_3d", (n_landmarks, 3), "float"))
+        cols["landmarks_2d"].append(_as_array(sample["landmarks_2d"], "landmarks_2d", (n_landmarks, 2), "float"))
+        for key in ("identity", "sequence", "frame"):
+            cols[key].append(_as_int(sample[key], key))
+        cols["lux"].append(_as_float(sample["lux"], "lux"))
+        for key in ("lighting", "scenario"):
+            if not isinstance(sample[key], str):
+                raise TypeError(f"sample field {key!r} must be a str, got {sample[key]!r}")
+            cols[key].append(sample[key])
+        cols["head_box"].append(box)
+        cols["meta"].append(json.dumps(meta, sort_keys=True, separators=(",", ":"), default=_json_default))
+    return cols
+
+
+def _stack(cols: dict[str, list]) -> dict[str, np.ndarray]:
+    """Stack the per-sample columns into little-endian arrays (decoded form)."""
+    return storage.stack_columns(cols, SAMPLE_FIELDS)
+
+
+def encode_shard(index: int, start: int, stop: int, arrays: dict[str, np.ndarray]) -> bytes:
+    """Bytes of a shard file holding the stacked (decoded) ``arrays`` of samples ``[start, stop)``.
+
+    Parameters
+    ----------
+    index, start, stop : int
+        Shard index and sample range.
+    arrays : dict of str to ndarray
+        One stacked array per field of ``SAMPLE_FIELDS`` (first axis: sample).
+
+    Returns
+    -------
+    bytes
+        Deterministic zip bytes.
+    """
+    return shards.encode_shard(arrays, format=FORMAT, format_version=FORMAT_VERSION, index=index,
+                                start=start, stop=stop, encodings=ENCODINGS)
+
+
+def write_shard(path: str | os.PathLike, shard_index: int, start: int, stop: int,
+                samples: list[dict]) -> dict[str, Any]:
+    """Write one shard file atomically; safe to call in a worker process.
+
+    Reads the dataset's manifest (for the image size and landmark count), validates
+    and stacks the samples, and replaces ``shards/shard-NNNNNN.npz`` atomically. The
+    file's bytes depend only on the samples. The shard is not done until the main
+    process passes the returned dict to :meth:`DatasetWriter.record_shard`.
+
+    Parameters
+    ----------
+    path : path-like
+        Dataset folder (created by :class:`DatasetWriter`).
+    shard_index, start, stop : int
+        The shard and its sample range, as listed by :meth:`DatasetWriter.pending_shards`.
+    samples : list of dict
+        ``stop - start`` sample dicts in index order, see ``SAMPLE_FIELDS``.
+
+    Returns
+    -------
+    dict
+        ``{'index', 'start', 'stop', 'file', 'sha256', 'bytes'}`` for ``record_shard``.
+    """
+    root = Path(path)
+    manifest = _read_manifest(root)
+    shard_index, start, stop = int(shard_index), int(start), int(stop)
+    storage.check_shard_range(shard_index, start, stop, int(manifest["shard_size"]), len(samples))
+    rig = manifest["rig"]
+    cols = _sample_columns(samples, int(rig["height"]), int(rig["width"]), len(manifest["landmark_names"]))
+    return storage.store_shard(root, shard_index, start, stop, encode_shard(shard_index, start, stop, _stack(cols)))
+
+
+def read_shard(file: str | os.PathLike, sha256: str | None = None) -> dict[str, np.ndarray]:
+    """Read and decode one shard file: :func:`stereohead.data.storage.read_shard` for rendered datasets.
+
+    Returns ``index`` and every field of ``SAMPLE_FIELDS`` (``meta`` as JSON strings),
+    samples along axis 0; raises :class:`CorruptShardError` for a missing file, a
+    checksum mismatch (when ``sha256`` is given) or undecodable contents.
+    """
+    return storage.read_shard(file, sha256, redo_hint="rerun the render command to redo it")
+
+
+# --------------------------------------------------------------------------- writer
+
+
+class DatasetWriter(ShardedWriter):
+    """Create or resume a dataset folder; the main process of a render run owns it.
+
+    Parameters
+    ----------
+    path : path-like
+        Dataset folder; created if missing. An existing folder must be empty or a
+        dataset made with the same settings.
+    settings : dict
+        JSON-able render settings that define the data: everything except ``n`` and
+        the worker count. Must contain an integer ``'seed'``. May contain
+        ``'landmark_names'`` (used if ``extra_meta`` has none).
+    rig : StereoRig
+        Camera rig; fixes the image size.
+    n : int
+        Number of samples this run should make sure exist.
+    shard_size : int
+        Samples per shard file.
+    extra_meta : dict, optional
+        JSON-able metadata stored in the manifest and checked like the settings on
+        resume (so it must not contain run-specific values such as times).
+        ``extra_meta['landmark_names']`` names the landmark rows.
+    verify : bool
+        When resuming, hash every already recorded shard file of the requested range
+        (default); ``False`` only checks that the files exist with the recorded size.
+
+    Raises
+    ------
+    DatasetMismatchError
+        The folder holds a dataset with other settings, rig, shard size, landmark
+        names, extra_meta, storage format or package versions.
+    NotADatasetError
+        The path is a file, or a non-empty folder without a manifest.
+    DatasetLockedError
+        Another writer is open on the folder.
+    """
+
+    FORMAT = FORMAT
+    FORMAT_VERSION = FORMAT_VERSION
+    IDENTITY_KEYS = ("shard_size", "seed", "settings", "rig", "landmark_names", "storage", "versions",
+                     "extra_meta")
+
+    write_shard = staticmethod(write_shard)
+
+    def __init__(self, path: str | os.PathLike, settings: dict, rig: StereoRig, n: int,
+                 shard_size: int, extra_meta: dict | None = None, *, verify: bool = True):
+        super().__init__(path, n, shard_size)
+        self._open(self._identity(settings, rig, extra_meta), verify)
+
+    # ---- setup
+
+    def _identity(self, settings: dict, rig: StereoRig, extra_meta: dict | None) -> dict[str, Any]:
+        """The manifest entries that must match when a dataset is resumed."""
+        if not isinstance(settings, dict):
+            raise TypeError(f"settings must be a dict, got {type(settings).__name__}")
+        if not isinstance(rig, StereoRig):
+            raise TypeError(f"rig must be a StereoRig, got {type(rig).__name__}")
+        settings = _canonical(settings)
+        extra = _canonical(extra_meta or {})
+        seed = settings.get("seed")
+        if isinstance(seed, bool) or not isinstance(seed, int):
+            raise ValueError(f"settings['seed'] must be an integer, got {seed!r}")
+        names = extra.get("landmark_names", settings.get("landmark_names", []))
+        if not isinstance(names, list) or not all(isinstance(s, str) for s in names):
+            raise ValueError(f"landmark_names must be a list of str, got {names!r}")
+        if len(set(names)) != len(names):
+            raise ValueError("landmark_names contains duplicates")
+        return {
+            "format": FORMAT, "format_version": FORMAT_VERSION,
+            "shard_size": self.shard_size, "seed": seed, "settings": settings,
+            "rig": _rig_entry(rig), "landmark_names": names,
+            "storage": {"container": "zip", "compression": "deflate", "level": COMPRESSION_LEVEL,
+                        "encodings": dict(ENCODINGS), "image_strategy": "huffman-or-default"},
+            "versions": package_versions(), "extra_meta": extra,
+        }
+
+    def _new_manifest(self, wanted: dict[str, Any]) -> dict[str, Any]:
+        """Manifest of a new dataset (top-level key order is the file's order)."""
+        return {
+            "format": FORMAT, "format_version": FORMAT_VERSION, "complete": False,
+            "n": self.n, "shard_size": self.shard_size, "seed": wanted["seed"],
+            "settings": wanted["settings"], "rig": wanted["rig"],
+            "landmark_names": wanted["landmark_names"],
+            "fields": _canonical(SAMPLE_FIELDS), "storage": wanted["storage"],
+            "versions": wanted["versions"], "extra_meta": wanted["extra_meta"], "shards": {},
+        }
+
+    # ---- public API
+
+    @property
+    def landmark_names(self) -> list[str]:
+        """Names of the landmark rows of ``landmarks_3d`` / ``landmarks_2d``."""
+        return list(self.manifest["landmark_names"])
+
+
+# --------------------------------------------------------------------------- reader
+
+
+@dataclass
+class Sample(PoseAngles):
+    """One decoded sample (arrays are private copies).
+
+    Attributes
+    ----------
+    index : int
+        Sample index in the dataset.
+    left, right : (H, W, 3) uint8
+        RGB images of the reference and second camera.
+    depth : (H, W) float32
+        Left-camera z in metres, NaN where no surface.
+    disparity : (H, W) float32
+        ``rig.depth_to_disparity(depth)`` in pixels, NaN where no surface.
+    mask : (H, W) bool
+        Head pixels.
+    pose : (3,) float32
+        Pan, tilt, roll in degrees (also as :attr:`pan`, :attr:`tilt`, :attr:`roll`).
+    landmarks_3d : (L, 3) float32
+        Left-camera frame, metres; rows named by :attr:`landmark_names`.
+    landmarks_2d : (L, 2) float32
+        Left-image pixels (x, y).
+    landmark_names : tuple of str
+    identity, sequence, frame : int
+    lighting, scenario : str
+    lux : float
+    head_box : (4,) int32
+        ``x0, y0, x1, y1`` (exclusive end) of the mask, -1s if empty.
+    meta : dict
+        Per-sample extras.
+    """
+
+    index: int
+    left: np.ndarray
+    right: np.ndarray
+    depth: np.ndarray
+    disparity: np.ndarray
+    mask: np.ndarray
+    pose: np.ndarray
+    landmarks_3d: np.ndarray
+    landmarks_2d: np.ndarray
+    landmark_names: tuple[str, ...]
+    identity: int
+    lighting: str
+    lux: float
+    scenario: str
+    sequence: int
+    frame: int
+    head_box: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def landmarks(self) -> dict[str, dict[str, np.ndarray]]:
+        """``{name: {'3d': (3,) metres, '2d': (2,) pixels}}`` in landmark order."""
+        return {name: {"3d": self.landmarks_3d[i], "2d": self.landmarks_2d[i]}
+                for i, name in enumerate(self.landmark_names)}
+
+
+class RenderDataset(ShardedReader):
+    """Read-only view of a rendered dataset folder, a sequence of :class:`Sample`.
+
+    Serves the complete shards from sample 0 up to the first gap, as
+    :class:`stereohead.data.storage.ShardedReader` describes (parameters ``path`` and
+    ``cache_shards`` too); ``landmark_names`` (tuple of str) names the landmark rows.
+    """
+
+    FORMAT = FORMAT
+    FORMAT_VERSION = FORMAT_VERSION
+    REDO_HINT = "rerun the render command"
+
+    def __init__(self, path: str | os.PathLike, cache_shards: int = 2):
+        super().__init__(path, cache_shards)
+        self.landmark_names = tuple(self.manifest["landmark_names"])
+
+    # ---- metadata
+
+    @property
+    def seed(self) -> int:
+        """The render run's base seed, from the manifest."""
+        return int(self.manifest["seed"])
+
+    def __repr__(self) -> str:
+        state = "complete" if self.complete else f"partial, n={self.manifest['n']}"
+        return f"RenderDataset({str(self.path)!r}, {self._len} samples, {state})"
+
+    # ---- access
+
+    def _item(self, i: int) -> Sample:
+        a, j = self._locate(i)
+        depth = a["depth"][j].copy()
+        disparity = self.rig.depth_to_disparity(depth).astype(np.float32)
+        return Sample(
+            index=i, left=a["left"][j].copy(), right=a["right"][j].copy(), depth=depth,
+            disparity=disparity, mask=a["mask"][j].copy(), pose=a["pose"][j].copy(),
+            landmarks_3d=a["landmarks_3d"][j].copy(), landmarks_2d=a["landmarks_2d"][j].copy(),
+            landmark_names=self.landmark_names, identity=int(a["identity"][j]),
+            lighting=str(a["lighting"][j]), lux=float(a["lux"][j]), scenario=str(a["scenario"][j]),
+            sequence=int(a["sequence"][j]), frame=int(a["frame"][j]),
+            head_box=a["head_box"][j].copy(), meta=json.loads(str(a["meta"][j])),
+        )
+
+
+def open_dataset(path: str | os.PathLike, cache_shards: int = 2) -> RenderDataset:
+    """Open a dataset folder for reading (no Mitsuba needed).
+
+    Parameters
+    ----------
+    path : path-like
+        Dataset folder written by :class:`DatasetWriter`.
+    cache_shards : int
+        Decoded shards kept in memory.
+
+    Returns
+    -------
+    RenderDataset
+
+    Raises
+    ------
+    FileNotFoundError
+        The folder does not exist.
+    NotADatasetError
+        No readable stereohead manifest.
+    """
+    return RenderDataset(path, cache_shards=cache_shards)

@@ -1,0 +1,70 @@
+"""Automatic head detection in the left image of a stereo pair (robot side, never sees ground truth).
+
+Two methods, after the two seed papers:
+
+``disparity`` (:class:`DisparityHeadDetector`, :mod:`stereohead.frontend.detect.disparity`)
+    After Jun, Park and Lee, section 2.3.
+    The confidence-thresholded disparity ("morphological feature", eq. 1) is
+    cleaned by a neighbourhood noise filter and a median filter and split into
+    masses at disparity jumps. The head is the top of a mass whose real-world
+    size, from the median head depth and the intercept theorem, fits the
+    head-size model, that stands in front of its surroundings and sits on a
+    body; of those, the nearest (the topmost among about equally near ones).
+    Stateless between frames.
+``skin`` (:class:`SkinHeadDetector`, :mod:`stereohead.frontend.detect.skin`)
+    After Seemann, Nickel and Stiefelhagen, section 2.1.1.
+    A skin colour model, the ratio of a skin histogram H+ to a non-skin
+    histogram H-, is initialised without a manual step from a Viola-Jones
+    frontal face and adapted over the sequence. Skin blobs from morphological
+    filtering are compared, at their stereo depth, with a face-size model of
+    Gaussians; the head box is the expected head size at the depth of the best
+    blob, placed on it.
+
+What both share (:class:`HeadSizeModel`, :class:`HeadDetection`, :func:`box_iou`)
+is in :mod:`stereohead.frontend.detect.base`; this module is the one to import from, and
+holds the registry (:data:`DETECTORS`, :func:`make_detector`).
+
+Both report "no head" (``found=False``) rather than inventing one. The disparity
+method cannot see a head where the matcher gives no disparity: left of the
+column a head's own disparity away from the left border (the right camera does
+not see it there), or, with ``StereoSettings(match_border=False)``, in the whole
+band of ``num_disparities`` columns at the left border, where a head is then
+reported as not found. Boxes are
+``x0, y0, x1, y1`` int32 with exclusive ends, in left-image pixels, meant to
+cover the whole head (hair and ears included, neck excluded) like the
+ground-truth ``head_box`` of :mod:`stereohead.data.renders`.
+"""
+
+from __future__ import annotations
+
+from stereohead.frontend.detect.base import HeadDetection, HeadSizeModel, box_iou
+from stereohead.frontend.detect.disparity import DisparityHeadDetector, HeadCandidate
+from stereohead.frontend.detect.skin import (
+    FACE_BLOB_MODEL,
+    HAAR_FACE_MODEL,
+    SkinBlob,
+    SkinColourModel,
+    SkinHeadDetector,
+)
+from stereohead.rig import StereoRig
+
+__all__ = [
+    "HeadSizeModel", "HeadDetection", "HeadCandidate", "SkinColourModel", "SkinBlob", "DisparityHeadDetector",
+    "SkinHeadDetector", "FACE_BLOB_MODEL", "HAAR_FACE_MODEL", "DETECTORS", "DEFAULT_DETECTOR", "make_detector",
+    "box_iou",
+]
+
+DETECTORS = {"disparity": DisparityHeadDetector, "skin": SkinHeadDetector}
+#: The method that measured better on portrait daylight (benchmarks/detection.py, default
+#: StereoSettings): disparity finds ~100 % of the heads (IoU >= 0.5), skin ~15 %, since on
+#: random-pose frames it must start from a frontal Viola-Jones face every time.
+DEFAULT_DETECTOR = "disparity"
+
+
+def make_detector(name: str, rig: StereoRig, **options):
+    """A new detector of method ``name`` (a key of :data:`DETECTORS`) for ``rig``."""
+    try:
+        cls = DETECTORS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown head detection method {name!r}; choose one of {', '.join(DETECTORS)}") from None
+    return cls(rig, **options)

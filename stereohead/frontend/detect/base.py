@@ -1,0 +1,176 @@
+"""What the two head detectors share (robot side).
+
+The head-size model, the detection record, box overlap, and the input checks and small
+helpers both use.
+
+The detectors themselves live in :mod:`stereohead.frontend.detect.disparity` and
+:mod:`stereohead.frontend.detect.skin`; :mod:`stereohead.frontend.detect` is the public face of all three.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from stereohead.frontend.stereo import DisparityMap
+from stereohead.rig import StereoRig
+
+__all__ = ["HeadSizeModel", "HeadDetection", "box_iou"]
+
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+@dataclass(frozen=True)
+class HeadSizeModel:
+    """Real-world size of a head box, one Gaussian per dimension (metres).
+
+    The defaults are the ground-truth head boxes of the rendered heads (hair and
+    ears included), measured as ``box size * median head depth / focal length``
+    over the 300 portrait samples of the benchmark sets (identities 0-79).
+
+    Parameters
+    ----------
+    width_mean, width_std : float
+        Box width, metres.
+    height_mean, height_std : float
+        Box height, metres.
+    """
+
+    width_mean: float = 0.22
+    width_std: float = 0.035
+    height_mean: float = 0.27
+    height_std: float = 0.045
+
+    def __post_init__(self) -> None:
+        for name in ("width_mean", "width_std", "height_mean", "height_std"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"HeadSizeModel.{name} must be a positive finite number, not {value!r}")
+
+    def log_likelihood(self, width_m: float, height_m: float) -> float:
+        """Log density of a ``width_m`` x ``height_m`` box under the two Gaussians (-inf for NaN)."""
+        if not (math.isfinite(width_m) and math.isfinite(height_m)):
+            return -math.inf
+        zw = (width_m - self.width_mean) / self.width_std
+        zh = (height_m - self.height_mean) / self.height_std
+        return -0.5 * (zw * zw + zh * zh) - math.log(self.width_std * self.height_std) - _LOG_2PI
+
+    def distance(self, width_m: float, height_m: float) -> float:
+        """Mahalanobis distance (standard deviations) of a box size from the mean; inf for NaN."""
+        if not (math.isfinite(width_m) and math.isfinite(height_m)):
+            return math.inf
+        return math.hypot((width_m - self.width_mean) / self.width_std, (height_m - self.height_mean) / self.height_std)
+
+    def with_pixel_error(self, depth_m: float, rig: StereoRig, pixels: float) -> "HeadSizeModel":
+        """The model of a size *measured* ``depth_m`` away with an edge error of ``pixels``.
+
+        Each standard deviation grows by the metric size of the pixel error,
+        ``sqrt(std**2 + (pixels * depth / f)**2)``: a far head spans few pixels,
+        so one pixel of a blurred silhouette is a larger share of it.
+        """
+        if not (depth_m > 0):
+            raise ValueError(f"depth must be positive, got {depth_m!r}")
+        ew, eh = pixels * depth_m / rig.fx, pixels * depth_m / rig.fy
+        return HeadSizeModel(self.width_mean, math.hypot(self.width_std, ew),
+                             self.height_mean, math.hypot(self.height_std, eh))
+
+    def log_likelihood_at(self, sigmas: float) -> float:
+        """Log-likelihood of a box ``sigmas`` standard deviations (Mahalanobis) from the mean."""
+        return self.log_likelihood(self.width_mean + sigmas * self.width_std, self.height_mean)
+
+    def expected_pixels(self, depth_m: float, rig: StereoRig) -> tuple[float, float]:
+        """Mean box size ``(width_px, height_px)`` of a head ``depth_m`` metres from the left camera."""
+        if not (depth_m > 0):
+            raise ValueError(f"depth must be positive to project a head size, got {depth_m!r}")
+        return rig.fx * self.width_mean / depth_m, rig.fy * self.height_mean / depth_m
+
+
+@dataclass(frozen=True)
+class HeadDetection:
+    """What a detector found in one frame.
+
+    Attributes
+    ----------
+    found : bool
+    box : (4,) int32 or None
+        ``x0, y0, x1, y1`` (exclusive ends) in the left image.
+    mask : (H, W) bool or None
+        The head pixels the method found (disparity: the head's feature mass;
+        skin: the skin blob, i.e. the face mask).
+    depth : float
+        Median head depth, metres; NaN when not found.
+    score : float
+        Method-specific plausibility, higher is better (both methods: the size
+        log-likelihood); NaN when not found.
+    method : str
+    """
+
+    found: bool
+    box: np.ndarray | None
+    mask: np.ndarray | None
+    depth: float
+    score: float
+    method: str
+
+    @classmethod
+    def none(cls, method: str) -> "HeadDetection":
+        """The "no head" answer of ``method``."""
+        return cls(False, None, None, math.nan, math.nan, method)
+
+
+def box_iou(a, b) -> float:
+    """Intersection over union of two boxes ``x0, y0, x1, y1`` (exclusive ends).
+
+    0 if either box is None or empty (``x1 <= x0`` or ``y1 <= y0``, e.g. the -1s
+    of an empty ground-truth mask).
+    """
+    if a is None or b is None:
+        return 0.0
+    ax0, ay0, ax1, ay1 = (float(v) for v in np.asarray(a).reshape(4))
+    bx0, by0, bx1, by1 = (float(v) for v in np.asarray(b).reshape(4))
+    area_a = (ax1 - ax0) * (ay1 - ay0)
+    area_b = (bx1 - bx0) * (by1 - by0)
+    if ax1 <= ax0 or ay1 <= ay0 or bx1 <= bx0 or by1 <= by0:
+        return 0.0
+    iw = min(ax1, bx1) - max(ax0, bx0)
+    ih = min(ay1, by1) - max(ay0, by0)
+    if iw <= 0 or ih <= 0:
+        return 0.0
+    inter = iw * ih
+    return float(inter / (area_a + area_b - inter))
+
+
+def check_inputs(left: np.ndarray, dmap: DisparityMap, rig: StereoRig, need_colour: bool) -> None:
+    """ValueError naming what does not fit: image type/shape, disparity map shape, rig size."""
+    if not isinstance(left, np.ndarray) or left.dtype != np.uint8:
+        raise ValueError(f"left image must be a uint8 numpy array, got "
+                         f"{getattr(left, 'dtype', type(left).__name__)}")
+    if need_colour and not (left.ndim == 3 and left.shape[2] == 3):
+        raise ValueError(f"skin detection needs an (H, W, 3) RGB left image, got shape {left.shape}")
+    if not (left.ndim == 2 or (left.ndim == 3 and left.shape[2] == 3)):
+        raise ValueError(f"left image must be (H, W) gray or (H, W, 3) RGB, got shape {left.shape}")
+    if not hasattr(dmap, "disparity") or not hasattr(dmap, "confidence"):
+        raise ValueError(f"dmap must be a DisparityMap, not {type(dmap).__name__}")
+    if dmap.disparity.shape != left.shape[:2]:
+        raise ValueError(f"disparity map {dmap.disparity.shape} and left image {left.shape[:2]} differ in size")
+    if (rig.height, rig.width) != left.shape[:2]:
+        raise ValueError(f"left image is {left.shape[1]}x{left.shape[0]}, the rig's calibration is for "
+                         f"{rig.width}x{rig.height}")
+
+
+def median(values: np.ndarray) -> float:
+    """Median (upper of the two middle values for an even count; NaN if empty), cheaper than np.median."""
+    if values.size == 0:
+        return math.nan
+    k = values.size // 2
+    return float(np.partition(values, k)[k])
+
+
+def clip_box(x0: float, y0: float, x1: float, y1: float, width: int, height: int) -> np.ndarray:
+    box = np.array([round(x0), round(y0), round(x1), round(y1)], dtype=np.int64)
+    box[[0, 2]] = np.clip(box[[0, 2]], 0, width)
+    box[[1, 3]] = np.clip(box[[1, 3]], 0, height)
+    return box.astype(np.int32)
+

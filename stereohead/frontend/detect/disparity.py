@@ -1,0 +1,550 @@
+"""Head detection from the confidence-thresholded disparity alone (Jun, Park and Lee, section 2.3).
+
+The confidence-thresholded disparity ("morphological feature", eq. 1) is
+cleaned by a neighbourhood noise filter and a median filter and split into
+masses at disparity jumps. The head is the top of a mass whose real-world
+size, from the median head depth and the intercept theorem, fits the
+head-size model, that stands in front of its surroundings and sits on a
+body; of those, the nearest (the topmost among about equally near ones).
+Stateless between frames. Robot side: never sees ground truth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from stereohead.frontend.detect.base import (
+    HeadDetection,
+    HeadSizeModel,
+    check_inputs,
+    clip_box,
+    median,
+)
+from stereohead.frontend.stereo import DisparityMap, morphological_feature
+from stereohead.rig import StereoRig
+
+__all__ = ["HeadCandidate", "DisparityHeadDetector"]
+
+
+def _trimmed_extent(cols: np.ndarray, width: int, trim: float = 0.01) -> tuple[float, float]:
+    """Columns ``[first, last + 1)`` spanned by ``cols`` (ints in [0, width)); (0, 0) if empty.
+
+    A share ``trim`` of the columns is ignored on each side as strays.
+    """
+    if cols.size == 0:
+        return 0.0, 0.0
+    cumulative = np.cumsum(np.bincount(cols, minlength=width))
+    first = float(np.searchsorted(cumulative, trim * cols.size, side="right"))
+    last = float(np.searchsorted(cumulative, (1.0 - trim) * cols.size, side="left"))
+    return first, last + 1.0
+
+
+def _dense_extent(cols: np.ndarray, width: int, share: float, gap: int) -> tuple[float, float]:
+    """Columns ``[first, last + 1)`` of the run of dense columns around the densest one.
+
+    ``cols`` are the columns (ints in [0, width)) of a mass's pixels in a band of
+    rows; a column is dense when it holds at least ``share`` of the densest
+    column's pixels, and dense columns at most ``gap`` apart form one run. A
+    head fills most of its columns; a line of matching noise or an edge of the
+    room that touches it at the same depth fills only a few rows of each, and is
+    left out. (0, 0) if empty.
+    """
+    if cols.size == 0:
+        return 0.0, 0.0
+    counts = np.bincount(cols, minlength=width)
+    peak = int(np.argmax(counts))
+    dense = np.flatnonzero(counts >= max(share * counts[peak], 1.0))
+    breaks = np.flatnonzero(np.diff(dense) > gap + 1)
+    starts, ends = np.r_[0, breaks + 1], np.r_[breaks, dense.size - 1]
+    run = int(np.searchsorted(dense[starts], peak, side="right")) - 1
+    return float(dense[starts[run]]), float(dense[ends[run]] + 1)
+
+
+def _matched_region(valid: np.ndarray) -> tuple[int, int, int, int]:
+    """Bounding box (x0, y0, x1, y1, exclusive) of the pixels with a disparity; the whole map if none."""
+    cols = np.flatnonzero(valid.any(axis=0))
+    rows = np.flatnonzero(valid.any(axis=1))
+    if cols.size == 0:
+        return 0, 0, valid.shape[1], valid.shape[0]
+    return int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
+
+
+@dataclass(frozen=True)
+class HeadCandidate:
+    """The head hypothesis at the top of one feature mass (before the plausibility tests).
+
+    Attributes
+    ----------
+    box : (4,) int32
+        ``x0, y0, x1, y1`` (exclusive ends).
+    depth : float
+        Median depth of the mass in the head band, metres.
+    log_likelihood : float
+        Of the box's real-world size under the head-size model (widened by the
+        pixel error at this depth).
+    size_sigma : float
+        Mahalanobis distance of that size from the model's mean.
+    fill : float
+        Share of the box covered by the mass.
+    crown : float
+        Width of the mass in the top quarter of the box over the box width.
+    farther : float
+        Share of the features around the box (left, right, above) that lie
+        farther than the head; NaN when there are fewer than ``min_surround``,
+        or when not measured because size or fill already failed.
+    body : float
+        Share of the region below the box with features at least as near as the
+        head (neck and shoulders, at most ``body_depth`` behind it); NaN when not measured.
+    cut : bool
+        The box touches the left, top or right edge of the region the matcher
+        covers (image border, or the band a search range leaves without
+        disparity): the head may extend beyond it and cannot be measured.
+    pixels : (N, 2) intp
+        Row, column of the mass's pixels inside the box.
+    """
+
+    box: np.ndarray
+    depth: float
+    log_likelihood: float
+    size_sigma: float
+    fill: float
+    crown: float
+    farther: float
+    body: float
+    cut: bool
+    pixels: np.ndarray
+
+
+class DisparityHeadDetector:
+    """Head detection from the confidence-thresholded disparity alone (paper 2, section 2.3).
+
+    Steps: feature map (eq. 1) -> neighbourhood noise filter -> median filter ->
+    masses (connected feature pixels, cut where the disparity jumps) -> for each
+    mass, the head hypothesis at its top (:class:`HeadCandidate`; if that fails,
+    at the top of the mass's nearest layer, for masses that a smooth depth ramp
+    such as the floor joins to things farther back): depth from the
+    median disparity of the head band, width from the columns the mass fills in
+    that band, height from the head-size model at that depth -> the tests of
+    :meth:`plausible` -> of the plausible heads, those standing clearly in front
+    of their surroundings (``clear_farther``) first; of those the nearest (the
+    user in front hides the room), the topmost of those within ``depth_tier`` of it.
+
+    Parameters
+    ----------
+    rig : StereoRig
+        Calibration of the pair the disparity maps come from.
+    confidence_threshold : float
+        Matching confidence a disparity must exceed to be a feature pixel (eq. 1).
+    size_model : HeadSizeModel
+        Real-world head box size.
+    max_size_sigma : float
+        Heads whose measured size lies further than this (Mahalanobis) from the
+        size model, widened by ``pixel_error``, are rejected; that is, whose size
+        log-likelihood is below the likelihood at this distance.
+    pixel_error : float
+        Uncertainty of the measured box edges, pixels (silhouettes are blurred by
+        the matching window).
+    neighbour_window : int
+        Side of the square neighbourhood of the noise filter, pixels (odd).
+    min_neighbours : float
+        Share of that neighbourhood that must be feature pixels for a feature pixel to stay.
+    jump : float
+        Relative disparity step within ``jump_window`` that separates two masses
+        (a head from the shelf behind it).
+    jump_window : int
+        Side of the square window over which the step is measured, pixels (odd).
+    min_fill : float
+        Share of the head box the mass must cover.
+    margin : float
+        Relative disparity by which a surrounding feature must be smaller than
+        the head's to count as farther (0.08: 0.16 m behind a head at 2 m).
+    min_farther : float
+        Share of the surrounding features that must be farther than the head.
+    min_surround : int
+        Surrounding features needed to tell whether the head stands in front of
+        them; with fewer (a texture-less wall) the test cannot object.
+    min_body : float
+        Share of the region below the box that must hold features no more than
+        ``body_depth`` behind the head (neck, shoulders).
+    body_depth : float
+        How far behind the head's median depth the neck and shoulders may be, metres.
+    min_crown : float
+        Width of the top quarter of the head over the head's width at least; a
+        small blob on a wide body is not a head.
+    height_factor : float
+        Box height as a multiple of the model's mean head height at the head depth
+        (disparity cannot tell the chin from the neck).
+    depth_tier : float
+        Of the plausible heads, those within this relative depth of the nearest
+        compete, and the topmost wins.
+    clear_farther : float
+        Plausible heads with at least this share of farther surroundings (or too
+        few to measure) are preferred to the other plausible ones, whatever their
+        depth: a patch of a side wall passes ``min_farther`` more easily than this.
+    max_depth : float
+        Far end of the working space, metres: farther masses are not looked at
+        (at 5 m a 9 cm baseline gives about 5 px of disparity).
+    column_share : float
+        The head's width is the run of columns of the head band in which the mass
+        has at least this share of the pixels of its densest column (0: all its
+        columns, 1 % strays trimmed on each side); a line of matching noise or an
+        edge of the room joined to the head at its depth does not widen it.
+    """
+
+    name = "disparity"
+
+    def __init__(self, rig: StereoRig, *, confidence_threshold: float = 0.5,
+                 size_model: HeadSizeModel = HeadSizeModel(), max_size_sigma: float = 3.0,
+                 pixel_error: float = 2.0, neighbour_window: int = 5, min_neighbours: float = 0.4,
+                 jump: float = 0.08, min_fill: float = 0.35, margin: float = 0.08, min_farther: float = 0.5,
+                 min_surround: int = 20, min_body: float = 0.15, height_factor: float = 1.0,
+                 jump_window: int = 7, depth_tier: float = 0.1, max_depth: float = 5.0,
+                 min_crown: float = 0.5, body_depth: float = 0.25, column_share: float = 0.2,
+                 clear_farther: float = 0.9):
+        if not isinstance(rig, StereoRig):
+            raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")
+        if not isinstance(size_model, HeadSizeModel):
+            raise ValueError(f"size_model must be a HeadSizeModel, not {type(size_model).__name__}")
+        for name, value in (("confidence_threshold", confidence_threshold), ("min_neighbours", min_neighbours),
+                            ("min_fill", min_fill), ("min_body", min_body), ("min_farther", min_farther),
+                            ("margin", margin), ("jump", jump), ("min_crown", min_crown),
+                            ("column_share", column_share), ("clear_farther", clear_farther)):
+            if not (0.0 <= value <= 1.0):
+                raise ValueError(f"{name} must lie in [0, 1], not {value!r}")
+        for name, value in (("max_size_sigma", max_size_sigma), ("height_factor", height_factor),
+                            ("max_depth", max_depth), ("body_depth", body_depth)):
+            if not (value > 0):
+                raise ValueError(f"{name} must be positive, not {value!r}")
+        for name, value in (("pixel_error", pixel_error), ("depth_tier", depth_tier),
+                            ("min_surround", min_surround)):
+            if not (value >= 0):
+                raise ValueError(f"{name} must be >= 0, not {value!r}")
+        for name, value, smallest in (("neighbour_window", neighbour_window, 1), ("jump_window", jump_window, 3)):
+            if not isinstance(value, (int, np.integer)) or value < smallest or value % 2 == 0:
+                raise ValueError(f"{name} must be an odd number of pixels >= {smallest}, not {value!r}")
+        self.rig = rig
+        self.confidence_threshold = float(confidence_threshold)
+        self.size_model = size_model
+        self.max_size_sigma = float(max_size_sigma)
+        self.pixel_error = float(pixel_error)
+        self.neighbour_window = int(neighbour_window)
+        self.min_neighbours = float(min_neighbours)
+        self.jump = float(jump)
+        self.jump_window = int(jump_window)
+        self.min_fill = float(min_fill)
+        self.margin = float(margin)
+        self.min_farther = float(min_farther)
+        self.min_surround = int(min_surround)
+        self.min_body = float(min_body)
+        self.min_crown = float(min_crown)
+        self.body_depth = float(body_depth)
+        self.column_share = float(column_share)
+        self.clear_farther = float(clear_farther)
+        self.height_factor = float(height_factor)
+        self.depth_tier = float(depth_tier)
+        self.max_depth = float(max_depth)
+        # Masses smaller than a third of the box of the smallest head at the far end of the
+        # working space cannot hold one.
+        w_far, h_far = size_model.expected_pixels(max_depth, rig)
+        self.min_mass = max(8, int(w_far * h_far * min_fill / 3))
+
+    def reset(self) -> None:
+        """Nothing to forget: the method keeps no state between frames."""
+
+    def feature_disparity(self, dmap: DisparityMap) -> np.ndarray:
+        """Median-filtered constrained disparity after the noise filter, float32 pixels; 0: no feature.
+
+        Feature pixels (eq. 1) of which fewer than ``min_neighbours`` of the
+        ``neighbour_window`` neighbourhood are features are noise and dropped.
+        Values are quantised to the matcher's 1/16 px.
+        """
+        return self._feature_disparity16(dmap).astype(np.float32) * np.float32(1.0 / 16.0)
+
+    def _feature_disparity16(self, dmap: DisparityMap) -> np.ndarray:
+        """:meth:`feature_disparity` in uint16 units of 1/16 px, in which OpenCV filters fastest."""
+        feature = morphological_feature(dmap, self.confidence_threshold).view(np.uint8)
+        k = self.neighbour_window
+        count = cv2.boxFilter(feature, cv2.CV_16U, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
+        keep = cv2.compare(count, math.ceil(self.min_neighbours * k * k - 1e-9), cv2.CMP_GE)
+        keep = cv2.bitwise_and(keep, feature)  # feature is 0/1, keep 0/255: 0/1
+        kept = np.zeros(feature.shape, np.float32)
+        cv2.copyTo(dmap.disparity, keep, kept)  # NaN is never a feature, so none is copied
+        # The median of the paper's step 4 (3x3), applied to the map so that the depth of every
+        # mass and the jumps between masses are free of single-pixel outliers.
+        return cv2.medianBlur(cv2.multiply(kept, 16.0, dtype=cv2.CV_16U), 3)
+
+    def masses(self, disparity: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+        """Connected feature masses, split where the disparity jumps: ``(count, labels, stats)``.
+
+        ``disparity`` is :meth:`feature_disparity` (float32 px) or its uint16
+        1/16 px form; ``labels`` and ``stats`` as
+        :func:`cv2.connectedComponentsWithStats` gives them (label 0: no feature).
+        """
+        d = disparity if disparity.dtype == np.uint16 else cv2.multiply(disparity, 16.0, dtype=cv2.CV_16U)
+        k = np.ones((self.jump_window, self.jump_window), np.uint8)
+        # A pixel much farther than the nearest feature within the window lies on the far side
+        # of a depth edge, or on the ramp a matcher smears an edge into over a few pixels (which
+        # would bridge a test between direct neighbours), so it is cut; the near side, the
+        # head, keeps its full outline.
+        nearest = cv2.dilate(d, k).astype(np.float32)
+        step = cv2.compare(nearest - d.astype(np.float32), nearest * np.float32(self.jump), cv2.CMP_GT)
+        mass = cv2.subtract(cv2.compare(d, 0, cv2.CMP_GT), step)
+        mass = cv2.morphologyEx(mass, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+        # 8-connected, with OpenCV's fastest labelling for it (BBDT): labelling is the
+        # costliest step of the detector.
+        n, labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(mass, 8, cv2.CV_32S, cv2.CCL_BBDT)
+        return n, labels, stats
+
+    def _worth_a_look(self, n: int, labels: np.ndarray, stats: np.ndarray,
+                      disparity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Labels of the masses big enough, at their rough depth, to hold the smallest plausible head.
+
+        Returned with their rough (mean) disparities.
+
+        The rough depth is the mean disparity on a coarse pixel grid: cheap, and
+        only used to skip masses that are clearly too small.
+        """
+        grid_labels = labels[::4, ::4].ravel()
+        sums = np.bincount(grid_labels, weights=disparity[::4, ::4].ravel(), minlength=n)
+        counts = np.bincount(grid_labels, minlength=n)
+        mean_d = np.divide(sums, counts, out=np.zeros(n), where=counts > 0)
+        rig, model, sig = self.rig, self.size_model, self.max_size_sigma
+        # Head size (pixels) per pixel of disparity: f * size / z = f * size * d / (f_d * b).
+        per_d = 1.0 / (rig.disparity_focal * rig.baseline)
+        min_w = rig.fx * max(model.width_mean - sig * model.width_std, 0.02) * per_d * mean_d
+        min_h = rig.fy * max(model.height_mean - sig * model.height_std, 0.02) * per_d * mean_d
+        min_d = rig.disparity_focal * rig.baseline / self.max_depth
+        # 80 % of the smallest head: the rough depth may be that of a nearer body.
+        ok = ((mean_d >= min_d) & (stats[:, cv2.CC_STAT_WIDTH] >= 0.8 * min_w)
+              & (stats[:, cv2.CC_STAT_HEIGHT] >= 0.8 * min_h)
+              & (stats[:, cv2.CC_STAT_AREA] >= np.maximum(self.min_mass, 0.64 * self.min_fill * min_w * min_h)))
+        ok[0] = False
+        labels_ok = np.flatnonzero(ok)
+        return labels_ok, mean_d[labels_ok]
+
+    def candidate(self, labels: np.ndarray, stats: np.ndarray, disparity: np.ndarray, label: int,
+                  region: tuple[int, int, int, int] | None = None,
+                  beyond: float = math.inf) -> HeadCandidate | None:
+        """The head hypothesis at the top of mass ``label``; None if the mass has no usable top.
+
+        ``region`` (x0, y0, x1, y1, exclusive) is where the matcher could find
+        disparities at all (default: the whole map); a box touching its left,
+        top or right edge is marked ``cut``. Masses whose top is clearly farther
+        than ``beyond`` metres are skipped (None).
+        """
+        rig, model = self.rig, self.size_model
+        x, y, w, h, _ = (int(v) for v in stats[label])
+        # Only the top of the mass matters: look at rows down to twice the tallest head
+        # at the depth of the mass's top row.
+        top = disparity[y, x:x + w][labels[y, x:x + w] == label]
+        z_top = float(rig.disparity_to_depth(float(top.max()))) if top.size else math.nan
+        # A face can be ~15 cm nearer than the top of its head.
+        if not math.isfinite(z_top) or z_top - 0.15 > beyond:
+            return None
+        sig = self.max_size_sigma
+        tallest = rig.fy * (model.height_mean + sig * model.height_std) / z_top
+        # The top row is the nearest part of the head at most ~15 cm in front of its median.
+        shortest = rig.fy * (model.height_mean - sig * model.height_std) / (z_top + 0.15)
+        narrowest = rig.fx * (model.width_mean - sig * model.width_std) / (z_top + 0.15)
+        if h < shortest or w < narrowest:
+            return None
+        h = min(h, math.ceil(2.0 * tallest))
+        sub = labels[y:y + h, x:x + w] == label
+        rows, cols = np.nonzero(sub)  # row-major: the first pixels are the top of the mass
+        values = disparity[y:y + h, x:x + w][rows, cols]
+        # Depth from the top of the mass first, then from the head band that depth implies.
+        z = float(rig.disparity_to_depth(median(values[: max(16, len(values) // 8)])))
+        if not math.isfinite(z):
+            return None
+        _, h_px = model.expected_pixels(z, rig)
+        z = float(rig.disparity_to_depth(median(values[: np.searchsorted(rows, 0.8 * h_px)])))
+        if not math.isfinite(z):
+            return None
+        _, h_px = model.expected_pixels(z, rig)
+        n_upper = int(np.searchsorted(rows, 0.7 * h_px))
+        if n_upper < 8:
+            return None
+        # The upper head, above the shoulders.
+        if self.column_share > 0:
+            w_px, _ = model.expected_pixels(z, rig)
+            x0, x1 = _dense_extent(cols[:n_upper], w, self.column_share, max(1, round(0.15 * w_px)))
+        else:
+            x0, x1 = _trimmed_extent(cols[:n_upper], w)
+        # The crown (top quarter of a head) is nearly as wide as the head; a small blob on
+        # a wide body, whose band takes in the shoulders, is not.
+        n_crown = int(np.searchsorted(rows, h_px / 4.0))
+        in_head = (cols[:n_crown] >= x0) & (cols[:n_crown] < x1)
+        c0, c1 = _trimmed_extent(cols[:n_crown][in_head], w)
+        crown = (c1 - c0) / max(x1 - x0, 1.0)
+        x0, x1 = x + x0, x + x1
+        y1 = y + min(self.height_factor * h_px, float(stats[label, cv2.CC_STAT_HEIGHT]))
+        measured = model.with_pixel_error(z, rig, self.pixel_error)
+        width_m, height_m = (x1 - x0) * z / rig.fx, (y1 - y) * z / rig.fy
+        log_likelihood = measured.log_likelihood(width_m, height_m)
+        size_sigma = measured.distance(width_m, height_m)
+        box = clip_box(x0, y, x1, y1, rig.width, rig.height)
+        inside = (rows < box[3] - y) & (cols >= box[0] - x) & (cols < box[2] - x)
+        area = max(1, int((box[2] - box[0]) * (box[3] - box[1])))
+        fill = float(np.count_nonzero(inside)) / area
+        pixels = np.stack([y + rows[inside], x + cols[inside]], axis=1)
+        rx0, ry0, rx1, _ = region if region is not None else (0, 0, labels.shape[1], labels.shape[0])
+        cut = bool(box[0] <= rx0 or box[1] <= ry0 or box[2] >= rx1)
+        if size_sigma > self.max_size_sigma or fill < self.min_fill or crown < self.min_crown:
+            # Already implausible: the costlier surroundings are not measured.
+            return HeadCandidate(box, z, log_likelihood, size_sigma, fill, crown, math.nan, math.nan, cut, pixels)
+        head_disparity = rig.disparity_focal * rig.baseline / z
+        farther = self._farther_share(labels, disparity, box, label, head_disparity)
+        body = self._body_share(disparity, box, z)
+        return HeadCandidate(box, z, log_likelihood, size_sigma, fill, crown, farther, body, cut, pixels)
+
+    def _farther_share(self, labels: np.ndarray, disparity: np.ndarray, box: np.ndarray, label: int,
+                       head_disparity: float) -> float:
+        """Share of the features left of, right of and above the box that lie farther than the head.
+
+        A head stands in front of its background; the top of a wall, shelf or
+        floor patch does not.
+        """
+        x0, y0, x1, y1 = (int(v) for v in box)
+        w, h = x1 - x0, y1 - y0
+        # The lower part of the box's sides is left out: shoulders are not background.
+        ox0, oy0 = max(0, x0 - w // 2), max(0, y0 - h // 3)
+        ox1, oy1 = min(labels.shape[1], x1 + w // 2), y0 + (3 * h) // 5
+        around_d = disparity[oy0:oy1, ox0:ox1]
+        around = (around_d > 0) & (labels[oy0:oy1, ox0:ox1] != label)
+        around[y0 - oy0:, x0 - ox0:x1 - ox0] = False
+        count = int(around.sum())
+        if count < max(1, self.min_surround):
+            return math.nan
+        return float((around_d[around] < head_disparity * (1.0 - self.margin)).sum() / count)
+
+    def _body_share(self, disparity: np.ndarray, box: np.ndarray, head_depth: float) -> float:
+        """Share of the region below the box (half a box high) with features at most ``body_depth`` behind the head.
+
+        A head sits on a neck and shoulders; a speck of matching noise on the
+        ceiling or a picture frame does not.
+        """
+        x0, y0, x1, y1 = (int(v) for v in box)
+        w, h = x1 - x0, y1 - y0
+        bx0, bx1 = max(0, x0 - w // 4), min(disparity.shape[1], x1 + w // 4)
+        by1 = min(disparity.shape[0], y1 + h // 2)
+        if by1 <= y1 or bx1 <= bx0:
+            return 0.0
+        below = disparity[y1:by1, bx0:bx1]
+        rig = self.rig
+        limit = rig.disparity_focal * rig.baseline / (head_depth + self.body_depth)
+        return float((below >= limit).mean())
+
+    def plausible(self, c: HeadCandidate) -> bool:
+        """Whether ``c`` passes the tests a head must pass.
+
+        Whole, in the working space, of head size, filled, in front of its surroundings, on a body.
+        """
+        return (not c.cut and c.depth <= self.max_depth and c.size_sigma <= self.max_size_sigma
+                and c.fill >= self.min_fill and c.crown >= self.min_crown
+                and not (c.farther < self.min_farther) and c.body >= self.min_body)
+
+    def _clear(self, c: HeadCandidate) -> bool:
+        """Whether a head stands clearly in front of its surroundings (or they cannot be measured)."""
+        return not (c.farther < self.clear_farther)
+
+    def candidates(self, dmap: DisparityMap) -> list[HeadCandidate]:
+        """Head hypotheses of all masses large enough to hold one, top of the image first."""
+        return list(self._scan(dmap, prune=False))
+
+    def _scan(self, dmap: DisparityMap, prune: bool):
+        """Yield head hypotheses; with ``prune``, only those that can still win.
+
+        Pruned, the masses go nearest first and, once a plausible head that stands
+        clearly in front of its surroundings is found, masses whose top lies
+        beyond the depth tier of the nearest such head so far are skipped: they
+        cannot be chosen.
+        """
+        disparity16 = self._feature_disparity16(dmap)
+        n, labels, stats = self.masses(disparity16)
+        disparity = disparity16.astype(np.float32) * np.float32(1.0 / 16.0)
+        big, rough = self._worth_a_look(n, labels, stats, disparity)
+        if prune:
+            big = big[np.argsort(-rough, kind="stable")]
+        else:
+            # Scan from the top of the image down, as the paper scans the feature map.
+            big = big[np.argsort(stats[big, cv2.CC_STAT_TOP], kind="stable")]
+        region = _matched_region(dmap.valid)
+        limit = math.inf
+        for label in big:
+            c = self.candidate(labels, stats, disparity, int(label), region, beyond=limit)
+            if c is not None and not self.plausible(c):
+                # A mass can join things at very different depths over a smooth ramp: a seated
+                # person, the chair, the floor and, along it, the shelf behind, whose top is then
+                # the mass's top. The head is the top of the mass's nearest layer.
+                layer = self._near_layer(labels, stats, disparity, int(label))
+                if layer is not None:
+                    stats = layer[1]
+                    c = self.candidate(labels, stats, disparity, layer[0], region, beyond=limit) or c
+            if c is None:
+                continue
+            if prune and self.plausible(c) and self._clear(c):
+                limit = min(limit, c.depth * (1.0 + self.depth_tier))
+            yield c
+
+    def _near_layer(self, labels: np.ndarray, stats: np.ndarray, disparity: np.ndarray,
+                    label: int) -> tuple[int, np.ndarray] | None:
+        """The largest connected part of mass ``label``'s nearest layer, as a new label.
+
+        The layer is the mass's pixels within twice ``jump`` of its nearest
+        disparity (98th percentile). Returns the new label, written into
+        ``labels``, and ``stats`` with its row appended; None when the layer is
+        the whole mass or too small to hold a head.
+        """
+        x, y, w, h, area = (int(v) for v in stats[label])
+        sub = labels[y:y + h, x:x + w] == label
+        d = disparity[y:y + h, x:x + w]
+        values = d[sub]
+        k = int(0.98 * (values.size - 1))
+        near = float(np.partition(values, k)[k])
+        layer = (sub & (d >= near * (1.0 - 2.0 * self.jump))).view(np.uint8)
+        if int(layer.sum()) >= area or int(layer.sum()) < self.min_mass:
+            return None
+        _, parts, part_stats, _ = cv2.connectedComponentsWithStats(layer, 8, cv2.CV_32S)
+        largest = 1 + int(np.argmax(part_stats[1:, cv2.CC_STAT_AREA]))
+        new = stats.shape[0]
+        labels[y:y + h, x:x + w][parts == largest] = new
+        row = part_stats[largest].copy()
+        row[cv2.CC_STAT_LEFT] += x
+        row[cv2.CC_STAT_TOP] += y
+        return new, np.vstack([stats, row[None, :].astype(stats.dtype)])
+
+    def detect(self, left_rgb: np.ndarray, dmap: DisparityMap) -> HeadDetection:
+        """Find the head in one frame.
+
+        Parameters
+        ----------
+        left_rgb : (H, W, 3) or (H, W) uint8
+            Left image (only its size is used: the method works on disparity).
+        dmap : DisparityMap
+            Disparity of the pair in the left image, the rig's size.
+
+        Returns
+        -------
+        HeadDetection
+            ``found=False`` when no mass has a plausible head on top.
+        """
+        check_inputs(left_rgb, dmap, self.rig, need_colour=False)
+        heads = [c for c in self._scan(dmap, prune=True) if self.plausible(c)]
+        if not heads:
+            return HeadDetection.none(self.name)
+        # A head stands clearly in front of the room; a patch of a side wall or of matching
+        # noise that passes the tests is at best half in front (the wall goes on nearer on
+        # one side). Those come second.
+        heads = [c for c in heads if self._clear(c)] or heads
+        # The person in front occludes the rest of the room, so the nearest plausible head
+        # is the user's; among heads about as near, the topmost (the paper's scan from the
+        # top), which is the head rather than a shoulder of the same person.
+        nearest = min(c.depth for c in heads)
+        best = min((c for c in heads if c.depth <= nearest * (1.0 + self.depth_tier)), key=lambda c: c.box[1])
+        mask = np.zeros(dmap.disparity.shape, bool)
+        mask[best.pixels[:, 0], best.pixels[:, 1]] = True
+        return HeadDetection(True, best.box, mask, float(best.depth), float(best.log_likelihood), self.name)

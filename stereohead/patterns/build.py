@@ -1,0 +1,275 @@
+"""Pattern datasets built from rendered datasets: the pose networks' training inputs.
+
+:func:`build_patterns` runs the estimator's own front end on every rendered pair
+(never the renderer's ground-truth depth or disparity), crops the head with the
+ground-truth box (``crop="truth"``) or with the front end's detector
+(``crop="detector"``), and stores both pattern channels (``depth``, ``gray``) with
+the sample's labels (format: :mod:`stereohead.data.patterns`), so one pattern
+dataset serves every input kind.
+
+Determinism: a shard depends only on its source shard and the settings. The detector
+is reset at every shard start and at every new sequence, so results do not depend on
+the number of workers or on interruptions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+import warnings
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from stereohead.data import storage
+from stereohead.data.patterns import CROPS, LABELS, PatternWriter, write_pattern_shard
+from stereohead.data.renders import open_dataset
+from stereohead.frontend.pattern import CHANNELS, PATTERN_HEIGHT, PATTERN_WIDTH
+
+__all__ = ["build_patterns", "source_entry"]
+
+#: Source fields the builder decodes: the images and the labels, never depth or disparity.
+_SOURCE_FIELDS = ("left", "right", "head_box", *LABELS)
+
+
+def source_entry(source) -> dict[str, Any]:
+    """Description of a rendered dataset for a pattern manifest (see the module docstring).
+
+    Parameters
+    ----------
+    source : RenderDataset
+    """
+    manifest_file = source.path / storage.MANIFEST_NAME
+    defining = {k: v for k, v in source.manifest.items() if k not in ("n", "complete", "shards")}
+    identity = hashlib.sha256(json.dumps(storage.canonical(defining), sort_keys=True).encode("utf-8")).hexdigest()
+    return {"path": str(source.path.resolve()), "format": source.manifest["format"], "n": len(source),
+            "complete": source.complete, "manifest_sha256": storage.sha256_file(manifest_file),
+            "identity_sha256": identity}
+
+
+class _ShardBuilder:
+    """Turns source shards into pattern shards; one per process (a worker's state)."""
+
+    def __init__(self, source: str, out: str, crop: str, stereo: dict, detector: str | None):
+        from stereohead.frontend.detect import DEFAULT_DETECTOR
+        from stereohead.frontend.pipeline import FrontEnd
+        from stereohead.frontend.stereo import StereoSettings
+
+        self.source = _quietly_open(source)
+        self.out = Path(out)
+        self.crop = crop
+        self.stereo = StereoSettings.from_dict(stereo)
+        self.frontend = FrontEnd(self.source.rig, self.stereo, detector=detector or DEFAULT_DETECTOR)
+
+    def _truth_pattern(self, left: np.ndarray, right: np.ndarray, box: np.ndarray):
+        if not (box[0] >= 0 and box[2] > box[0] and box[3] > box[1]):
+            return None, box
+        _, pattern = self.frontend.pattern_at(left, right, self.frontend.disparity(left, right), box)
+        return pattern, box
+
+    def _detector_pattern(self, left: np.ndarray, right: np.ndarray):
+        result = self.frontend.process(left, right)
+        if not result.detection.found:
+            return None, None
+        return result.pattern, result.detection.box
+
+    def __call__(self, task: tuple[int, int, int, str], on_sample: Callable[[], None] | None = None):
+        """Build and write pattern shard ``index`` from source shard ``index``; returns the shard info."""
+        index, start, stop, source_sha256 = task
+        rec = self.source.shard_records[index]
+        a = storage.read_shard(self.source.path / rec["file"], sha256=source_sha256, fields=_SOURCE_FIELDS,
+                               redo_hint="the source dataset changed while patterns were built; rerun")
+        if a["index"].tolist() != list(range(start, stop)):
+            raise storage.CorruptShardError(f"source shard {rec['file']} does not hold samples [{start}, {stop})")
+        patterns = np.zeros((stop - start, len(CHANNELS), PATTERN_HEIGHT, PATTERN_WIDTH), np.float32)
+        boxes = np.full((stop - start, 4), -1, np.int32)
+        detected = np.zeros(stop - start, bool)
+        sequence = None
+        for j in range(stop - start):
+            if self.crop == "detector":
+                if j == 0 or a["sequence"][j] != sequence:  # the skin model adapts within a sequence only
+                    self.frontend.reset()
+                sequence = a["sequence"][j]
+                pattern, box = self._detector_pattern(a["left"][j], a["right"][j])
+            else:
+                pattern, box = self._truth_pattern(a["left"][j], a["right"][j], a["head_box"][j])
+            if pattern is not None:
+                patterns[j], boxes[j], detected[j] = pattern, box, True
+            if on_sample is not None:
+                on_sample()
+        arrays = {"pattern": patterns, **{k: a[k] for k in LABELS}, "detected": detected, "box": boxes,
+                  "source_index": a["index"]}
+        return write_pattern_shard(self.out, index, start, stop, arrays, source_sha256=source_sha256)
+
+
+_builder: _ShardBuilder | None = None  # the worker process's builder (set by _init_worker)
+
+
+def _init_worker(args: tuple) -> None:
+    global _builder
+    import cv2
+
+    cv2.setNumThreads(1)  # the processes share the cores; one OpenCV thread each
+    _builder = _ShardBuilder(*args)
+
+
+def _build_in_worker(task: tuple[int, int, int, str]):
+    assert _builder is not None
+    return _builder(task)
+
+
+def _build_in_pool(tasks: list[tuple[int, int, int, str]], args: tuple, workers: int) -> Iterator[dict]:
+    """Shard infos of ``tasks`` built by ``workers`` processes, in completion order.
+
+    A process pool that fails loudly: a worker that dies or cannot start raises
+    ``BrokenProcessPool`` instead of being replaced forever, and on any error
+    (Ctrl-C included) the queued shards are cancelled.
+    """
+    # spawn: no inherited OpenCV / torch thread pools in the children
+    pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
+                               initargs=(args,))
+    try:
+        for future in as_completed([pool.submit(_build_in_worker, task) for task in tasks]):
+            yield future.result()
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _check_build_arguments(crop: str, detector: str, workers: int) -> None:
+    from stereohead.frontend.detect import DETECTORS
+
+    if crop not in CROPS:
+        raise ValueError(f"unknown crop {crop!r}; choose one of {', '.join(CROPS)}")
+    if crop == "detector" and detector not in DETECTORS:
+        raise ValueError(f"unknown head detection method {detector!r}; choose one of {', '.join(DETECTORS)}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+
+
+def _quietly_open(source: str | os.PathLike):
+    """The rendered dataset without its gap warning (:func:`_open_source` restates it in pattern terms)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return open_dataset(source)
+
+
+def _open_source(source: str | os.PathLike):
+    """The rendered dataset, with a warning when only part of it is readable."""
+    dataset = _quietly_open(source)
+    if not dataset.complete:
+        warnings.warn(f"source dataset {dataset.path} is incomplete: building patterns of its {len(dataset)} "
+                      f"readable samples (of n={dataset.manifest['n']}); rerun when it is complete to extend "
+                      "the patterns", stacklevel=3)
+    return dataset
+
+
+def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: str = "truth",
+                   stereo=None, detector: str = "disparity", workers: int = 1, progress: bool = True,
+                   preview: bool = True) -> dict[str, Any]:
+    """Build (or resume building) the pattern dataset of a rendered dataset.
+
+    Parameters
+    ----------
+    source : path-like
+        Rendered dataset folder (:func:`stereohead.open_dataset`); an
+        incomplete one gives the patterns of its readable samples, with a warning.
+    out : path-like
+        Pattern dataset folder; rerunning with the same arguments builds only the
+        missing shards, other settings raise ``DatasetMismatchError``.
+    crop : {"truth", "detector"}
+        Head box from the rendered mask, or from the front end's detector (patterns of
+        frames without a detection are stored as zeros with ``detected=False``).
+    stereo : StereoSettings or dict, optional
+        Matcher settings, or a dict of fields on top of the estimator's default for the
+        source's rig (:meth:`StereoSettings.for_rig <stereohead.frontend.stereo.StereoSettings.for_rig>`,
+        also the default).
+    detector : str
+        Detection method for ``crop="detector"`` (a key of ``stereohead.frontend.detect.DETECTORS``);
+        not recorded for ``crop="truth"``.
+    workers : int
+        Processes building shards in parallel; the shards are the same for any number.
+        More than one starts processes with ``spawn``: a calling script needs the
+        ``if __name__ == "__main__":`` guard.
+    progress : bool
+        Show a tqdm progress bar (pairs/s, ETA) on stderr.
+    preview : bool
+        Write ``out/preview.png`` (:func:`~stereohead.patterns.preview.pattern_sheet`) at the end
+        (when patterns were written or there is none yet).
+
+    Returns
+    -------
+    dict
+        ``path``, ``patterns`` (in the dataset), ``written`` (by this call), ``skipped``,
+        ``detected`` (in the dataset), ``detected_share``, ``seconds`` (building),
+        ``pairs_per_second`` (written / seconds), ``source_samples``, ``source_complete``
+        and ``preview`` (the PNG path or None).
+    """
+    from tqdm import tqdm
+
+    from stereohead.frontend.stereo import StereoSettings
+
+    _check_build_arguments(crop, detector, workers)
+    if not (stereo is None or isinstance(stereo, (StereoSettings, dict))):
+        raise ValueError(f"stereo must be a StereoSettings or a dict of its fields, got {type(stereo).__name__}")
+    src = _open_source(source)
+    if not isinstance(stereo, StereoSettings):
+        stereo = StereoSettings.for_rig(src.rig, **(stereo or {}))
+    out = Path(out)
+    if out.resolve() == src.path.resolve():
+        raise ValueError(f"the pattern folder {out} is the source dataset itself; choose another --out")
+    settings = {"crop": crop, "detector": detector if crop == "detector" else None, "stereo": stereo.to_dict()}
+    source_shards = {k: rec["sha256"] for k, rec in enumerate(src.shard_records)}
+    writer = PatternWriter(out, settings, src.rig, n=len(src), shard_size=int(src.manifest["shard_size"]),
+                           source=source_entry(src), source_shards=source_shards)
+    pending = [(k, start, stop, source_shards[k]) for k, start, stop in writer.pending_shards()]
+    todo = sum(stop - start for _, start, stop, _ in pending)
+    stats: dict[str, Any] = {"path": str(out), "written": 0, "skipped": len(src) - todo, "seconds": 0.0}
+    bar = tqdm(total=len(src), initial=len(src) - todo, unit="pair", desc="patterns", disable=not progress,
+               dynamic_ncols=True, file=sys.stderr)
+    args = (str(src.path), str(out), crop, stereo.to_dict(), settings["detector"])
+    t0 = time.perf_counter()
+
+    def record(info: dict, counted: bool) -> None:
+        writer.record_shard(info)
+        stats["written"] += info["stop"] - info["start"]
+        if not counted:
+            bar.update(info["stop"] - info["start"])
+
+    try:
+        if len(pending) == 1 or (pending and workers == 1):
+            builder = _ShardBuilder(*args)
+            for task in pending:  # in-process: the bar moves with every pair
+                record(builder(task, on_sample=lambda: bar.update(1)), counted=True)
+        elif pending:
+            for info in _build_in_pool(pending, args, min(workers, len(pending))):
+                record(info, counted=False)
+    except BaseException as exc:
+        bar.close()
+        writer.close()
+        if isinstance(exc, KeyboardInterrupt):
+            print(f"\ninterrupted: {stats['written'] + stats['skipped']} of {len(src)} patterns are saved in {out}; "
+                  "rerun the same command to resume", file=sys.stderr)
+        raise
+    stats["seconds"] = time.perf_counter() - t0
+    bar.close()
+    writer.finish()
+    detected = sum(int(rec["detected"]) for rec in writer.manifest["shards"].values()
+                   if rec["stop"] <= len(src))
+    stats.update(patterns=len(src), detected=detected, detected_share=detected / len(src) if len(src) else 0.0,
+                 pairs_per_second=stats["written"] / stats["seconds"] if stats["written"] else 0.0,
+                 source_samples=len(src), source_complete=src.complete, preview=None)
+    png = out / "preview.png"
+    if preview and len(src) and (stats["written"] or not png.is_file()):
+        from stereohead.patterns.preview import pattern_sheet
+
+        pattern_sheet(out, png)
+    if png.is_file():
+        stats["preview"] = str(png)
+    return stats

@@ -1,0 +1,391 @@
+"""Head detection (stereohead.frontend.detect) on a synthetic stereo scene rendered with numpy.
+
+The scene: a textured, skin-coloured, head-sized ellipsoid 1 m in front of the
+left camera, on a neck and a torso box, in front of a textured wall 3 m away.
+Both cameras are ray-cast from the same world, so the pair has a true disparity
+and goes through the real matcher (stereohead.frontend.stereo.compute_disparity).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from stereohead.frontend.detect import DEFAULT_DETECTOR, DETECTORS, make_detector
+from stereohead.frontend.detect.base import HeadDetection, HeadSizeModel, box_iou
+from stereohead.frontend.detect.disparity import DisparityHeadDetector
+from stereohead.frontend.detect.skin import SkinColourModel, SkinHeadDetector
+from stereohead.frontend.stereo import DisparityMap, StereoSettings, compute_disparity
+from stereohead.rig import StereoRig
+
+RIG = StereoRig.from_lens()
+MODEL = HeadSizeModel()
+HEAD_CENTRE = np.array([0.0, -0.05, 1.0])
+WALL_Z = 3.0
+
+SKIN_RGB = np.array([205.0, 140.0, 110.0])
+WALL_RGB = np.array([95.0, 115.0, 150.0])
+TORSO_RGB = np.array([60.0, 90.0, 70.0])
+
+
+def _noise(u: np.ndarray, v: np.ndarray, cell: float, seed: int) -> np.ndarray:
+    """Bilinear value noise in [-1, 1] over surface coordinates (metres), ``cell`` metres per knot."""
+    grid = np.random.default_rng(seed).uniform(-1.0, 1.0, (512, 512))
+    gu, gv = u / cell + 256.0, v / cell + 256.0
+    i, j = np.floor(gu).astype(int) % 511, np.floor(gv).astype(int) % 511
+    fu, fv = gu - np.floor(gu), gv - np.floor(gv)
+    return ((1 - fu) * (1 - fv) * grid[i, j] + fu * (1 - fv) * grid[i + 1, j]
+            + (1 - fu) * fv * grid[i, j + 1] + fu * fv * grid[i + 1, j + 1])
+
+
+def _render(camera_x: float, head_scale: float, centre: np.ndarray = HEAD_CENTRE,
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """RGB image, depth and head mask seen by a camera at (camera_x, 0, 0) looking along +z.
+
+    The head is centred at ``centre`` (metres, left-camera frame), neck and torso below it.
+    """
+    v, u = np.mgrid[0:RIG.height, 0:RIG.width].astype(np.float64)
+    dx, dy = (u - RIG.cx) / RIG.fx, (v - RIG.cy) / RIG.fy  # ray (dx, dy, 1) per unit depth
+    depth = np.full(u.shape, WALL_Z)
+    surface = np.zeros(u.shape, int)  # 0 wall, 1 head, 2 neck / torso
+    # Head: ellipsoid of the size model's mean box (width x height), 0.2 m deep.
+    semi = np.array([MODEL.width_mean / 2, MODEL.height_mean / 2, 0.10]) * head_scale
+    # Ray origin (camera_x, 0, 0) relative to the centre, in units of the semi-axes.
+    ox = (camera_x - centre[0]) / semi[0]
+    oy = -centre[1] / semi[1]
+    oz = -centre[2] / semi[2]
+    a = (dx / semi[0]) ** 2 + (dy / semi[1]) ** 2 + (1.0 / semi[2]) ** 2
+    b = 2 * (ox * dx / semi[0] + oy * dy / semi[1] + oz / semi[2])
+    c = ox ** 2 + oy ** 2 + oz ** 2 - 1.0
+    disc = b * b - 4 * a * c
+    t = np.where(disc >= 0, (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a), np.inf)
+    hit = (t > 0) & (t < depth)
+    depth[hit], surface[hit] = t[hit], 1
+    # Neck and torso: planes facing the camera (x, y ranges in metres, at depth z).
+    head_bottom = centre[1] + semi[1]
+    behind = centre[2] - HEAD_CENTRE[2]
+    for x0, x1, y0, y1, z in ((-0.05, 0.05, head_bottom - 0.03, head_bottom + 0.06, 1.04 + behind),
+                              (-0.20, 0.20, head_bottom + 0.05, 2.0, 1.06 + behind)):
+        x0, x1 = x0 + centre[0], x1 + centre[0]
+        x, y = camera_x + dx * z, dy * z
+        hit = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1) & (z < depth)
+        depth[hit], surface[hit] = z, 2
+    # Texture in world coordinates, so both cameras see the same surface pattern.
+    wx, wy = camera_x + dx * depth, dy * depth
+    shade = np.where(surface == 0, _noise(wx, wy, 0.02, 1), np.where(surface == 1, _noise(wx, wy, 0.012, 2),
+                                                                      _noise(wx, wy, 0.012, 3)))
+    base = np.where((surface == 0)[..., None], WALL_RGB, np.where((surface == 1)[..., None], SKIN_RGB, TORSO_RGB))
+    image = np.clip(base * (1.0 + 0.35 * shade[..., None]), 0, 255).astype(np.uint8)
+    return image, depth, surface == 1
+
+
+def _scene(head_scale: float = 1.0, centre: np.ndarray = HEAD_CENTRE, **stereo) -> dict:
+    left, depth, mask = _render(0.0, head_scale, centre)
+    right, _, _ = _render(RIG.baseline, head_scale, centre)
+    rows, cols = np.nonzero(mask)
+    box = np.array([cols.min(), rows.min(), cols.max() + 1, rows.max() + 1], np.int32)
+    return {"left": left, "right": right, "depth": depth, "mask": mask, "box": box,
+            "head_depth": float(np.median(depth[mask])), "dmap": compute_disparity(left, right, **stereo)}
+
+
+@pytest.fixture(scope="module")
+def scene() -> dict:
+    return _scene()
+
+
+# --------------------------------------------------------------------------- shared pieces
+
+
+def test_box_iou_geometry():
+    a = np.array([10, 20, 30, 60])
+    assert box_iou(a, a) == 1.0
+    assert box_iou(a, [30, 20, 50, 60]) == 0.0          # touching edges (exclusive ends): disjoint
+    assert box_iou([0, 0, 10, 10], [5, 0, 15, 10]) == pytest.approx(50 / 150)
+    assert box_iou([0, 0, 10, 10], [0, 0, 5, 10]) == pytest.approx(0.5)
+    assert box_iou([0, 0, 10, 10], [2, 3, 7, 8]) == box_iou([2, 3, 7, 8], [0, 0, 10, 10])
+    assert box_iou(None, a) == 0.0 and box_iou(a, None) == 0.0
+    assert box_iou([-1, -1, -1, -1], a) == 0.0          # an empty ground-truth box
+
+
+def test_head_size_model_geometry():
+    w_px, h_px = MODEL.expected_pixels(2.0, RIG)
+    assert w_px == pytest.approx(RIG.fx * MODEL.width_mean / 2.0)
+    assert h_px == pytest.approx(RIG.fy * MODEL.height_mean / 2.0)
+    peak = MODEL.log_likelihood(MODEL.width_mean, MODEL.height_mean)
+    assert peak > MODEL.log_likelihood(MODEL.width_mean * 1.2, MODEL.height_mean) > MODEL.log_likelihood(
+        MODEL.width_mean * 2, MODEL.height_mean)
+    assert MODEL.log_likelihood_at(3.0) == pytest.approx(peak - 4.5)
+    assert MODEL.distance(MODEL.width_mean + 2 * MODEL.width_std, MODEL.height_mean) == pytest.approx(2.0)
+    assert MODEL.log_likelihood(math.nan, 0.2) == -math.inf
+    wide = MODEL.with_pixel_error(4.0, RIG, 2.0)
+    assert wide.width_std == pytest.approx(math.hypot(MODEL.width_std, 2.0 * 4.0 / RIG.fx))
+    with pytest.raises(ValueError, match="depth"):
+        MODEL.expected_pixels(0.0, RIG)
+    with pytest.raises(ValueError, match="width_std"):
+        HeadSizeModel(width_std=0.0)
+
+
+def test_head_detection_none():
+    none = HeadDetection.none("disparity")
+    assert not none.found and none.box is None and none.mask is None
+    assert math.isnan(none.depth) and math.isnan(none.score) and none.method == "disparity"
+
+
+# --------------------------------------------------------------------------- disparity
+
+
+def test_disparity_detector_finds_the_synthetic_head(scene):
+    det = DisparityHeadDetector(RIG).detect(scene["left"], scene["dmap"])
+    assert det.found and det.method == "disparity"
+    assert det.box.dtype == np.int32 and det.box.shape == (4,)
+    assert box_iou(det.box, scene["box"]) >= 0.7
+    assert abs(det.depth - scene["head_depth"]) <= 0.05 * scene["head_depth"]
+    assert math.isfinite(det.score)
+    # The mask holds head pixels inside the box, mostly true head pixels.
+    x0, y0, x1, y1 = det.box
+    assert det.mask.any() and not det.mask[:y0].any() and not det.mask[y1:].any()
+    assert (det.mask & scene["mask"]).sum() >= 0.8 * det.mask.sum()
+
+
+def test_disparity_detector_is_deterministic_and_stateless(scene):
+    detector = DisparityHeadDetector(RIG)
+    first = detector.detect(scene["left"], scene["dmap"])
+    detector.reset()
+    second = detector.detect(scene["left"], scene["dmap"])
+    assert np.array_equal(first.box, second.box) and first.depth == second.depth
+    # Works on a gray left image too: it only uses the disparity.
+    gray = scene["left"].mean(axis=2).astype(np.uint8)
+    assert np.array_equal(detector.detect(gray, scene["dmap"]).box, first.box)
+
+
+def test_disparity_detector_sees_no_head_without_texture_or_disparity(scene):
+    detector = DisparityHeadDetector(RIG)
+    flat = np.full((RIG.height, RIG.width, 3), 128, np.uint8)
+    assert not detector.detect(flat, compute_disparity(flat, flat)).found
+    nothing = np.full((RIG.height, RIG.width), np.nan, np.float32)
+    empty = DisparityMap(nothing, np.zeros_like(nothing))
+    assert not detector.detect(scene["left"], empty).found
+    # The scene's disparity without any confidence: no feature pixel (eq. 1), no head.
+    untrusted = DisparityMap(scene["dmap"].disparity, np.zeros_like(scene["dmap"].confidence))
+    assert not detector.detect(scene["left"], untrusted).found
+
+
+def test_disparity_detector_finds_a_head_in_the_left_band():
+    # The robot scenario's heads are anywhere in the image, a fifth of them within the band of
+    # num_disparities (64) columns at the left border, where OpenCV alone gives no disparity.
+    # The head box here spans columns 28-94, its disparity is 26 px: the right camera sees it whole.
+    centre = np.array([-0.34, -0.05, 1.0])
+    seen = _scene(centre=centre)  # StereoSettings' default matches the band
+    assert seen["box"][0] < StereoSettings().num_disparities
+    det = DisparityHeadDetector(RIG).detect(seen["left"], seen["dmap"])
+    assert det.found and box_iou(det.box, seen["box"]) >= 0.7
+    assert abs(det.depth - seen["head_depth"]) <= 0.05 * seen["head_depth"]
+    # Without matching the band the head's left part has no disparity: it is cut, so not found.
+    unseen = _scene(centre=centre, match_border=False)
+    assert not DisparityHeadDetector(RIG).detect(unseen["left"], unseen["dmap"]).found
+
+
+def _silhouette_map(disparity_px: float, scale: float = 1.0) -> DisparityMap:
+    """A head-sized-in-pixels ellipse on a torso, at one disparity, before a wall at 3.5 m."""
+    v, u = np.mgrid[0:RIG.height, 0:RIG.width].astype(np.float32)
+    wall = float(RIG.depth_to_disparity(3.5))
+    d = np.full(u.shape, wall, np.float32)
+    a, b = 16 * scale, 20 * scale  # the pixel size of a mean head 2 m away
+    cx, cy = 180.0, 90.0
+    head = ((u - cx) / a) ** 2 + ((v - cy) / b) ** 2 <= 1.0
+    torso = (np.abs(u - cx) <= 2.2 * a) & (v >= cy + 1.1 * b)
+    d[head | torso] = disparity_px
+    return DisparityMap(d, np.ones_like(d))
+
+
+def test_disparity_detector_finds_a_head_whose_mass_reaches_a_farther_top():
+    # A seated person: head on a torso that stands on the floor, whose smooth depth ramp runs
+    # back to a shelf 4.5 m away. It is all one mass, and its top is the shelf's top (too wide,
+    # too far for a head); the head is the top of the mass's nearest layer.
+    v, u = np.mgrid[0:RIG.height, 0:RIG.width].astype(np.float32)
+    head_d, wall_d = float(RIG.depth_to_disparity(2.0)), float(RIG.depth_to_disparity(4.5))
+    a, b, cx, cy = 16.0, 20.0, 180.0, 100.0  # the pixel size of a mean head 2 m away
+    d = np.zeros(u.shape, np.float32)
+    floor = v >= 170
+    d[floor] = wall_d + (head_d - wall_d) * (v[floor] - 170) / (RIG.height - 1 - 170)
+    d[(u >= 40) & (u < 110) & (v >= 40) & (v < 172)] = wall_d  # the shelf, standing on the floor
+    head = ((u - cx) / a) ** 2 + ((v - cy) / b) ** 2 <= 1.0
+    d[head | ((np.abs(u - cx) <= 2.2 * a) & (v >= cy + 0.9 * b))] = head_d
+    dmap = DisparityMap(np.where(d > 0, d, np.nan).astype(np.float32), (d > 0).astype(np.float32))
+    detector = DisparityHeadDetector(RIG)
+    n, _, _ = detector.masses(detector.feature_disparity(dmap))
+    assert n == 2  # background and one mass
+    det = detector.detect(np.zeros((RIG.height, RIG.width), np.uint8), dmap)
+    assert det.found and box_iou(det.box, [cx - a, cy - b, cx + a + 1, cy + b + 1]) >= 0.8
+    assert det.depth == pytest.approx(2.0, rel=0.03)
+
+
+def test_disparity_detector_rejects_implausible_sizes(scene):
+    detector = DisparityHeadDetector(RIG)
+    two_metres = float(RIG.depth_to_disparity(2.0))
+    assert detector.detect(scene["left"], _silhouette_map(two_metres)).found
+    # The same pixels 0.6 m away would be a 7 cm head: rejected.
+    assert not detector.detect(scene["left"], _silhouette_map(float(RIG.depth_to_disparity(0.6)))).found
+    # A wall-sized near object: the synthetic head blown up 3 times (0.66 x 0.81 m) 1 m away.
+    big = _scene(head_scale=3.0)
+    det = detector.detect(big["left"], big["dmap"])
+    assert not det.found or box_iou(det.box, big["box"]) < 0.3
+
+
+def test_disparity_detector_is_fast(scene):
+    import cv2
+
+    detector = DisparityHeadDetector(RIG)
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        detector.detect(scene["left"], scene["dmap"])
+        times = []
+        for _ in range(15):
+            t0 = time.thread_time()
+            detector.detect(scene["left"], scene["dmap"])
+            times.append(time.thread_time() - t0)
+    finally:
+        cv2.setNumThreads(threads)
+    # Budget 3 ms on an idle core; the bound leaves room for a loaded test machine
+    # and still catches a per-pixel Python loop (hundreds of ms).
+    assert np.median(times) < 0.015
+
+
+def test_detectors_reject_bad_input(scene):
+    detector = DisparityHeadDetector(RIG)
+    with pytest.raises(ValueError, match="differ in size"):
+        detector.detect(scene["left"][:100], scene["dmap"])
+    with pytest.raises(ValueError, match="uint8"):
+        detector.detect(scene["left"].astype(np.float32), scene["dmap"])
+    small_rig = StereoRig.from_lens(160, 120)
+    with pytest.raises(ValueError, match="calibration"):
+        DisparityHeadDetector(small_rig).detect(scene["left"], scene["dmap"])
+    with pytest.raises(ValueError, match="RGB"):
+        SkinHeadDetector(RIG).detect(scene["left"][..., 0].copy(), scene["dmap"])
+    with pytest.raises(ValueError, match="jump_window"):
+        DisparityHeadDetector(RIG, jump_window=4)
+    with pytest.raises(ValueError, match="confidence_threshold"):
+        DisparityHeadDetector(RIG, confidence_threshold=1.5)
+
+
+# --------------------------------------------------------------------------- skin
+
+
+def _face_box(scene: dict) -> np.ndarray:
+    """A Viola-Jones-like box on the synthetic face: the central part of the head box."""
+    x0, y0, x1, y1 = scene["box"]
+    w, h = x1 - x0, y1 - y0
+    return np.array([x0 + 0.2 * w, y0 + 0.25 * h, x1 - 0.2 * w, y1 - 0.15 * h])
+
+
+def test_skin_colour_model_separates_skin_from_background(scene):
+    model = SkinColourModel.from_face(scene["left"], _face_box(scene))
+    p = model.probability(scene["left"])
+    assert p.shape == scene["mask"].shape and p.dtype == np.float32
+    assert 0.0 <= p.min() and p.max() <= 1.0
+    assert np.median(p[scene["mask"]]) > 0.8
+    assert np.median(p[~scene["mask"]]) < 0.1
+    assert model.skin.sum() == pytest.approx(1.0) and model.background.sum() == pytest.approx(1.0)
+    # Too dark to have a colour: probability 0.
+    assert model.probability(np.zeros((4, 4, 3), np.uint8)).max() == 0.0
+
+
+def test_skin_colour_model_adaptation(scene):
+    model = SkinColourModel.from_face(scene["left"], _face_box(scene))
+    same = model.updated(scene["left"], scene["mask"], 0.0)
+    assert np.array_equal(same.skin, model.skin) and np.array_equal(same.background, model.background)
+    # Rate 1 replaces H+ by the histogram of the new skin mask, here the torso's colours.
+    torso = (scene["depth"] > 1.03) & (scene["depth"] < 1.1) & ~scene["mask"]
+    moved = model.updated(scene["left"], torso, 1.0)
+    assert np.allclose(moved.skin, SkinColourModel.from_masks(scene["left"], torso, ~torso).skin)
+    assert np.median(moved.probability(scene["left"])[torso]) > 0.8
+    with pytest.raises(ValueError, match="rate"):
+        model.updated(scene["left"], scene["mask"], 1.5)
+    with pytest.raises(ValueError, match="empty"):
+        SkinColourModel.from_face(scene["left"], [10, 10, 10, 20])
+
+
+def test_skin_detector_needs_a_face_to_start(scene):
+    detector = SkinHeadDetector(RIG)
+    det = detector.detect(scene["left"], scene["dmap"])  # an ellipsoid is no Viola-Jones face
+    assert not det.found and detector.model is None
+
+
+def test_skin_detector_with_a_colour_model_finds_the_head_and_reset_forgets(scene):
+    detector = SkinHeadDetector(RIG, adaptation=0.5)
+    detector.model = SkinColourModel.from_face(scene["left"], _face_box(scene))
+    before = detector.model
+    det = detector.detect(scene["left"], scene["dmap"])
+    assert det.found and det.method == "skin"
+    assert box_iou(det.box, scene["box"]) >= 0.5
+    assert abs(det.depth - scene["head_depth"]) <= 0.05 * scene["head_depth"]
+    assert (det.mask & scene["mask"]).sum() >= 0.9 * det.mask.sum()
+    assert detector.model is not before and not np.array_equal(detector.model.skin, before.skin)
+    detector.reset()
+    assert detector.model is None
+    assert not detector.detect(scene["left"], scene["dmap"]).found  # back to needing a face
+
+
+# --------------------------------------------------------------------------- registry
+
+
+def test_make_detector_and_registry():
+    assert set(DETECTORS) == {"disparity", "skin"} and DEFAULT_DETECTOR in DETECTORS
+    assert isinstance(make_detector("disparity", RIG), DisparityHeadDetector)
+    skin = make_detector("skin", RIG, adaptation=0.2)
+    assert isinstance(skin, SkinHeadDetector) and skin.adaptation == 0.2
+    with pytest.raises(ValueError, match=r"'haar'.*disparity, skin"):
+        make_detector("haar", RIG)
+    with pytest.raises(TypeError):
+        make_detector("disparity", RIG, no_such_option=1)
+
+
+# --------------------------------------------------------------------------- rendered heads
+
+# Small but real: Mitsuba renders of the parametric heads in their rooms (test-detail meshes,
+# 4 samples per pixel), matched by the default StereoSettings like the estimator's pairs.
+RENDERED = dict(spp=4, head_detail="test", lux=[230.0, 110.0], identities=[80, 100], shard_size=8)
+
+
+def _rendered(tmp_path_factory, name: str, **settings):
+    from stereohead.data.renders import open_dataset
+    from stereohead.render.config import load_config
+    from stereohead.render.runner import render_dataset
+
+    out = tmp_path_factory.mktemp(name) / "ds"
+    render_dataset(load_config(out=str(out), **RENDERED, **settings), progress=False)
+    return open_dataset(out)
+
+
+def _detected(ds) -> list[float]:
+    """IoU with the true head box of each sample's detection (0 when no head was found)."""
+    detector = DisparityHeadDetector(ds.rig)
+    ious = []
+    for i in range(len(ds)):
+        s = ds[i]
+        det = detector.detect(s.left, compute_disparity(s.left, s.right, orientation=ds.rig.orientation))
+        ious.append(box_iou(det.box, s.head_box) if det.found else 0.0)
+    return ious
+
+
+@pytest.mark.mitsuba
+def test_disparity_detector_on_rendered_portraits(tmp_path_factory, mi):
+    ds = _rendered(tmp_path_factory, "portrait", n=6, scenario=["portrait"], resolution="320x240", seed=5)
+    ious = _detected(ds)
+    assert sum(iou >= 0.5 for iou in ious) >= 5, ious
+
+
+@pytest.mark.mitsuba
+def test_disparity_detector_on_rendered_robot_scenario(tmp_path_factory, mi):
+    # Standing people 2.5-4.5 m away, anywhere in a 640x480 image (some near the left border).
+    ds = _rendered(tmp_path_factory, "robot", n=6, scenario=["robot"], resolution="640x480", seed=6)
+    ious = _detected(ds)
+    assert sum(iou >= 0.5 for iou in ious) >= 5, ious
+    # Sample 3's head starts 39 px from the left border, inside the band of 64 columns that
+    # has no disparity unless it is matched (the detector missed it before it was).
+    band = [i for i in range(len(ds)) if ds[i].head_box[0] < StereoSettings().num_disparities]
+    assert band and all(ious[i] >= 0.5 for i in band), (band, ious)

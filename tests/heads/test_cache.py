@@ -1,0 +1,71 @@
+"""The on-disk head cache: keyed by identity, detail and head-model version; it never changes the rendered bytes."""
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stereohead.heads.assemble import build_head
+from stereohead.heads.cache import CACHE_ENV, cached_head, head_cache_dir, head_model_version
+from stereohead.heads.identity import sample_identity
+
+
+def _assert_same_head(a, b):
+    assert a.identity == b.identity and a.detail == b.detail
+    assert list(a.landmarks) == list(b.landmarks)
+    for name in a.landmarks:
+        np.testing.assert_array_equal(a.landmarks[name], b.landmarks[name])
+    for pa, pb in zip(a.parts, b.parts, strict=True):
+        for field in ("vertices", "faces", "uv", "albedo", "head_weight", "head_faces"):
+            x, y = getattr(pa, field), getattr(pb, field)
+            assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), (pa.name, field)
+        assert (pa.roughness, pa.specular) == (pb.roughness, pb.specular)
+
+
+def test_cache_is_keyed_and_serves_identical_heads(tmp_path, monkeypatch):
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path))
+    root = head_cache_dir()
+    assert root == tmp_path / head_model_version() and len(head_model_version()) == 16
+    built = build_head(sample_identity(3), "test")
+    cold = cached_head(3, "test")
+    entry = root / "test" / "00000003.pkl"
+    assert entry.is_file()
+    written = entry.stat().st_mtime_ns
+    warm = cached_head(3, "test")
+    assert entry.stat().st_mtime_ns == written, "a cached head is read, not rebuilt"
+    _assert_same_head(built, cold)
+    _assert_same_head(built, warm)
+    cached_head(4, "test")
+    assert sorted(p.name for p in (root / "test").iterdir()) == ["00000003.pkl", "00000004.pkl"]
+    entry.write_bytes(b"damaged")  # a damaged entry is rebuilt and rewritten
+    _assert_same_head(built, cached_head(3, "test"))
+    assert entry.stat().st_size > 1000
+
+
+def test_cache_can_be_turned_off_and_default_is_the_user_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv(CACHE_ENV, "off")
+    assert head_cache_dir() is None
+    cached_head(5, "test")
+    monkeypatch.delenv(CACHE_ENV)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert head_cache_dir() == tmp_path / "xdg" / "stereohead" / "heads" / head_model_version()
+
+
+def _hashes(path: Path) -> dict:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted((path / "shards").glob("*.npz"))}
+
+
+@pytest.mark.mitsuba
+def test_rendered_bytes_do_not_depend_on_the_cache(tmp_path, monkeypatch, mi):
+    from stereohead.render.config import load_config
+    from stereohead.render.runner import render_dataset
+
+    tiny = dict(n=4, resolution="64x48", spp=4, head_detail="test", shard_size=2, identities=(200, 204))
+    monkeypatch.setenv(CACHE_ENV, "off")
+    render_dataset(load_config(out=str(tmp_path / "off"), **tiny), progress=False)
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
+    render_dataset(load_config(out=str(tmp_path / "cold"), **tiny), progress=False)  # builds and stores
+    assert any((tmp_path / "cache").rglob("*.pkl"))
+    render_dataset(load_config(out=str(tmp_path / "warm"), **tiny), progress=False)  # reads them back
+    assert _hashes(tmp_path / "off") == _hashes(tmp_path / "cold") == _hashes(tmp_path / "warm")

@@ -1,0 +1,121 @@
+"""The package's shape: one public face, the robot side apart from the data side, no import circles."""
+
+import ast
+import importlib
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import stereohead
+
+STAGES = ("heads", "scenes", "render", "train", "eval")
+DATA_SIDE = tuple(f"stereohead.{s}" for s in (*STAGES, "patterns")) + ("stereohead.data.patterns",)
+
+
+def _modules() -> dict[str, Path]:
+    """Every module of the package (stage folders included) and its file."""
+    found = {}
+    for package in ("stereohead", *(f"stereohead.{s}" for s in STAGES)):
+        root = Path(importlib.import_module(package).__path__[0])
+        for f in root.rglob("*.py"):
+            parts = f.relative_to(root).with_suffix("").parts
+            name = ".".join([package, *parts]).removesuffix(".__init__")
+            if package == "stereohead" and parts[0] in STAGES:
+                continue
+            found[name] = f
+    return found
+
+
+def _import_graph(modules: dict[str, Path]) -> dict[str, set[str]]:
+    """Module -> the package modules it imports anywhere in its code (also inside functions)."""
+    graph = {m: set() for m in modules}
+    for m, f in modules.items():
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level:
+                graph[m].add(f"relative import in {m}")
+            elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("stereohead"):
+                for alias in node.names:
+                    sub = f"{node.module}.{alias.name}"
+                    graph[m].add(sub if sub in modules else node.module)
+            elif isinstance(node, ast.Import):
+                graph[m].update(a.name for a in node.names if a.name in modules)
+    return graph
+
+
+def test_every_public_name_resolves_and_is_listed_in_the_api_page():
+    api = (Path(__file__).parents[1] / "docs" / "api.md")
+    text = api.read_text() if api.is_file() else ""
+    for name in stereohead.__all__:
+        assert getattr(stereohead, name) is not None
+        if text:
+            assert f"`{name}`" in text, f"{name} is public but docs/api.md does not list it"
+    with pytest.raises(AttributeError, match="no attribute 'not_a_name'"):
+        stereohead.not_a_name
+
+
+def test_imports_are_absolute_and_form_no_circle():
+    graph = _import_graph(_modules())
+    relative = sorted(t for targets in graph.values() for t in targets if t.startswith("relative"))
+    assert not relative
+    # depth-first search for a back edge
+    state: dict[str, int] = {}
+    path: list[str] = []
+
+    def visit(m: str) -> None:
+        state[m] = 1
+        path.append(m)
+        for t in sorted(graph.get(m, ())):
+            if state.get(t) == 1:
+                raise AssertionError("import circle: " + " -> ".join(path[path.index(t):] + [t]))
+            if t in graph and t not in state:
+                visit(t)
+        path.pop()
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m)
+
+
+def test_robot_side_never_imports_the_data_side():
+    """No module of stereohead/ outside the pattern builder and the CLI imports a stage folder."""
+    graph = _import_graph(_modules())
+    robot = [m for m in graph if m.startswith("stereohead.") and not m.startswith(DATA_SIDE)
+             and not m.startswith("stereohead.cli") and m != "stereohead"]
+    assert robot
+    for m in robot:
+        bad = sorted(t for t in graph[m] if t.startswith(DATA_SIDE))
+        assert not bad, f"{m} imports {bad}"
+
+
+def _run(code: str) -> str:
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    return out.stdout
+
+
+def test_import_stereohead_is_light():
+    loaded = _run("import sys, stereohead; print(' '.join(sorted(sys.modules)))").split()
+    for heavy in ("cv2", "torch", "mitsuba", "numpy", "stereohead.runtime"):
+        assert heavy not in loaded
+
+
+def test_estimating_a_pair_loads_no_rendering_training_or_pattern_writing(model_dir):
+    code = f"""
+import sys
+import numpy as np
+from stereohead import Estimator, StereoRig
+rig = StereoRig.from_fov(160, 120, 58.0, 0.09)
+rng = np.random.default_rng(0)
+left = rng.integers(0, 255, (120, 160, 3), dtype=np.uint8)
+right = np.roll(left, -4, axis=1)
+est = Estimator.load({str(model_dir)!r}, rig, backend="onnx")
+result = est.process(left, right)
+print(' '.join(sorted(m for m in sys.modules if m.startswith('stereohead') or m in ('mitsuba', 'drjit'))))
+"""
+    loaded = _run(code).split()
+    assert "stereohead.runtime.estimator" in loaded and "stereohead.frontend.pipeline" in loaded
+    offending = [m for m in loaded if m.startswith(DATA_SIDE) or m in ("mitsuba", "drjit")]
+    assert not offending
