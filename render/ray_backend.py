@@ -88,7 +88,7 @@ def _check_node(config: RenderConfig) -> None:
     _checked.add(str(root))
 
 
-def render_shard_task(config: RenderConfig, threads: int, task: tuple[int, int, int]) -> tuple[dict, float, float]:
+def render_shard_task(config: RenderConfig, threads: int, task: tuple[int, int, int]) -> shard.ShardResult:
     """Body of one Ray task: render shard ``task = (index, start, stop)`` and write it into ``config.out``.
 
     Returns the local backend's ``(shard info, seconds in mi.render, seconds in the loop)``.

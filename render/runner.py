@@ -18,7 +18,7 @@ from stereohead.heads.assemble import LANDMARK_NAMES
 from stereohead.render.config import RenderConfig
 from stereohead.render.mitsuba_env import choose_variant
 from stereohead.render.sensor import SensorModel
-from stereohead.render.shard import init_process, render_shard
+from stereohead.render.shard import ShardResult, init_process, render_shard
 
 
 def resolved_config(config: RenderConfig) -> RenderConfig:
@@ -61,8 +61,8 @@ def render_dataset(config: RenderConfig, progress: bool = True) -> dict:
     bar = tqdm(total=config.n, initial=config.n - todo, unit="pair", desc="render", disable=not progress,
                dynamic_ncols=True, file=sys.stderr)
 
-    def record(result, counted: bool = False) -> None:
-        info, render_s, total_s = result
+    def record(result: ShardResult, counted: bool = False) -> None:
+        info, render_s, total_s = result.info, result.render_seconds, result.total_seconds
         writer.record_shard(info)
         n = info["stop"] - info["start"]
         stats["rendered"] += n

@@ -8,6 +8,7 @@ from one shard to the next.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 from stereohead.data.renders import write_shard
 from stereohead.render.config import RenderConfig
@@ -15,9 +16,28 @@ from stereohead.render.mitsuba_env import load_mitsuba
 from stereohead.render.recipe import sample_spec
 from stereohead.render.worker import Worker
 
-__all__ = ["init_process", "render_shard", "process_config"]
+__all__ = ["ShardResult", "init_process", "render_shard", "process_config"]
 
 _worker: Worker | None = None
+
+
+@dataclass(frozen=True)
+class ShardResult:
+    """What rendering one shard gives the run that records it.
+
+    Attributes
+    ----------
+    info : dict
+        The shard entry for the manifest (index, start, stop, file, sha256, bytes).
+    render_seconds : float
+        Time spent inside ``mi.render``.
+    total_seconds : float
+        Wall time of the whole shard (layout, rendering, sensor, writing).
+    """
+
+    info: dict
+    render_seconds: float
+    total_seconds: float
 
 
 def process_config() -> RenderConfig | None:
@@ -38,11 +58,8 @@ def init_process(config: RenderConfig, threads: int) -> None:
     _worker = Worker(config, mi)
 
 
-def render_shard(task: tuple[int, int, int], on_sample=None) -> tuple[dict, float, float]:
-    """Render and write shard ``task = (index, start, stop)`` with this process's worker.
-
-    Returns the shard info, the seconds inside ``mi.render`` and the shard's wall time.
-    """
+def render_shard(task: tuple[int, int, int], on_sample=None) -> ShardResult:
+    """Render and write shard ``task = (index, start, stop)`` with this process's worker."""
     index, start, stop = task
     assert _worker is not None
     t0 = time.perf_counter()
@@ -53,4 +70,4 @@ def render_shard(task: tuple[int, int, int], on_sample=None) -> tuple[dict, floa
         if on_sample is not None:
             on_sample()
     info = write_shard(_worker.config.out, index, start, stop, samples)
-    return info, _worker.timing.render - before, time.perf_counter() - t0
+    return ShardResult(info, _worker.timing.render - before, time.perf_counter() - t0)

@@ -114,8 +114,14 @@ class StereoRig:
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(z > 0, self.disparity_focal * self.baseline / z, np.nan)
 
-    def disparity_to_depth(self, d: np.ndarray, dtype=np.float64) -> np.ndarray:
-        """Depth in metres from disparity in pixels, computed in ``dtype``; NaN where d is not positive."""
+    def disparity_to_depth(self, d: np.ndarray | float, dtype=np.float64) -> np.ndarray | float:
+        """Depth in metres from disparity in pixels, computed in ``dtype``; NaN where d is not positive.
+
+        A Python float gives a Python float (the detectors ask for one blob's depth at a
+        time, where an array round trip would cost more than the division).
+        """
+        if isinstance(d, float) and dtype is np.float64:
+            return self.disparity_focal * self.baseline / d if d > 0 else math.nan
         d = np.asarray(d, dtype=dtype)
         out = np.full(d.shape, np.nan, dtype=dtype)
         with np.errstate(invalid="ignore"):

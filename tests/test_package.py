@@ -119,3 +119,28 @@ print(' '.join(sorted(m for m in sys.modules if m.startswith('stereohead') or m 
     assert "stereohead.runtime.estimator" in loaded and "stereohead.frontend.pipeline" in loaded
     offending = [m for m in loaded if m.startswith(DATA_SIDE) or m in ("mitsuba", "drjit")]
     assert not offending
+
+
+def test_a_command_imports_only_its_own_group():
+    code = """
+import sys
+from stereohead.cli import main
+try:
+    main(["render", "--help"])
+except SystemExit:
+    pass
+print(' '.join(sorted(sys.modules)))
+"""
+    loaded = _run(code).split()
+    assert "stereohead.cli.render" in loaded
+    for other in ("stereohead.cli.estimate", "stereohead.cli.train", "stereohead.runtime.estimator", "torch"):
+        assert other not in loaded
+
+
+def test_every_command_is_listed_and_has_help():
+    out = subprocess.run([sys.executable, "-m", "stereohead.cli", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0
+    from stereohead.cli import COMMANDS
+
+    for command in COMMANDS:
+        assert command in out.stdout

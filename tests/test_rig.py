@@ -1,5 +1,7 @@
 """Stereo rig calibration: intrinsics, disparity and OpenCV extrinsics."""
 
+import math
+
 import cv2
 import numpy as np
 import pytest
@@ -53,3 +55,13 @@ def test_bad_rigs_are_refused():
     with pytest.raises(ValueError, match="field of view"):
         StereoRig.from_fov(hfov_deg=200)
     assert StereoRig.from_dict(StereoRig.from_fov().to_dict()) == StereoRig.from_fov()
+
+
+def test_disparity_to_depth_of_a_float_is_the_arrays_value_as_a_float():
+    rig = StereoRig.from_fov(640, 480, 58.0, 0.09)
+    values = [0.37, 1.0, 12.5, 47.25, 0.0, -3.0, float("nan")]
+    as_array = rig.disparity_to_depth(np.array(values))
+    for d, expected in zip(values, as_array):
+        got = rig.disparity_to_depth(d)
+        assert isinstance(got, float)
+        assert (math.isnan(got) and math.isnan(expected)) or got == expected

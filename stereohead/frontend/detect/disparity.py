@@ -341,7 +341,7 @@ class DisparityHeadDetector:
         # Only the top of the mass matters: look at rows down to twice the tallest head
         # at the depth of the mass's top row.
         top = disparity[y, x:x + w][labels[y, x:x + w] == label]
-        z_top = float(rig.disparity_to_depth(float(top.max()))) if top.size else math.nan
+        z_top = rig.disparity_to_depth(float(top.max())) if top.size else math.nan
         # A face can be ~15 cm nearer than the top of its head.
         if not math.isfinite(z_top) or z_top - 0.15 > beyond:
             return None
@@ -357,11 +357,11 @@ class DisparityHeadDetector:
         rows, cols = np.nonzero(sub)  # row-major: the first pixels are the top of the mass
         values = disparity[y:y + h, x:x + w][rows, cols]
         # Depth from the top of the mass first, then from the head band that depth implies.
-        z = float(rig.disparity_to_depth(median(values[: max(16, len(values) // 8)])))
+        z = rig.disparity_to_depth(median(values[: max(16, len(values) // 8)]))
         if not math.isfinite(z):
             return None
         _, h_px = model.expected_pixels(z, rig)
-        z = float(rig.disparity_to_depth(median(values[: np.searchsorted(rows, 0.8 * h_px)])))
+        z = rig.disparity_to_depth(median(values[: np.searchsorted(rows, 0.8 * h_px)]))
         if not math.isfinite(z):
             return None
         _, h_px = model.expected_pixels(z, rig)

@@ -328,7 +328,7 @@ class SkinHeadDetector:
             box = clip_box(fx, fy, fx + fw, fy + fh, self.rig.width, self.rig.height)
             qw, qh = (box[2] - box[0]) // 4, (box[3] - box[1]) // 4
             d = self._median_disparity(dmap, (slice(box[1] + qh, box[3] - qh), slice(box[0] + qw, box[2] - qw)))
-            z = float(self.rig.disparity_to_depth(d))
+            z = self.rig.disparity_to_depth(d)
             if not math.isfinite(z):
                 continue
             model = self.face_model.with_pixel_error(z, self.rig, self.pixel_error)
@@ -370,7 +370,7 @@ class SkinHeadDetector:
             rows, cols = rows[keep], cols[keep]
             if rows.size < 6:
                 continue
-            z = float(rig.disparity_to_depth(d_med))
+            z = rig.disparity_to_depth(d_med)
             box = np.array([x + cols.min(), y + rows.min(), x + cols.max() + 1, y + rows.max() + 1], np.int32)
             width_m, height_m = (box[2] - box[0]) * z / rig.fx, (box[3] - box[1]) * z / rig.fy
             blob_model = self.blob_model.with_pixel_error(z, rig, self.pixel_error)
