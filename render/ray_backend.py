@@ -64,8 +64,8 @@ def ray_threads(config: RenderConfig) -> int:
     """Dr.Jit threads (and Ray CPUs) per shard task: ``config.threads``, else 1.
 
     One thread per task lets Ray fill every core of every node with its own task,
-    whatever the nodes' core counts; on the 2-core machine, tasks of 1 and 2
-    threads rendered 0.67 and 0.62 pairs/s under the same load (docs/benchmarks.md).
+    whatever the nodes' core counts; on the 2-core machine tasks of one thread
+    rendered faster than tasks of two (docs/benchmarks.md, "Rendering at scale").
     """
     return config.threads or 1
 

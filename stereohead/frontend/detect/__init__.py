@@ -1,24 +1,13 @@
 """Automatic head detection in the left image of a stereo pair (robot side, never sees ground truth).
 
-Two methods, after the two seed papers:
+Two methods, after the two seed papers (each module's docstring says how it works):
 
 ``disparity`` (:class:`DisparityHeadDetector`, :mod:`stereohead.frontend.detect.disparity`)
-    After Jun, Park and Lee, section 2.3.
-    The confidence-thresholded disparity ("morphological feature", eq. 1) is
-    cleaned by a neighbourhood noise filter and a median filter and split into
-    masses at disparity jumps. The head is the top of a mass whose real-world
-    size, from the median head depth and the intercept theorem, fits the
-    head-size model, that stands in front of its surroundings and sits on a
-    body; of those, the nearest (the topmost among about equally near ones).
-    Stateless between frames.
+    The head as the top of a disparity mass whose real-world size fits a head
+    (Jun, Park and Lee, section 2.3); stateless between frames. The default.
 ``skin`` (:class:`SkinHeadDetector`, :mod:`stereohead.frontend.detect.skin`)
-    After Seemann, Nickel and Stiefelhagen, section 2.1.1.
-    A skin colour model, the ratio of a skin histogram H+ to a non-skin
-    histogram H-, is initialised without a manual step from a Viola-Jones
-    frontal face and adapted over the sequence. Skin blobs from morphological
-    filtering are compared, at their stereo depth, with a face-size model of
-    Gaussians; the head box is the expected head size at the depth of the best
-    blob, placed on it.
+    An adaptive skin colour model started from a Viola-Jones face, its blobs
+    checked at their stereo depth (Seemann, Nickel and Stiefelhagen, section 2.1.1).
 
 What both share (:class:`HeadSizeModel`, :class:`HeadDetection`, :func:`box_iou`)
 is in :mod:`stereohead.frontend.detect.base`; this module is the one to import from, and
@@ -55,9 +44,8 @@ __all__ = [
 ]
 
 DETECTORS = {"disparity": DisparityHeadDetector, "skin": SkinHeadDetector}
-#: The method that measured better on portrait daylight (benchmarks/detection.py, default
-#: StereoSettings): disparity finds ~100 % of the heads (IoU >= 0.5), skin ~15 %, since on
-#: random-pose frames it must start from a frontal Viola-Jones face every time.
+#: The method that measured better (docs/benchmarks.md, "Stereo and detection"): on random-pose
+#: frames the skin detector must start from a frontal Viola-Jones face every time.
 DEFAULT_DETECTOR = "disparity"
 
 
