@@ -4,7 +4,7 @@ Usage::
 
     python benchmarks/frontend_speed.py data/renders --n 300 [--detector disparity]
 
-Runs :class:`stereohead.frontend.FrontEnd` on the dataset's pairs in this process
+Runs :class:`stereohead.frontend.pipeline.FrontEnd` on the dataset's pairs in this process
 with OpenCV limited to one thread, twice over the same pairs after a warm-up: once
 the whole front end, once the disparity call alone (then each other stage alone). Prints frames per second, the
 time per stage, and the share of the front end's time spent outside the disparity

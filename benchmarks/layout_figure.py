@@ -55,24 +55,37 @@ def module_files() -> dict[str, Path]:
     return found
 
 
-def folder_edges(files: dict[str, Path]) -> set[tuple[str, str]]:
-    """(importer folder, imported folder) pairs, self-imports left out."""
-    edges = set()
+def module_imports(files: dict[str, Path]) -> dict[str, set[str]]:
+    """Module -> the package modules it imports anywhere in its code (also inside functions).
+
+    ``from PACKAGE import SUBMODULE`` counts as importing the submodule; a relative
+    import shows as ``"relative import in MODULE"`` (the package has none).
+    """
+    graph: dict[str, set[str]] = {m: set() for m in files}
     for module, f in files.items():
         for node in ast.walk(ast.parse(f.read_text())):
-            targets = ([node.module] if isinstance(node, ast.ImportFrom) and node.module
-                       else [a.name for a in node.names] if isinstance(node, ast.Import) else [])
-            for target in targets:
-                if target.startswith("stereohead") and folder_of(target) != folder_of(module):
-                    edges.add((folder_of(module), folder_of(target)))
-    return edges
+            if isinstance(node, ast.ImportFrom) and node.level:
+                graph[module].add(f"relative import in {module}")
+            elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("stereohead"):
+                for alias in node.names:
+                    sub = f"{node.module}.{alias.name}"
+                    graph[module].add(sub if sub in files else node.module)
+            elif isinstance(node, ast.Import):
+                graph[module].update(a.name for a in node.names if a.name in files)
+    return graph
+
+
+def folder_edges(graph: dict[str, set[str]]) -> set[tuple[str, str]]:
+    """(importer folder, imported folder) pairs of a module import graph, self-imports left out."""
+    return {(folder_of(m), folder_of(t)) for m, targets in graph.items() for t in targets
+            if t.startswith("stereohead") and folder_of(t) != folder_of(m)}
 
 
 def draw(files: dict[str, Path], edges: set[tuple[str, str]], out: Path) -> None:
     """Boxes of folders with their modules, arrows for imports."""
     members: dict[str, list[str]] = {}
     for module in files:
-        leaf = module.split(".")[-1] if module.count(".") > 1 else module.split(".")[-1]
+        leaf = module.split(".")[-1]
         if leaf not in ("__init__", "__main__", "_lazy") and module.count(".") >= 1:
             members.setdefault(folder_of(module), []).append(leaf)
     members["conventions"] = ["pose", "rig"]
@@ -107,7 +120,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", default="docs/layout.png", help="PNG file (default docs/layout.png)")
     args = ap.parse_args(argv)
     files = module_files()
-    edges = folder_edges(files)
+    edges = folder_edges(module_imports(files))
     crossing = sorted((a, b) for a, b in edges if PLACES[a][0] < 1.95 <= PLACES[b][0] and a != "cli")
     draw(files, edges, Path(args.out))
     print(f"{args.out}: {len(files)} modules, {len(edges)} folder imports; robot side -> data side: "

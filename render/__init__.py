@@ -5,11 +5,3 @@
 :mod:`~stereohead.render.ray_backend` (shards on a Ray cluster). The dataset it
 writes is read by :func:`stereohead.open_dataset`, which needs no Mitsuba.
 """
-
-from stereohead._lazy import lazy_exports
-
-__getattr__, __dir__, __all__ = lazy_exports(__name__, {
-    "stereohead.render.config": ("RenderConfig", "load_config"),
-    "stereohead.render.runner": ("render_dataset",),
-    "stereohead.render.preview": ("preview",),
-})

@@ -1,7 +1,6 @@
 """The package's shape: one public face, the robot side apart from the data side, no import circles."""
 
-import ast
-import importlib
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -14,49 +13,31 @@ STAGES = ("heads", "scenes", "render", "train", "eval")
 DATA_SIDE = tuple(f"stereohead.{s}" for s in (*STAGES, "patterns")) + ("stereohead.data.patterns",)
 
 
-def _modules() -> dict[str, Path]:
-    """Every module of the package (stage folders included) and its file."""
-    found = {}
-    for package in ("stereohead", *(f"stereohead.{s}" for s in STAGES)):
-        root = Path(importlib.import_module(package).__path__[0])
-        for f in root.rglob("*.py"):
-            parts = f.relative_to(root).with_suffix("").parts
-            name = ".".join([package, *parts]).removesuffix(".__init__")
-            if package == "stereohead" and parts[0] in STAGES:
-                continue
-            found[name] = f
-    return found
+def _layout():
+    """benchmarks/layout_figure.py, whose import graph the figure of docs/layout.md is drawn from."""
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "layout_figure.py"
+    spec = importlib.util.spec_from_file_location("layout_figure", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
-def _import_graph(modules: dict[str, Path]) -> dict[str, set[str]]:
-    """Module -> the package modules it imports anywhere in its code (also inside functions)."""
-    graph = {m: set() for m in modules}
-    for m, f in modules.items():
-        for node in ast.walk(ast.parse(f.read_text())):
-            if isinstance(node, ast.ImportFrom) and node.level:
-                graph[m].add(f"relative import in {m}")
-            elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("stereohead"):
-                for alias in node.names:
-                    sub = f"{node.module}.{alias.name}"
-                    graph[m].add(sub if sub in modules else node.module)
-            elif isinstance(node, ast.Import):
-                graph[m].update(a.name for a in node.names if a.name in modules)
-    return graph
+def _import_graph() -> dict[str, set[str]]:
+    layout = _layout()
+    return layout.module_imports(layout.module_files())
 
 
 def test_every_public_name_resolves_and_is_listed_in_the_api_page():
-    api = (Path(__file__).parents[1] / "docs" / "api.md")
-    text = api.read_text() if api.is_file() else ""
+    text = (Path(__file__).parents[1] / "docs" / "api.md").read_text()
     for name in stereohead.__all__:
         assert getattr(stereohead, name) is not None
-        if text:
-            assert f"`{name}`" in text, f"{name} is public but docs/api.md does not list it"
+        assert f"`{name}`" in text, f"{name} is public but docs/api.md does not list it"
     with pytest.raises(AttributeError, match="no attribute 'not_a_name'"):
         stereohead.not_a_name
 
 
 def test_imports_are_absolute_and_form_no_circle():
-    graph = _import_graph(_modules())
+    graph = _import_graph()
     relative = sorted(t for targets in graph.values() for t in targets if t.startswith("relative"))
     assert not relative
     # depth-first search for a back edge
@@ -81,7 +62,7 @@ def test_imports_are_absolute_and_form_no_circle():
 
 def test_robot_side_never_imports_the_data_side():
     """No module of stereohead/ outside the pattern builder and the CLI imports a stage folder."""
-    graph = _import_graph(_modules())
+    graph = _import_graph()
     robot = [m for m in graph if m.startswith("stereohead.") and not m.startswith(DATA_SIDE)
              and not m.startswith("stereohead.cli") and m != "stereohead"]
     assert robot

@@ -93,7 +93,7 @@ def synthetic_patterns(n: int, *, kind: str = "depth+gray", n_identities: int = 
     n : int
         Number of patterns.
     kind : {"gray", "depth", "depth+gray"}
-        Channels returned, in the order of :data:`stereohead.patterns.KINDS`.
+        Channels returned, in the order of :data:`stereohead.frontend.pattern.KINDS`.
     n_identities : int
         Identities ``0 .. n_identities - 1``, assigned round-robin.
     seed : int

@@ -5,12 +5,3 @@
 :mod:`~stereohead.camera.formats` (OpenCV, ROS, Kalibr and ZED files) and
 :mod:`~stereohead.camera.rectify` (raw pairs to rectified ones).
 """
-
-from stereohead._lazy import lazy_exports
-
-__getattr__, __dir__, __all__ = lazy_exports(__name__, {
-    "stereohead.camera.rigfile": ("StereoCalibration", "load_rig", "save_rig", "load_calibration"),
-    "stereohead.camera.calibrate": ("Board", "calibrate_stereo"),
-    "stereohead.camera.rectify": ("rectify_folder",),
-    "stereohead.camera.formats": ("convert", "read_calibration", "write_calibration"),
-})

@@ -70,11 +70,15 @@ def _cmd_estimate(args) -> int:
         from stereohead.live.view import import_rerun
 
         import_rerun()  # the missing extra is one line, before any camera is opened
-    rig, calibration = choice.rig_and_calibration()
+    if choice.live:
+        rig, calibration = choice.live_rig()
+    else:
+        source, rig = choice.open_files()
     model_dir = None if args.method == "cog" else resolve_model_dir(args.model)
-    if choice.live and model_dir is not None:
-        _validation_gate(model_dir, rig, args.unvalidated)
-    source = choice.open(rig, calibration)
+    if choice.live:
+        if model_dir is not None:
+            _validation_gate(model_dir, rig, args.unvalidated)
+        source = choice.open_live(rig, calibration)
     try:
         fps = args.fps or getattr(source, "fps", None) or 25.0
         filter_ = FilterSettings(fps=fps) if args.filter == "kalman" else False

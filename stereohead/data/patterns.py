@@ -1,7 +1,7 @@
 """The pattern dataset format: the pose networks' labelled inputs on disk (numpy only).
 
 :class:`PatternWriter` and :func:`write_pattern_shard` write a pattern dataset,
-:func:`open_patterns` reads it back; :func:`stereohead.patterns.build_patterns`
+:func:`open_patterns` reads it back; :func:`stereohead.patterns.build.build_patterns`
 fills one from a rendered dataset.
 
 On-disk layout

@@ -9,13 +9,3 @@
 one camera by :class:`~stereohead.frontend.pipeline.FrontEnd`. None of it reads
 ground truth.
 """
-
-from stereohead._lazy import lazy_exports
-
-__getattr__, __dir__, __all__ = lazy_exports(__name__, {
-    "stereohead.frontend.pipeline": ("FrontEnd", "FrontEndResult"),
-    "stereohead.frontend.stereo": ("StereoSettings", "DisparityMap", "compute_disparity", "depth_from_disparity",
-                                   "search_range"),
-    "stereohead.frontend.refine": ("refine_disparity",),
-    "stereohead.frontend.pattern": ("extract_pattern", "pattern_box", "KINDS", "ANCHORS", "DEFAULT_ANCHOR"),
-})

@@ -63,7 +63,7 @@ class FrontEnd:
     kind : {"gray", "depth", "depth+gray"}
         Channels of the patterns produced.
     anchor : str
-        Depth anchor of the patterns (:data:`stereohead.patterns.ANCHORS`); it must be
+        Depth anchor of the patterns (:data:`stereohead.frontend.pattern.ANCHORS`); it must be
         the one the pose network was trained with (``"percentile"`` for nets trained on
         pattern datasets whose manifest records no anchor).
     fuse : int

@@ -5,7 +5,7 @@ renders it is pulled towards whole pixels ("pixel locking": up to 0.2 px off at
 fractional disparities near 0.4-0.6, against 0.05 px near whole ones) and its
 window assumes a surface parallel to the image, which a face is not. At 2 m and
 640x480 a tenth of a pixel is 8 mm of depth, a large share of the 70 mm a head
-spans. Only the head's pattern box (:func:`stereohead.patterns.pattern_box`, plus
+spans. Only the head's pattern box (:func:`stereohead.frontend.pattern.pattern_box`, plus
 a margin) is refined: that is where the pattern reads depth, and it keeps the
 cost to a few milliseconds at 640x480. Two methods (``StereoSettings.refine_method``):
 

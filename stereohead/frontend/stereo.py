@@ -216,8 +216,8 @@ class StereoSettings:
         640x480 with the default rig, far nearer than a head is. This gives
         ``max_disparity = ceil(disparity(nearest_m))`` rounded up to a multiple of 16
         (at least 16), e.g. 32 at 320x240 and 48 at 640x480; ``overrides`` set any
-        field, ``max_disparity`` included. :class:`~stereohead.frontend.FrontEnd` and
-        :func:`~stereohead.patterns.build_patterns` use it for their defaults.
+        field, ``max_disparity`` included. :class:`~stereohead.frontend.pipeline.FrontEnd` and
+        :func:`~stereohead.patterns.build.build_patterns` use it for their defaults.
         """
         if not isinstance(rig, StereoRig):
             raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")

@@ -7,11 +7,3 @@
 :mod:`~stereohead.live.draw` (pose axes on an image) and
 :mod:`~stereohead.live.view` (the Rerun live view).
 """
-
-from stereohead._lazy import lazy_exports
-
-__getattr__, __dir__, __all__ = lazy_exports(__name__, {
-    "stereohead.live.sources": ("Frame", "FrameSource", "ImagePairFrames", "DatasetFrames"),
-    "stereohead.live.capture": ("camera_frames", "video_pair_frames", "side_by_side_video_frames"),
-    "stereohead.live.outputs": ("run_estimator",),
-})

@@ -2,10 +2,12 @@
 
 :class:`InputChoice` holds what a command line (or a program) asks for; its
 :meth:`~InputChoice.check` refuses contradictory or incomplete requests with one
-line, :meth:`~InputChoice.rig` finds the rig (and the calibration that rectifies
-camera and video frames) without opening a camera, and :meth:`~InputChoice.open`
-opens the source. A camera run checks its model between the two, so no device is
-opened for a run that is refused.
+line. Datasets and image files open at once with their rig
+(:meth:`~InputChoice.open_files`); for cameras and videos
+:meth:`~InputChoice.live_rig` finds the rig and the calibration that rectifies the
+frames without opening a device, and :meth:`~InputChoice.open_live` opens it. A
+camera run checks its model between the two, so no device is opened for a run
+that is refused.
 """
 
 from __future__ import annotations
@@ -71,31 +73,36 @@ class InputChoice:
         if self.dataset is None and not self.live and (self.left is None or self.right is None or self.rig is None):
             raise ValueError("image pairs need all three of --left GLOB, --right GLOB and --rig RIG")
 
-    def rig_and_calibration(self):
-        """``(StereoRig, StereoCalibration or None)``: the rig, and what rectifies live frames (None: nothing)."""
+    def open_files(self):
+        """``(FrameSource, StereoRig)`` of a dataset or image files: the source, opened once, and its rig.
+
+        The rig is ``rig`` when given, else the dataset's; close the source when done.
+        """
         from stereohead.runtime.estimator import as_rig
 
         if self.live:
-            from stereohead.live.capture import live_rig
-
-            return live_rig(self.rig, self.rectified)
+            raise ValueError("cameras and videos open with live_rig() and open_live()")
         if self.dataset is not None:
             from stereohead.live.sources import DatasetFrames
 
-            dataset_rig = DatasetFrames(self.dataset).rig  # a missing folder is the first error named
-            return (as_rig(self.rig) if self.rig else dataset_rig), None
-        return as_rig(self.rig), None
+            source = DatasetFrames(self.dataset)  # a missing folder is the first error named
+            return source, (as_rig(self.rig) if self.rig else source.rig)
+        from stereohead.live.sources import ImagePairFrames
 
-    def open(self, rig: StereoRig, calibration=None):
-        """The frame source (:class:`~stereohead.live.sources.FrameSource`) for ``rig``; close it when done."""
-        if self.dataset is not None:
-            from stereohead.live.sources import DatasetFrames
+        rig = as_rig(self.rig)
+        return ImagePairFrames(self.left, self.right, rig), rig
 
-            return DatasetFrames(self.dataset)
-        if not self.live:
-            from stereohead.live.sources import ImagePairFrames
+    def live_rig(self):
+        """``(StereoRig, StereoCalibration or None)`` of a camera or video run, no device opened.
 
-            return ImagePairFrames(self.left, self.right, rig)
+        The calibration rectifies the frames; None when they come rectified.
+        """
+        from stereohead.live.capture import live_rig
+
+        return live_rig(self.rig, self.rectified)
+
+    def open_live(self, rig: StereoRig, calibration=None):
+        """The camera or video source (:class:`~stereohead.live.capture.CaptureFrames`); close it when done."""
         from stereohead.live.capture import camera_frames, parse_devices, side_by_side_video_frames, video_pair_frames
 
         if self.camera is not None:
@@ -103,4 +110,6 @@ class InputChoice:
                                  calibration=calibration)
         if self.video_pair is not None:
             return video_pair_frames(*self.video_pair, rig, calibration=calibration)
-        return side_by_side_video_frames(self.side_by_side_video, rig, calibration=calibration)
+        if self.side_by_side_video is not None:
+            return side_by_side_video_frames(self.side_by_side_video, rig, calibration=calibration)
+        raise ValueError("a dataset or image files open with open_files()")

@@ -2,15 +2,7 @@
 
 :mod:`~stereohead.model.networks` (the perceptrons and the CNN),
 :mod:`~stereohead.model.folder` (what a model folder holds),
-:mod:`~stereohead.model.loading` (:func:`load_model`, prediction, the ONNX graph) and
+:mod:`~stereohead.model.loading` (:func:`~stereohead.model.loading.load_model`, prediction, the ONNX graph) and
 :mod:`~stereohead.model.validation` (the record a camera run checks). Training
 lives in :mod:`stereohead.train`, which this package never imports.
 """
-
-from stereohead._lazy import lazy_exports
-
-__getattr__, __dir__, __all__ = lazy_exports(__name__, {
-    "stereohead.model.loading": ("PoseModel", "load_model"),
-    "stereohead.model.validation": ("check_validated", "NotValidatedError"),
-    "stereohead.model.folder": ("ModelFormatError", "read_metadata"),
-})
