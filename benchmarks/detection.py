@@ -21,9 +21,11 @@ lighting x scenario, and over all datasets per method x lighting x scenario and
 per method x scenario: counts and rates, mean IoU of the found heads, and the mean and 95th
 percentile wall time of one ``detect()`` call plus its mean thread CPU time
 (single-threaded OpenCV; on a busy machine the CPU time is the fairer cost).
-Last, per method x scenario, the same for the heads whose true box reaches into the
+Then, per method x scenario, the same for the heads whose true box reaches into the
 band of ``num_disparities`` columns at the left border (the band OpenCV cannot match
-without ``match_border``) and for the others.
+without ``match_border``) and for the others. Last, per dataset, the frames with a
+hand at the face against the others, and what a false box covers most in the class
+image (the body, arms and hands included; the head; the background).
 """
 
 from __future__ import annotations
@@ -74,11 +76,28 @@ def score_dataset(path: str, methods: list[str], n: int | None, stereo: dict | N
             det = detector.detect(s.left, dmap)
             ms, cpu_ms = 1000.0 * (time.perf_counter() - t0), 1000.0 * (time.thread_time() - c0)
             iou = box_iou(det.box, s.head_box) if det.found else 0.0
+            posture = s.meta.get("posture") or {}
             records.append({"method": method, "lighting": s.lighting, "scenario": s.scenario,
+                            "lands on": landing(det.box, s.classes) if det.found and iou < IOU_HIT else "-",
+                            "hand at face": "hand" if posture.get("gesture") else "no hand",
                             "lux": float(s.lux), "found": bool(det.found), "iou": iou, "ms": ms, "cpu_ms": cpu_ms,
                             "dataset": Path(path).name,
                             "left band": "in band" if s.head_box[band_axis] < settings.num_disparities else "outside"})
     return records
+
+
+#: Names of the class image's values (stereohead.data.renders.CLASS_*).
+CLASS_NAMES = {0: "background", 1: "head", 2: "body", 255: "unlabelled"}
+
+
+def landing(box, classes: np.ndarray) -> str:
+    """What most of a (missed) box covers in the class image: head, body (arms and hands too) or background."""
+    x0, y0, x1, y1 = (int(round(v)) for v in box)
+    patch = classes[max(y0, 0):max(y1, 0), max(x0, 0):max(x1, 0)]
+    if patch.size == 0:
+        return "background"
+    values, counts = np.unique(patch, return_counts=True)
+    return CLASS_NAMES.get(int(values[np.argmax(counts)]), "unlabelled")
 
 
 def _row(label: str, group: list[dict]) -> str:
@@ -102,11 +121,15 @@ def print_tables(records: list[dict]) -> None:
                         (("dataset", "method", "lighting", "scenario"), "per dataset x lighting x scenario"),
                         (("method", "lighting", "scenario"), "per lighting x scenario, all datasets"),
                         (("method", "scenario"), "per scenario, all datasets"),
-                        (("method", "scenario", "left band"), "per scenario and left band, all datasets")):
+                        (("method", "scenario", "left band"), "per scenario and left band, all datasets"),
+                        (("dataset", "method", "hand at face"), "per dataset, with and without a hand at the face"),
+                        (("dataset", "method", "lands on"), "per dataset, by what a false box covers most "
+                                                            "(class image; '-' = detected or missed)")):
         groups = defaultdict(list)
         for r in records:
             groups[tuple(r[k] for k in keys)].append(r)
-        widths = {"dataset": 19, "method": 11, "lighting": 11, "scenario": 10, "lux": 6, "left band": 10}
+        widths = {"dataset": 19, "method": 11, "lighting": 11, "scenario": 10, "lux": 6, "left band": 10,
+                  "hand at face": 13, "lands on": 12}
         print(f"\n== {title} (detected: IoU >= {IOU_HIT}; IoU: mean over found heads; ms: wall time of one "
               "detect() call, mean and 95th percentile; cpu ms: its thread CPU time)")
         print("".join(f"{k:<{widths[k]}}" for k in keys) + head)

@@ -22,6 +22,7 @@ from scipy.spatial.transform import Rotation
 
 from stereohead.heads import makehuman as mh
 from stereohead.heads import textures
+from stereohead.heads.body import Posture, pose_body
 from stereohead.heads.eyes import eye_albedo, fit_sphere, sphere_topology
 from stereohead.heads.glasses import GlassesResolution, glasses_topology, glasses_vertices
 from stereohead.heads.hair import HairResolution, hair_topology, hair_vertices, scalp_frame, style_params
@@ -29,7 +30,9 @@ from stereohead.heads.identity import HeadIdentity
 from stereohead.heads.template import HeadTemplate, base_to_head, head_template
 
 #: Names and order of the parts of every asset.
-PART_NAMES = ("skin", "shirt", "eyes", "hair", "glasses")
+PART_NAMES = ("skin", "shirt", "eyes", "hair", "glasses", "body")
+#: Parts skinned by the skeleton (their vertices are template rows); the others move with the head only.
+SKINNED_PARTS = ("skin", "shirt", "body")
 
 #: Landmarks every asset provides (head frame; "left" = the person's left, +x).
 LANDMARK_NAMES = (
@@ -66,6 +69,7 @@ DETAILS = {
 MATERIALS = {
     "skin": (0.45, 0.35),
     "shirt": (0.85, 0.2),
+    "body": (0.8, 0.25),
     "eyes": (0.05, 0.5),
     "hair": (0.5, 0.35),
     "glasses": (0.25, 0.5),
@@ -149,14 +153,47 @@ class MeshPart:
         return np.divide(n, length, out=np.zeros_like(n), where=length > 1e-20).astype(np.float32)
 
 
+@dataclass(frozen=True)
+class Stature:
+    """Heights that put a person's body on the floor or a seat (metres, head pivot above the support).
+
+    Attributes
+    ----------
+    standing : float
+        Head pivot above the soles, standing upright (:class:`~stereohead.heads.body.Posture` defaults).
+    seated : float
+        Head pivot above the seat, seated with thighs level.
+    """
+
+    standing: float
+    seated: float
+
+
 @dataclass
 class HeadAsset:
-    """A built head: parts (fixed order :data:`PART_NAMES`), landmarks and provenance."""
+    """A built person: parts (fixed order :data:`PART_NAMES`), landmarks, joints and provenance.
+
+    ``joints`` holds the skeleton's bone heads and tails, (2, B, 3), in the head
+    frame at rest; ``stature`` how tall the person stands and sits.
+    """
 
     identity: HeadIdentity
     parts: list
     landmarks: dict
     detail: str
+    joints: np.ndarray
+    stature: Stature
+
+    @property
+    def skeleton(self):
+        """The template's :class:`~stereohead.heads.skeleton.SkeletonTemplate` (shared by all identities)."""
+        return head_template().skeleton
+
+    @property
+    def skin_rows(self) -> dict:
+        """Template rows of the vertices of each skinned part."""
+        t = head_template()
+        return {name: getattr(t, name).src for name in SKINNED_PARTS}
 
     def part(self, name: str) -> MeshPart:
         """The part called ``name``."""
@@ -278,15 +315,34 @@ def build_head(identity: HeadIdentity, detail: str = "full") -> HeadAsset:
     else:
         gl_v = np.tile(hidden.astype(np.float32), (len(gl_uv), 1))
     parts.append(_generated_part("glasses", gl_v, gl_f, gl_uv, textures.glasses_albedo(spec.glasses_tex, identity)))
+    parts.append(_surface_part(t, "body", pos, identity, spec))
 
-    return HeadAsset(identity=identity, parts=parts, landmarks=marks, detail=detail)
+    joints = np.stack(t.skeleton.joints(pos))
+    asset = HeadAsset(identity=identity, parts=parts, landmarks=marks, detail=detail, joints=joints,
+                      stature=Stature(0.0, 0.0))
+    asset.stature = _stature(asset)
+    return asset
+
+
+def _stature(asset: HeadAsset) -> Stature:
+    # Lowest sole point standing; lowest point of the buttocks and thighs seated (y is down).
+    still = PosedHead(vertices=[p.vertices for p in asset.parts], landmarks=asset.landmarks)
+    body = PART_NAMES.index("body")
+    standing = pose_body(asset, still, Posture(), np.eye(3))[body]
+    seated = pose_body(asset, still, Posture("seated", hip_flexion=(90.0, 90.0), knee_flexion=(90.0, 90.0),
+                                             elbow_flexion=(60.0, 60.0)), np.eye(3))[body]
+    sk = asset.skeleton
+    thigh = [sk.index(n) for n in ("pelvis", "thigh_l", "thigh_r")]
+    seat_rows = sk.weights[asset.skin_rows["body"]][:, thigh].sum(axis=1) > 0.9
+    return Stature(standing=float(standing[:, 1].max()), seated=float(seated[seat_rows, 1].max()))
 
 
 def _surface_part(t: HeadTemplate, name: str, pos: np.ndarray, identity: HeadIdentity, spec: DetailSpec) -> MeshPart:
     sp = getattr(t, name)
-    size = spec.skin_tex if name == "skin" else spec.shirt_tex
+    size = spec.shirt_tex if name == "shirt" else spec.skin_tex
     bake = textures.surface_bake(name, size)
-    albedo = textures.skin_albedo(bake, identity) if name == "skin" else textures.shirt_albedo(bake, identity)
+    paint = {"skin": textures.skin_albedo, "shirt": textures.shirt_albedo, "body": textures.body_albedo}[name]
+    albedo = paint(bake, identity)
     rough, spec_ = MATERIALS[name]
     return MeshPart(
         name=name,

@@ -1,10 +1,12 @@
-"""The cropped, annotated MakeHuman bust that every identity is built from.
+"""The annotated MakeHuman figure that every identity is built from: a bust and the body below it.
 
 A :class:`HeadTemplate` is computed once per process. It fixes everything that
 must not change between identities: which base-mesh vertices and faces are kept,
-the triangulation and UV seams, the skin/shirt split, the neck blend weights, the
-head mask and the vertex sets that define landmarks. Identities only move the
-vertices (shape targets) and repaint the textures.
+the triangulation and UV seams, the split into the bust (skin and shirt, with its
+own densely mapped face) and the rest of the body, the neck blend weights, the
+skeleton's skinning weights, the head mask and the vertex sets that define
+landmarks. Identities only move the vertices (shape targets) and repaint the
+textures.
 
 UVs: MakeHuman's own, but the face is magnified about twofold in UV space
 (:func:`magnify_uv`) and the charts of the crop are repacked into the unit square
@@ -26,6 +28,7 @@ from functools import lru_cache
 import numpy as np
 
 from stereohead.heads import makehuman as mh
+from stereohead.heads.skeleton import SkeletonTemplate, joint_vertices, skeleton_template
 
 #: Crop of the base mesh, base frame (decimetres, y up): keep body quads that lie
 #: entirely above this height (about 10 cm below the base of the neck, upper chest)...
@@ -134,6 +137,11 @@ class HeadTemplate:
     neutral : (S, 3) float64
         The template figure in its head frame (metres).
     skin, shirt : SurfacePart
+        The bust: skin above the collar, the shirt below it.
+    body : SurfacePart
+        The rest of the figure (torso below the bust, arms, hands, legs, feet), clothed by its texture.
+    skeleton : SkeletonTemplate
+        Bones and skinning weights over these rows.
     eye_sets : tuple of two (k,) int64
         Rows of the left and right eyeball helpers (person's left first).
     pivot_set : (8,) int64
@@ -150,6 +158,8 @@ class HeadTemplate:
     neutral: np.ndarray
     skin: SurfacePart
     shirt: SurfacePart
+    body: SurfacePart
+    skeleton: SkeletonTemplate
     eye_sets: tuple
     pivot_set: np.ndarray
     landmark_sets: dict = field(default_factory=dict)
@@ -289,7 +299,9 @@ def head_template() -> HeadTemplate:
     quads, quad_uv = bm.quads[crop], bm.quad_uv[crop]
     g = bm.vertex_groups
     eye_l, eye_r = g["helper-l-eye"], g["helper-r-eye"]
-    sub_index = np.unique(np.concatenate([quads.ravel(), eye_l, eye_r, g["joint-head"], g["joint-neck"]]))
+    body_quads = bm.group_quads("body") & ~crop
+    sub_index = np.unique(np.concatenate([quads.ravel(), bm.quads[body_quads].ravel(), eye_l, eye_r,
+                                          g["joint-head"], g["joint-neck"], joint_vertices()]))
     lookup = np.full(len(V), -1, dtype=np.int64)
     lookup[sub_index] = np.arange(len(sub_index))
 
@@ -324,7 +336,18 @@ def head_template() -> HeadTemplate:
     shirt_part = _split_part(tri_v_base, tri_t, shirt, lookup, bm.uv, neutral, np.zeros(len(shirt), bool))
     shirt_part = _with_uv(shirt_part, _fit_unit_square(pack_charts(shirt_part.uv, shirt_part.faces)))
 
+    # The rest of the figure: all of it moves with the torso's bones, none with the head.
+    bq, bq_uv = bm.quads[body_quads], bm.quad_uv[body_quads]
+    body_v = np.concatenate([bq[:, [0, 1, 2]], bq[:, [0, 2, 3]]])
+    body_t = np.concatenate([bq_uv[:, [0, 1, 2]], bq_uv[:, [0, 2, 3]]])
+    body_part = _split_part(body_v, body_t, np.ones(len(body_v), bool), lookup, bm.uv, neutral,
+                            np.zeros(len(body_v), bool))
+    body_part = SurfacePart(src=body_part.src, faces=body_part.faces,
+                            uv=_fit_unit_square(pack_charts(body_part.uv, body_part.faces)),
+                            head_weight=np.zeros(len(body_part.src), np.float32), head_faces=body_part.head_faces)
+
     S = len(sub_index)
+    skeleton = skeleton_template(rows, S, trunk_only=neck_blend_weight(neutral) > 0.0)
     regions = {
         "lips_upper": _target_region("mouth/mouth-upperlip-volume-incr", rows, S),
         "lips_lower": _target_region("mouth/mouth-lowerlip-volume-incr", rows, S),
@@ -335,6 +358,7 @@ def head_template() -> HeadTemplate:
         "cheek_r": _target_region("cheek/r-cheek-volume-incr", rows, S),
     }
     regions["lips"] = np.maximum(regions.pop("lips_upper"), regions.pop("lips_lower"))
+    regions.update(_bone_regions(skeleton))
 
     landmarks = _landmark_sets(neutral, rows, g, regions, skin_part)
     for name, lm_rows in landmarks.items():
@@ -347,11 +371,30 @@ def head_template() -> HeadTemplate:
         neutral=neutral,
         skin=skin_part,
         shirt=shirt_part,
+        body=body_part,
+        skeleton=skeleton,
         eye_sets=(rows(eye_l), rows(eye_r)),
         pivot_set=rows(g["joint-head"]),
         landmark_sets=landmarks,
         region_weights=regions,
     )
+
+
+#: Regions of the figure painted by the body texture, as sums of the skinning weights of their bones.
+BONE_REGIONS = {
+    "hands": ("hand", "thumb", "index", "middle", "ring", "pinky"),
+    "forearms": ("lowerarm",),
+    "legs": ("pelvis", "thigh", "calf"),
+    "feet": ("foot", "ball"),
+}
+
+
+def _bone_regions(skeleton: SkeletonTemplate) -> dict[str, np.ndarray]:
+    out = {}
+    for region, prefixes in BONE_REGIONS.items():
+        cols = [b for b, n in enumerate(skeleton.bone_names) if n.split("_")[0] in prefixes]
+        out[region] = skeleton.weights[:, cols].sum(axis=1).astype(np.float32)
+    return out
 
 
 def _landmark_sets(neutral: np.ndarray, rows, groups: dict, regions: dict, skin: SurfacePart) -> dict:

@@ -65,7 +65,7 @@ def template_landmarks() -> dict:
 
 @lru_cache(maxsize=8)
 def surface_bake(part: str, size: int) -> SurfaceBake:
-    """Texel lookup of the template's ``'skin'`` or ``'shirt'`` part at ``size`` x ``size``."""
+    """Texel lookup of the template's ``'skin'``, ``'shirt'`` or ``'body'`` part at ``size`` x ``size``."""
     t = head_template()
     sp: SurfacePart = getattr(t, part)
     tmap = build_texel_map(sp.uv, sp.faces, (size, size))
@@ -213,7 +213,11 @@ def _paint_beard(bake: SurfaceBake, ident: HeadIdentity, rgb: np.ndarray, hair_r
 
 def shirt_albedo(bake: SurfaceBake, ident: HeadIdentity) -> np.ndarray:
     """Fabric texture (weave, folds, optional stripes or checks) as (H, W, 3) linear RGB."""
-    p = bake.pos
+    return bake.tmap.to_image(np.clip(_shirt_rgb(bake.pos, ident), 0.0, 1.0).astype(np.float32))
+
+
+def _shirt_rgb(p: np.ndarray, ident: HeadIdentity) -> np.ndarray:
+    # A function of the template position, so the shirt runs on across the bust's edge into the body.
     seed = ident.texture_seed + 100
     rng = np.random.default_rng([seed, 3])
     col = _rgb(ident.shirt_color)
@@ -227,6 +231,38 @@ def shirt_albedo(bake: SurfaceBake, ident: HeadIdentity) -> np.ndarray:
         if ident.shirt_pattern == "checks":
             stripe = 0.5 * (stripe + smoothstep(-0.2, 0.2, np.sin(2 * np.pi * p[:, 0] / period)))
         rgb = _mix(rgb, alt * np.exp(weave)[:, None], stripe)
+    return rgb
+
+
+#: Trouser colours (linear RGB): denim, dark, grey, khaki, black.
+TROUSER_COLOURS = ((0.05, 0.08, 0.16), (0.03, 0.03, 0.04), (0.18, 0.18, 0.18), (0.32, 0.26, 0.15), (0.015, 0.015, 0.02))
+#: Shoe colours (linear RGB): black, brown, white, grey.
+SHOE_COLOURS = ((0.02, 0.02, 0.02), (0.08, 0.04, 0.02), (0.6, 0.6, 0.58), (0.2, 0.2, 0.21))
+
+
+def body_albedo(bake: SurfaceBake, ident: HeadIdentity) -> np.ndarray:
+    """The body below the bust: the shirt (long or short sleeves), trousers, shoes and bare hands.
+
+    Garments are painted by the skeleton's regions (``hands``, ``forearms``, ``legs``,
+    ``feet``), so they follow each identity's proportions; the clothes are drawn from
+    the identity's texture seed.
+    """
+    p, m = bake.pos, bake.masks
+    seed = ident.texture_seed + 200
+    rng = np.random.default_rng([ident.texture_seed, 61])
+    short_sleeves = bool(rng.uniform() < 0.35)
+    trousers = _rgb(TROUSER_COLOURS[int(rng.integers(len(TROUSER_COLOURS)))]) * rng.uniform(0.8, 1.25)
+    shoes = _rgb(SHOE_COLOURS[int(rng.integers(len(SHOE_COLOURS)))])
+    rgb = _shirt_rgb(p, ident)
+    twill = 0.08 * noise.aniso_noise3(p, (0.004, 0.0008, 0.004), seed + 1) + 0.12 * noise.fbm3(p, 0.05, 2, seed + 2)
+    rgb = _mix(rgb, trousers * np.exp(twill)[:, None], smoothstep(0.35, 0.65, m["legs"]))
+    rgb = _mix(rgb, shoes * np.exp(0.1 * noise.fbm3(p, 0.02, 2, seed + 3))[:, None], smoothstep(0.3, 0.6, m["feet"]))
+    skin = _rgb(skin_base_color(ident.skin_tone, ident.skin_redness)) * np.exp(
+        0.08 * noise.fbm3(p, 0.01, 2, seed + 4))[:, None]
+    bare = smoothstep(0.3, 0.6, m["hands"])
+    if short_sleeves:
+        bare = np.maximum(bare, smoothstep(0.2, 0.5, m["forearms"]))
+    rgb = _mix(rgb, skin, bare)
     return bake.tmap.to_image(np.clip(rgb, 0.0, 1.0).astype(np.float32))
 
 

@@ -23,6 +23,8 @@ from stereohead.scenes.poses import PoseRanges
 from stereohead.scenes.scenario import SCENARIOS
 
 SAMPLERS = ("random", "grid", "sequence")
+#: What of a person is rendered: the whole figure, or the head-and-shoulders bust of earlier versions.
+BODIES = ("whole", "bust")
 DETAILS = ("full", "test")
 #: Fields a rig file sets (the camera geometry).
 RIG_FILE_FIELDS = ("resolution", "baseline", "rig_orientation", "focal_length_mm", "sensor_width_mm")
@@ -78,6 +80,8 @@ class RenderConfig:
     camera_height: float | None = None
     camera_tilt: float | None = None
     head_detail: str = "full"
+    body: str = "whole"
+    hands_near_face: float = 0.15  # share of samples with one hand at the face (whole bodies only)
     lighting_file: str | None = None
     variant: str | None = None
     spectral: bool = False
@@ -116,6 +120,10 @@ class RenderConfig:
             raise ValueError(f"identities must be a range lo:hi with 0 <= lo < hi, got {lo}:{hi}")
         if self.sampler not in SAMPLERS:
             raise ValueError(f"sampler must be one of {', '.join(SAMPLERS)}, not {self.sampler!r}")
+        if self.body not in BODIES:
+            raise ValueError(f"body must be one of {', '.join(BODIES)}, not {self.body!r}")
+        if not 0.0 <= self.hands_near_face <= 1.0:
+            raise ValueError(f"hands_near_face must be in [0, 1], got {self.hands_near_face}")
         if self.head_detail not in DETAILS:
             raise ValueError(f"head_detail must be one of {', '.join(DETAILS)}, not {self.head_detail!r}")
         if not self.lux or any(not (0.1 <= x <= 100000) for x in self.lux):

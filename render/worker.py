@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from stereohead.heads.assemble import LANDMARK_NAMES, pose_head
+from stereohead.data.renders import CLASS_BACKGROUND, CLASS_BODY, CLASS_HEAD
+from stereohead.heads.assemble import LANDMARK_NAMES, PART_NAMES, pose_head
+from stereohead.heads.body import NECK_YAW_LIMIT_DEG, body_turn, pose_body, sample_posture, settle_feet
 from stereohead.heads.cache import cached_head
 from stereohead.render.config import RenderConfig
 from stereohead.render.recipe import SampleSpec, rng_for
@@ -29,7 +31,15 @@ from stereohead.scenes.room import room_meshes
 from stereohead.scenes.scenario import RigOptions, sample_setup
 from stereohead.scenes.textures import room_textures
 
-_SETUP_STREAM, _LIGHT_STREAM = 201, 203
+_SETUP_STREAM, _LIGHT_STREAM, _POSTURE_STREAM = 201, 203, 207
+
+
+def head_yaw(camera_position: np.ndarray, head_pivot: np.ndarray, R_world_head: np.ndarray) -> float:
+    """Yaw of the face about the vertical, degrees, relative to facing the camera (counter-clockwise from above > 0)."""
+    to_camera = np.asarray(camera_position, float) - np.asarray(head_pivot, float)
+    face = R_world_head @ np.array([0.0, 0.0, -1.0])
+    a = np.arctan2(face[1], face[0]) - np.arctan2(to_camera[1], to_camera[0])
+    return float(np.degrees((a + np.pi) % (2 * np.pi) - np.pi))
 
 
 def body_to_world(camera_position: np.ndarray, head_pivot: np.ndarray, body_yaw_deg: float) -> np.ndarray:
@@ -109,6 +119,8 @@ class SampleLayout:
         Per surface name, the key its texture is cached under.
     head_faces : list of (F_k,) bool
         Per surface, the triangles that count as head for the mask.
+    person_surfaces : int
+        The first this many surfaces are the person (the rest is the room).
     emitters : list of Emitter
     left_to_world, right_to_world : (4, 4) float
         Camera poses.
@@ -116,16 +128,20 @@ class SampleLayout:
         The head's landmarks (order of ``LANDMARK_NAMES``).
     placement : Placement
         The scenario's placement of camera and person.
+    posture : dict or None
+        The body's posture (:meth:`Posture.record`), None for a bust.
     """
 
     surfaces: list
     texture_keys: dict
     head_faces: list
+    person_surfaces: int
     emitters: list
     left_to_world: np.ndarray
     right_to_world: np.ndarray
     landmarks_world: np.ndarray
     placement: object
+    posture: dict | None = None
 
 
 @dataclass
@@ -174,26 +190,50 @@ class Worker:
 
     def layout(self, spec: SampleSpec) -> SampleLayout:
         """Geometry of a sample in world coordinates (:class:`SampleLayout`)."""
+        asset = self._head(spec.identity)
+        whole = self.config.body == "whole"
+        stature = (asset.stature.standing, asset.stature.seated) if whole else None
         room, placement = sample_setup(spec.scenario, rng_for(spec.scene_seed, 0, _SETUP_STREAM), self.rig_options,
-                                       self.rig)
+                                       self.rig, stature=stature)
         rng_light = rng_for(spec.scene_seed, 0, _LIGHT_STREAM)
         left_to_world = placement.camera_to_world
         right_to_world = second_camera_to_world(left_to_world, self.rig)
         camera_position = left_to_world[:3, 3]
-
-        asset = self._head(spec.identity)
-        R_world_body = body_to_world(camera_position, placement.head_pivot, placement.body_yaw_deg)
         R_world_head = left_to_world[:3, :3] @ spec.pose.matrix()
-        posed = pose_head(asset, R_world_body.T @ R_world_head)
+        posture = None
+        if whole:
+            # The torso turns as the scenario wants, within what the neck allows: seated people face
+            # their chair's direction, standing ones any way relative to the camera.
+            rng_body = rng_for(spec.scene_seed, 0, _POSTURE_STREAM)
+            posture = sample_posture(placement.seated, rng_body, self.config.hands_near_face)
+            yaw = head_yaw(camera_position, placement.head_pivot, R_world_head)
+            wanted = (placement.body_yaw_deg if placement.seated
+                      else yaw + rng_body.uniform(-NECK_YAW_LIMIT_DEG, NECK_YAW_LIMIT_DEG))
+            placement = replace(placement, body_yaw_deg=body_turn(yaw, wanted))
+        R_world_body = body_to_world(camera_position, placement.head_pivot, placement.body_yaw_deg)
+        R_body_head = R_world_body.T @ R_world_head
+        posed = pose_head(asset, R_body_head)
+        if whole:
+            if placement.seated:
+                posture = settle_feet(asset, posture, float(placement.head_pivot[2]))
+            vertices = pose_body(asset, posed, posture, R_body_head)
+            if not placement.seated:  # a stride lifts the pivot a little: the lower sole goes to the floor
+                sole = float(vertices[PART_NAMES.index("body")][:, 1].max())
+                placement = replace(placement, head_pivot=placement.head_pivot + [0.0, 0.0, sole - stature[0]])
+        else:  # the bust of earlier versions: the rest of the body folded away inside the neck
+            vertices = list(posed.vertices)
+            body = PART_NAMES.index("body")
+            vertices[body] = np.zeros_like(vertices[body])
         pivot = np.asarray(placement.head_pivot, np.float64)
         surfaces, texture_keys, head_faces = [], {}, []
-        for part, verts in zip(asset.parts, posed.vertices):
+        for part, verts in zip(asset.parts, vertices):
             world = (verts.astype(np.float64) @ R_world_body.T + pivot).astype(np.float32)
             normals = (part.vertex_normals(verts) @ R_world_body.T).astype(np.float32)
             surfaces.append(Surface(part.name, world, part.faces, part.mitsuba_texcoords(), part.albedo,
                                     part.roughness, part.specular, normals=normals, twosided=True))
             texture_keys[part.name] = ("head", spec.identity, part.name)
             head_faces.append(np.asarray(part.head_faces, bool))
+        person_surfaces = len(surfaces)
         for piece in room_meshes(room, placement):
             surfaces.append(Surface(piece.name, piece.vertices, piece.faces, piece.uv, self._textures[piece.material],
                                     roughness=0.8, specular=0.2, tint=tuple(float(t) for t in piece.tint)))
@@ -204,8 +244,9 @@ class Worker:
         head_world = landmarks_world[LANDMARK_NAMES.index("head_centre")]
         lights = build_lights(self.presets[spec.lighting], spec.lux, room, head_world, camera_position, rng_light)
         emitters = emitters_for(lights, face_point(head_world, camera_position)[0])
-        return SampleLayout(surfaces, texture_keys, head_faces, emitters, left_to_world, right_to_world,
-                            landmarks_world, placement)
+        return SampleLayout(surfaces, texture_keys, head_faces, person_surfaces, emitters, left_to_world,
+                            right_to_world, landmarks_world, placement,
+                            posture.record() if posture is not None else None)
 
     def _scene_for(self, surfaces: list[Surface], lights: list[Emitter]) -> StereoScene:
         """The loaded scene for this mesh layout and light count (loaded on first use)."""
@@ -236,11 +277,13 @@ class Worker:
             if faces.any():
                 here = surface == k
                 mask[here] = faces[triangle[here]]
+        classes = np.where(mask, CLASS_HEAD, np.where((surface >= 0) & (surface < layout.person_surfaces),
+                                                      CLASS_BODY, CLASS_BACKGROUND)).astype(np.uint8)
         left, right, exposure = capture_pair(left_lin, right_lin, self.sensor, np.random.default_rng(spec.noise_seed))
         world_to_cam = np.linalg.inv(left_to_world)
         lm_cam = layout.landmarks_world @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
         sample = {
-            "left": left, "right": right, "depth": depth, "mask": mask,
+            "left": left, "right": right, "depth": depth, "mask": mask, "classes": classes,
             "pose": spec.pose.as_array().astype(np.float32),
             "landmarks_3d": lm_cam.astype(np.float32),
             "landmarks_2d": self.rig.project(lm_cam).astype(np.float32),
@@ -250,6 +293,7 @@ class Worker:
                 "exposure_s": exposure.exposure_s, "gain": exposure.gain, "metered_luminance": exposure.mean_luminance,
                 "distance": float(placement.distance), "head_pivot": [float(x) for x in placement.head_pivot],
                 "body_yaw_deg": float(placement.body_yaw_deg), "camera_to_world": left_to_world.round(6).tolist(),
+                "body": self.config.body, "posture": layout.posture,
             },
         }
         t3 = time.perf_counter()

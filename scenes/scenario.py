@@ -28,7 +28,7 @@ import numpy as np
 from stereohead.pose import Pose
 from stereohead.rig import StereoRig
 from stereohead.scenes.frames import forward_from_yaw_tilt, rig_pose, rot_z, world_to_camera, yaw_tilt_from_forward
-from stereohead.scenes.room import Room, nominal_room, sample_room
+from stereohead.scenes.room import SEAT_HEIGHT, Room, nominal_room, sample_room
 
 SCENARIOS = ("portrait", "robot", "studio")
 
@@ -155,29 +155,38 @@ def _aim(cam: np.ndarray, pivot: np.ndarray, yaw_jitter: float, tilt_jitter: flo
     return rig_pose(cam, yaw, tilt)
 
 
-def _portrait(room: Room, opts: RigOptions, rig: StereoRig, rng: np.random.Generator):
+def _pivot_height(drawn: float, seated: bool, stature: tuple[float, float] | None) -> float:
+    """The head pivot's height: the person's own (standing, or on the seat) when known, else the drawn one."""
+    if stature is None:
+        return drawn
+    return SEAT_HEIGHT + stature[1] if seated else stature[0]
+
+
+def _portrait(room: Room, opts: RigOptions, rig: StereoRig, rng: np.random.Generator, stature):
     h = opts.camera_height if opts.camera_height is not None else rng.uniform(1.1, 1.3)
     cam = np.array([room.width / 2 + rng.uniform(-0.4, 0.4), rng.uniform(0.3, 0.8), h])
-    pivot = _at(cam, rng.uniform(1.7, 2.3), rng.uniform(1.05, 1.25), rng.uniform(-6.0, 6.0))
+    pivot = _at(cam, rng.uniform(1.7, 2.3), _pivot_height(rng.uniform(1.05, 1.25), True, stature),
+                rng.uniform(-6.0, 6.0))
     return _aim(cam, pivot, 3.0, 2.0, opts, rng), pivot, float(np.clip(rng.normal(0, 8), -20, 20)), True
 
 
-def _robot(room: Room, opts: RigOptions, rig: StereoRig, rng: np.random.Generator):
+def _robot(room: Room, opts: RigOptions, rig: StereoRig, rng: np.random.Generator, stature):
     h = opts.camera_height if opts.camera_height is not None else rng.uniform(1.2, 1.5)
     cam = np.array([room.width / 2 + rng.uniform(-1.0, 1.0), rng.uniform(0.4, 1.2), h])
     yaw = rng.uniform(-15.0, 15.0)
     tilt = opts.tilt_deg if opts.tilt_deg is not None else rng.uniform(-8.0, 3.0)
     T = rig_pose(cam, yaw, tilt)
     half_fov = np.degrees(np.arctan2(rig.width / 2, rig.fx))
-    pivot = _at(cam, rng.uniform(2.5, 4.5), rng.uniform(1.45, 1.75), yaw + rng.uniform(-half_fov, half_fov))
+    pivot = _at(cam, rng.uniform(2.5, 4.5), _pivot_height(rng.uniform(1.45, 1.75), False, stature),
+                yaw + rng.uniform(-half_fov, half_fov))
     return T, pivot, float(rng.uniform(-30.0, 30.0)), False
 
 
-def _studio(room: Room, opts: RigOptions, rig: StereoRig, rng: np.random.Generator):
+def _studio(room: Room, opts: RigOptions, rig: StereoRig, rng: np.random.Generator, stature):
     h = opts.camera_height if opts.camera_height is not None else 1.8
     cam = np.array([room.width / 2 + rng.uniform(-0.3, 0.3), 0.06, h])
     seated = bool(rng.uniform() < 0.4)
-    pivot_z = rng.uniform(1.05, 1.25) if seated else rng.uniform(1.45, 1.75)
+    pivot_z = _pivot_height(rng.uniform(1.05, 1.25) if seated else rng.uniform(1.45, 1.75), seated, stature)
     pivot = _at(cam, rng.uniform(1.5, 4.0), pivot_z, rng.uniform(-12.0, 12.0))
     # A wall camera above head height is always tilted down (>= 2 deg), even for tall people far away.
     return _aim(cam, pivot, 6.0, 3.0, opts, rng, min_tilt=2.0), pivot, float(rng.uniform(-20.0, 20.0)), seated
@@ -189,7 +198,8 @@ DISTANCE_RANGES = {"portrait": (1.7, 2.3), "robot": (2.5, 4.5), "studio": (1.5, 
 
 
 def sample_placement(scenario: str, rig_options: RigOptions | dict | None, rng: np.random.Generator, *,
-                     room: Room | None = None, rig: StereoRig | None = None, max_tries: int = 1000) -> Placement:
+                     room: Room | None = None, rig: StereoRig | None = None, max_tries: int = 1000,
+                     stature: tuple[float, float] | None = None) -> Placement:
     """Sample camera pose and person position for ``scenario``.
 
     Rejection sampling: a draw is kept when the camera is inside the room, the
@@ -208,6 +218,10 @@ def sample_placement(scenario: str, rig_options: RigOptions | dict | None, rng: 
     rig : StereoRig, optional
         Intrinsics that decide what is "in the image"; default ``StereoRig.from_fov()``.
     max_tries : int
+    stature : (standing, seated), optional
+        The person's head pivot above the floor when standing and above the seat when
+        seated (m): a whole body then stands on the floor or sits on the chair. None
+        draws the pivot's height from the scenario's range (a bust, which floats).
 
     Raises
     ------
@@ -223,7 +237,7 @@ def sample_placement(scenario: str, rig_options: RigOptions | dict | None, rng: 
         raise ValueError(f"room was sampled for scenario {room.scenario!r}, not {scenario!r}")
     rig = rig if rig is not None else StereoRig.from_fov()
     for _ in range(max_tries):
-        T, pivot, body_yaw, seated = _SAMPLERS[scenario](room, opts, rig, rng)
+        T, pivot, body_yaw, seated = _SAMPLERS[scenario](room, opts, rig, rng, stature)
         cam = T[:3, 3]
         if (room.contains(cam, 0.05) and room.in_person_zone(pivot)
                 and room.contains(pivot + [0.0, 0.0, HEAD_CENTER_ABOVE_PIVOT + HEAD_RADIUS], 0.05)
@@ -234,7 +248,7 @@ def sample_placement(scenario: str, rig_options: RigOptions | dict | None, rng: 
 
 
 def sample_setup(scenario: str, rng: np.random.Generator, rig_options: RigOptions | dict | None = None,
-                 rig: StereoRig | None = None) -> tuple[Room, Placement]:
-    """A room and a placement in it, drawn from one generator (room first)."""
+                 rig: StereoRig | None = None, stature: tuple[float, float] | None = None) -> tuple[Room, Placement]:
+    """A room and a placement in it, drawn from one generator (room first); see :func:`sample_placement`."""
     room = sample_room(scenario, rng)
-    return room, sample_placement(scenario, rig_options, rng, room=room, rig=rig)
+    return room, sample_placement(scenario, rig_options, rng, room=room, rig=rig, stature=stature)

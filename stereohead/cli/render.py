@@ -33,6 +33,9 @@ RENDER_FLAGS = {
     "--camera-height": ("camera_height", "camera height above the floor in metres (default: the scenario's)"),
     "--camera-tilt": ("camera_tilt", "camera tilt in degrees, > 0 looks down (default: the scenario's)"),
     "--head-detail": ("head_detail", "head model detail: full or test (small, fast)"),
+    "--body": ("body", "whole: the whole person, seated or standing (default); bust: head and shoulders only"),
+    "--hands-near-face": ("hands_near_face", "share of samples with one hand at the face (chin, ear, cheek, "
+                                             "hair); 0 turns it off (default 0.15)"),
     "--lighting-file": ("lighting_file", "TOML file with extra or overriding lighting presets"),
     "--variant": ("variant", "Mitsuba variant (default: cuda_ad_rgb on a GPU, else llvm_ad_rgb)"),
     "--shard-size": ("shard_size", "samples per shard file"),
@@ -48,7 +51,7 @@ RENDER_FLAGS = {
 _INT_FIELDS = {"seed", "spp", "max_depth", "emitter_samples", "sequence_length", "shard_size", "workers", "threads"}
 
 
-_FLOAT_FIELDS = {"baseline", "focal_length_mm", "sensor_width_mm", "camera_height", "camera_tilt"}
+_FLOAT_FIELDS = {"baseline", "focal_length_mm", "sensor_width_mm", "camera_height", "camera_tilt", "hands_near_face"}
 
 
 def _add_render(sub) -> None:

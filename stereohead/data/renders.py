@@ -79,7 +79,8 @@ from stereohead.rig import StereoRig
 
 __all__ = [
     "FORMAT", "FORMAT_VERSION", "SAMPLE_FIELDS", "ENCODINGS",
-    "head_box_from_mask", "write_shard", "read_shard",
+    "head_box_from_mask", "classes_from_mask", "CLASS_BACKGROUND", "CLASS_HEAD", "CLASS_BODY",
+    "CLASS_UNLABELLED", "write_shard", "read_shard",
     "DatasetWriter", "open_dataset", "RenderDataset", "Sample",
 ]
 
@@ -100,6 +101,11 @@ SAMPLE_FIELDS: dict[str, dict[str, Any]] = {
                      "StereoRig.depth_to_disparity"},
     "mask": {"dtype": "bool", "shape": ["H", "W"], "stored": "|b1",
              "doc": "head pixels in the left image (bool, or integers 0/1)"},
+    "classes": {"dtype": "uint8", "shape": ["H", "W"], "stored": "|u1", "optional": True,
+                "doc": "per-pixel class of the left image: 0 background, 1 head (hair, eyes and glasses "
+                       "included; equals mask), 2 body (neck below the head, arms, hands, clothes), "
+                       "255 unlabelled; default (and in datasets written before it): 1 on the mask, "
+                       "255 elsewhere"},
     "pose": {"dtype": "float32", "shape": [3], "stored": "<f4",
              "doc": "head pose pan, tilt, roll in degrees (stereohead.pose convention)"},
     "landmarks_3d": {"dtype": "float32", "shape": ["L", 3], "stored": "<f4",
@@ -147,6 +153,30 @@ def head_box_from_mask(mask: np.ndarray) -> np.ndarray:
     return np.array([cols[0], rows[0], cols[-1] + 1, rows[-1] + 1], dtype=np.int32)
 
 
+#: Values of the class image (``classes``).
+CLASS_BACKGROUND, CLASS_HEAD, CLASS_BODY, CLASS_UNLABELLED = 0, 1, 2, 255
+
+
+def classes_from_mask(mask: np.ndarray) -> np.ndarray:
+    """The class image that a head mask alone gives: head where the mask is, unlabelled elsewhere."""
+    return np.where(mask, CLASS_HEAD, CLASS_UNLABELLED).astype(np.uint8)
+
+
+def _classes(value, mask: np.ndarray, pos: int) -> np.ndarray:
+    if value is None:
+        return classes_from_mask(mask)
+    classes = np.asarray(value)
+    if classes.shape != mask.shape or classes.dtype.kind not in "ui":
+        raise ValueError(f"sample {pos}: classes must be an integer array of shape {mask.shape}, "
+                         f"got {classes.dtype} {classes.shape}")
+    known = np.isin(classes, (CLASS_BACKGROUND, CLASS_HEAD, CLASS_BODY, CLASS_UNLABELLED))
+    if not known.all():
+        raise ValueError(f"sample {pos}: classes holds values other than 0, 1, 2 and 255")
+    if not np.array_equal(classes == CLASS_HEAD, mask):
+        raise ValueError(f"sample {pos}: classes == 1 must be exactly the head mask")
+    return classes.astype(np.uint8)
+
+
 def package_versions() -> dict[str, str | None]:
     """Versions that can change the bytes of a dataset (python, numpy, zlib, renderer)."""
     return storage.package_versions("mitsuba", "drjit")
@@ -180,6 +210,7 @@ def _sample_columns(samples: list[dict], height: int, width: int, n_landmarks: i
         cols["right"].append(_as_array(sample["right"], "right", (height, width, 3), "u8"))
         cols["depth"].append(_as_array(sample["depth"], "depth", (height, width), "float"))
         cols["mask"].append(mask)
+        cols["classes"].append(_classes(sample.get("classes"), mask, pos))
         cols["pose"].append(_as_array(sample["pose"], "pose", (3,), "float"))
         cols["landmarks_3d"].append(_as_array(sample["landmarks_3d"], "landmarks_3d", (n_landmarks, 3), "float"))
         cols["landmarks_2d"].append(_as_array(sample["landmarks_2d"], "landmarks_2d", (n_landmarks, 2), "float"))
@@ -378,6 +409,8 @@ class Sample(PoseAngles):
         ``rig.depth_to_disparity(depth)`` in pixels, NaN where no surface.
     mask : (H, W) bool
         Head pixels.
+    classes : (H, W) uint8
+        Background 0, head 1 (= ``mask``), body 2, unlabelled 255 (see ``SAMPLE_FIELDS``).
     pose : (3,) float32
         Pan, tilt, roll in degrees (also as :attr:`pan`, :attr:`tilt`, :attr:`roll`).
     landmarks_3d : (L, 3) float32
@@ -400,6 +433,7 @@ class Sample(PoseAngles):
     depth: np.ndarray
     disparity: np.ndarray
     mask: np.ndarray
+    classes: np.ndarray
     pose: np.ndarray
     landmarks_3d: np.ndarray
     landmarks_2d: np.ndarray
@@ -455,7 +489,9 @@ class RenderDataset(ShardedReader):
         disparity = self.rig.depth_to_disparity(depth).astype(np.float32)
         return Sample(
             index=i, left=a["left"][j].copy(), right=a["right"][j].copy(), depth=depth,
-            disparity=disparity, mask=a["mask"][j].copy(), pose=a["pose"][j].copy(),
+            disparity=disparity, mask=a["mask"][j].copy(),
+            classes=a["classes"][j].copy() if "classes" in a else classes_from_mask(a["mask"][j]),
+            pose=a["pose"][j].copy(),
             landmarks_3d=a["landmarks_3d"][j].copy(), landmarks_2d=a["landmarks_2d"][j].copy(),
             landmark_names=self.landmark_names, identity=int(a["identity"][j]),
             lighting=str(a["lighting"][j]), lux=float(a["lux"][j]), scenario=str(a["scenario"][j]),

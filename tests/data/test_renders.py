@@ -269,3 +269,24 @@ def test_an_unset_setting_added_later_is_no_difference():
     assert differences(old, {"settings": {"spp": 16, "rig_file": {"format": "stereohead-rig"}}}, "m") == \
         ['m.settings.rig_file: <missing> vs {"format": "stereohead-rig"}']
     assert differences({"settings": {"spp": 16, "x": None}}, old, "m") == ["m.settings.x: null vs <missing>"]
+
+
+def test_class_image_round_trips_and_must_agree_with_the_mask(tmp_path):
+    path = tmp_path / "ds"
+    writer = DatasetWriter(path, SETTINGS, RIG, n=4, shard_size=SHARD, extra_meta=EXTRA)
+    samples = [make_sample(7, i) for i in range(4)]
+    for s in samples[:2]:
+        s["classes"] = np.where(s["mask"], 1, np.where(s["depth"] < 2.0, 2, 0)).astype(np.uint8)
+    bad = [dict(s) for s in samples]
+    bad[0]["classes"] = np.zeros((H, W), np.uint8)  # no head where the mask has one
+    with pytest.raises(ValueError, match="head mask"):
+        write_shard(path, 0, 0, 4, bad)
+    bad[0]["classes"] = np.full((H, W), 7, np.uint8)
+    with pytest.raises(ValueError, match="other than"):
+        write_shard(path, 0, 0, 4, bad)
+    writer.record_shard(write_shard(path, 0, 0, 4, samples))
+    writer.close()
+    ds = open_dataset(path)
+    assert np.array_equal(ds[0].classes, samples[0]["classes"])
+    # a sample written without one: head on the mask, unlabelled elsewhere
+    assert np.array_equal(ds[2].classes, np.where(samples[2]["mask"], 1, 255))

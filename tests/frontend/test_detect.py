@@ -223,6 +223,63 @@ def test_disparity_detector_finds_a_head_whose_mass_reaches_a_farther_top():
     assert det.depth == pytest.approx(2.0, rel=0.03)
 
 
+def _person_map(parts: list[tuple[np.ndarray, float]]) -> DisparityMap:
+    """Disparity of regions (mask, depth in metres) painted in order before a wall at 4 m."""
+    d = np.full((RIG.height, RIG.width), float(RIG.depth_to_disparity(4.0)), np.float32)
+    for mask, depth in parts:
+        d[mask] = np.asarray(RIG.depth_to_disparity(depth), np.float32)[mask] if np.ndim(depth) else (
+            RIG.depth_to_disparity(depth))
+    return DisparityMap(d, np.ones_like(d))
+
+
+def _ellipse(cx: float, cy: float, depth: float) -> np.ndarray:
+    v, u = np.mgrid[0:RIG.height, 0:RIG.width].astype(np.float32)
+    a, b = 16.0 * 2.0 / depth, 20.0 * 2.0 / depth  # a mean head's pixel size at that depth
+    return ((u - cx) / a) ** 2 + ((v - cy) / b) ** 2 <= 1.0
+
+
+def test_disparity_detector_prefers_the_head_to_a_hand_held_out_in_front():
+    # A person at 2 m holds a hand 0.45 m in front of the body, below and beside the head,
+    # over an arm at the hand's depth: the hand passes as a head and is the nearest. The
+    # head, on top of the person, is still the one.
+    v, u = np.mgrid[0:RIG.height, 0:RIG.width].astype(np.float32)
+    cx, cy = 180.0, 80.0
+    head, torso = _ellipse(cx, cy, 2.0), (np.abs(u - cx) <= 35) & (v >= cy + 22)
+    hand, arm = _ellipse(120.0, 150.0, 1.55), (np.abs(u - 120.0) <= 14) & (v >= 170)
+    dmap = _person_map([(head | torso, 2.0), (hand | arm, 1.55)])
+    frame = np.zeros((RIG.height, RIG.width), np.uint8)
+    truth = [cx - 16, cy - 20, cx + 17, cy + 21]
+    det = DisparityHeadDetector(RIG).detect(frame, dmap)
+    assert det.found and box_iou(det.box, truth) >= 0.7 and det.depth == pytest.approx(2.0, rel=0.03)
+    # Without the reach of a hand, the nearest plausible head wins: the hand.
+    near = DisparityHeadDetector(RIG, reach=0.0).detect(frame, dmap)
+    assert near.found and near.depth == pytest.approx(1.55, rel=0.03)
+
+
+def test_disparity_detector_finds_the_head_behind_the_knees_of_a_seated_person():
+    # Seated: the thighs run from the torso (2 m) towards the camera, the knees at the bottom of
+    # the image 1.6 m away, where the floor is as near; the floor ramps back to a shelf 4.5 m
+    # away. It is all one mass whose top is the shelf's, and whose nearest layer is the knees
+    # and the floor in front of them; the head is the top of the nearest two layers together.
+    v, u = np.mgrid[0:RIG.height, 0:RIG.width].astype(np.float32)
+    disp = RIG.depth_to_disparity
+    cx, cy = 180.0, 70.0
+    d = np.zeros(u.shape, np.float32)
+    floor = v >= 170
+    t = (v[floor] - 170) / (RIG.height - 1 - 170)
+    d[floor] = disp(4.5) + (disp(1.6) - disp(4.5)) * t
+    d[(u >= 40) & (u < 110) & (v >= 40) & (v < 172)] = disp(4.5)  # the shelf, standing on the floor
+    thighs = floor & (np.abs(u - cx) <= 38)
+    d[thighs] = disp(2.0 - 0.4 * (v[thighs] - 170) / (RIG.height - 1 - 170))
+    d[_ellipse(cx, cy, 2.0) | ((np.abs(u - cx) <= 35) & (v >= cy + 20) & (v < 170))] = disp(2.0)
+    dmap = DisparityMap(np.where(d > 0, d, np.nan).astype(np.float32), (d > 0).astype(np.float32))
+    detector = DisparityHeadDetector(RIG)
+    n, _, _ = detector.masses(detector.feature_disparity(dmap))
+    assert n == 2  # no feature (label 0) and one mass
+    det = detector.detect(np.zeros((RIG.height, RIG.width), np.uint8), dmap)
+    assert det.found and box_iou(det.box, [cx - 16, cy - 20, cx + 17, cy + 21]) >= 0.7
+
+
 def test_disparity_detector_rejects_implausible_sizes(scene):
     detector = DisparityHeadDetector(RIG)
     two_metres = float(RIG.depth_to_disparity(2.0))

@@ -131,7 +131,8 @@ class DisparityHeadDetector:
     that band, height from the head-size model at that depth -> the tests of
     :meth:`plausible` -> of the plausible heads, those standing clearly in front
     of their surroundings (``clear_farther``) first; of those the nearest (the
-    user in front hides the room), the topmost of those within ``depth_tier`` of it.
+    user in front hides the room), the topmost of those within ``depth_tier`` or
+    ``reach`` of it (a hand or a knee held out in front of the head is nearer).
 
     Parameters
     ----------
@@ -181,6 +182,10 @@ class DisparityHeadDetector:
     depth_tier : float
         Of the plausible heads, those within this relative depth of the nearest
         compete, and the topmost wins.
+    reach : float
+        ...or within this many metres behind the nearest, if that is more: a hand,
+        an arm or a knee a person holds out in front of the head (seated, a phone, a
+        gesture) is nearer than the head by up to about this much.
     clear_farther : float
         Plausible heads with at least this share of farther surroundings (or too
         few to measure) are preferred to the other plausible ones, whatever their
@@ -204,7 +209,7 @@ class DisparityHeadDetector:
                  min_surround: int = 20, min_body: float = 0.15, height_factor: float = 1.0,
                  jump_window: int = 7, depth_tier: float = 0.1, max_depth: float = 5.0,
                  min_crown: float = 0.5, body_depth: float = 0.25, column_share: float = 0.2,
-                 clear_farther: float = 0.9):
+                 clear_farther: float = 0.9, reach: float = 0.6):
         if not isinstance(rig, StereoRig):
             raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")
         if not isinstance(size_model, HeadSizeModel):
@@ -219,7 +224,7 @@ class DisparityHeadDetector:
                             ("max_depth", max_depth), ("body_depth", body_depth)):
             if not (value > 0):
                 raise ValueError(f"{name} must be positive, not {value!r}")
-        for name, value in (("pixel_error", pixel_error), ("depth_tier", depth_tier),
+        for name, value in (("pixel_error", pixel_error), ("depth_tier", depth_tier), ("reach", reach),
                             ("min_surround", min_surround)):
             if not (value >= 0):
                 raise ValueError(f"{name} must be >= 0, not {value!r}")
@@ -246,6 +251,7 @@ class DisparityHeadDetector:
         self.clear_farther = float(clear_farther)
         self.height_factor = float(height_factor)
         self.depth_tier = float(depth_tier)
+        self.reach = float(reach)
         self.max_depth = float(max_depth)
         # Masses smaller than a third of the box of the smallest head at the far end of the
         # working space cannot hold one.
@@ -476,28 +482,37 @@ class DisparityHeadDetector:
         limit = math.inf
         for label in big:
             c = self.candidate(labels, stats, disparity, int(label), region, beyond=limit)
+            found = []
             if c is not None and not self.plausible(c):
                 # A mass can join things at very different depths over a smooth ramp: a seated
                 # person, the chair, the floor and, along it, the shelf behind, whose top is then
-                # the mass's top. The head is the top of the mass's nearest layer.
-                layer = self._near_layer(labels, stats, disparity, int(label))
-                if layer is not None:
-                    stats = layer[1]
-                    c = self.candidate(labels, stats, disparity, layer[0], region, beyond=limit) or c
-            if c is None:
-                continue
-            if prune and self.plausible(c) and self._clear(c):
-                limit = min(limit, c.depth * (1.0 + self.depth_tier))
-            yield c
+                # the mass's top; and a whole person's knees or hands stand nearer than the head.
+                # The head is the top of one of the mass's near layers: the nearest, or the
+                # nearest two or three together (knees, then the torso and head behind them).
+                for new_label, stats in self._near_layers(labels, stats, disparity, int(label)):
+                    layer_c = self.candidate(labels, stats, disparity, new_label, region, beyond=limit)
+                    if layer_c is not None:
+                        found.append(layer_c)
+                        if self.plausible(layer_c):
+                            break
+            found = found or ([c] if c is not None else [])
+            for c in found:
+                if prune and self.plausible(c) and self._clear(c):
+                    limit = min(limit, self._tier(c.depth))
+                yield c
 
-    def _near_layer(self, labels: np.ndarray, stats: np.ndarray, disparity: np.ndarray,
-                    label: int) -> tuple[int, np.ndarray] | None:
-        """The largest connected part of mass ``label``'s nearest layer, as a new label.
+    def _tier(self, depth: float) -> float:
+        """Farthest depth that competes with a plausible head at ``depth`` (see ``depth_tier`` and ``reach``)."""
+        return depth + max(depth * self.depth_tier, self.reach)
 
-        The layer is the mass's pixels within twice ``jump`` of its nearest
-        disparity (98th percentile). Returns the new label, written into
-        ``labels``, and ``stats`` with its row appended; None when the layer is
-        the whole mass or too small to hold a head.
+    def _near_layers(self, labels: np.ndarray, stats: np.ndarray, disparity: np.ndarray,
+                     label: int, count: int = 3):
+        """Yield the largest connected part of mass ``label``'s nearest layers, each as a new label.
+
+        Layer k holds the mass's pixels within ``(1 - 2 jump) ** (k + 1)`` of its
+        nearest disparity (98th percentile), so each holds the one before. Yields the
+        new label, written into ``labels``, and ``stats`` with its row appended; stops
+        when a layer is the whole mass or too small to hold a head.
         """
         x, y, w, h, area = (int(v) for v in stats[label])
         sub = labels[y:y + h, x:x + w] == label
@@ -505,17 +520,20 @@ class DisparityHeadDetector:
         values = d[sub]
         k = int(0.98 * (values.size - 1))
         near = float(np.partition(values, k)[k])
-        layer = (sub & (d >= near * (1.0 - 2.0 * self.jump))).view(np.uint8)
-        if int(layer.sum()) >= area or int(layer.sum()) < self.min_mass:
-            return None
-        _, parts, part_stats, _ = cv2.connectedComponentsWithStats(layer, 8, cv2.CV_32S)
-        largest = 1 + int(np.argmax(part_stats[1:, cv2.CC_STAT_AREA]))
-        new = stats.shape[0]
-        labels[y:y + h, x:x + w][parts == largest] = new
-        row = part_stats[largest].copy()
-        row[cv2.CC_STAT_LEFT] += x
-        row[cv2.CC_STAT_TOP] += y
-        return new, np.vstack([stats, row[None, :].astype(stats.dtype)])
+        for step in range(1, count + 1):
+            layer = (sub & (d >= near * (1.0 - 2.0 * self.jump) ** step)).view(np.uint8)
+            size = int(layer.sum())
+            if size >= area or size < self.min_mass:
+                return
+            _, parts, part_stats, _ = cv2.connectedComponentsWithStats(layer, 8, cv2.CV_32S)
+            largest = 1 + int(np.argmax(part_stats[1:, cv2.CC_STAT_AREA]))
+            new = stats.shape[0]
+            labels[y:y + h, x:x + w][parts == largest] = new
+            row = part_stats[largest].copy()
+            row[cv2.CC_STAT_LEFT] += x
+            row[cv2.CC_STAT_TOP] += y
+            stats = np.vstack([stats, row[None, :].astype(stats.dtype)])
+            yield new, stats
 
     def detect(self, left_rgb: np.ndarray, dmap: DisparityMap) -> HeadDetection:
         """Find the head in one frame.
@@ -541,10 +559,11 @@ class DisparityHeadDetector:
         # one side). Those come second.
         heads = [c for c in heads if self._clear(c)] or heads
         # The person in front occludes the rest of the room, so the nearest plausible head
-        # is the user's; among heads about as near, the topmost (the paper's scan from the
-        # top), which is the head rather than a shoulder of the same person.
+        # is the user's; among heads about as near, or nearer than it by no more than a hand
+        # or a knee reaches forward, the topmost (the paper's scan from the top), which is
+        # the head rather than a shoulder, a hand or a knee of the same person.
         nearest = min(c.depth for c in heads)
-        best = min((c for c in heads if c.depth <= nearest * (1.0 + self.depth_tier)), key=lambda c: c.box[1])
+        best = min((c for c in heads if c.depth <= self._tier(nearest)), key=lambda c: c.box[1])
         mask = np.zeros(dmap.disparity.shape, bool)
         mask[best.pixels[:, 0], best.pixels[:, 1]] = True
         return HeadDetection(True, best.box, mask, float(best.depth), float(best.log_likelihood), self.name)
