@@ -62,7 +62,7 @@ def main(argv=None) -> None:
             ax.set_title(title, fontsize=8)
             ax.axis("off")
     fig.tight_layout()
-    fig.savefig(args.out, dpi=90)
+    fig.savefig(args.out, dpi=72)
     print(args.out)
 
 

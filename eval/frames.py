@@ -6,7 +6,7 @@ datasets and keeps, per frame, its answer beside the ground truth.
 :func:`summarize_frames` scores that: MAE and RMSE per angle, the paper's
 direction recognition rates (share of pan errors under 10 and 20 deg), the
 detection rate, per group (dataset, lighting, lux, scenario, distance band,
-identity), the Kalman filter on and off with its frame-to-frame jitter on
+identity, a hand at the face or not), the Kalman filter on and off with its frame-to-frame jitter on
 sequences, and speed. Frames without an answer are never dropped: they count
 against the detection rate and as failures in the recognition rates, and MAE is
 over the frames that have an answer (their number is reported beside it).
@@ -32,7 +32,7 @@ __all__ = ["FrameRecords", "run_estimator_on", "summarize_frames", "distance_ban
 IOU_FOUND = 0.5
 #: Distance bands (metres, true head depth) of the breakdown.
 DISTANCE_BANDS = (0.0, 2.5, 3.5, 4.5, math.inf)
-GROUPS = ("dataset", "lighting", "lux", "scenario", "distance", "identity")
+GROUPS = ("dataset", "lighting", "lux", "scenario", "distance", "identity", "hands")
 
 
 def distance_band(depth_m: float) -> str:
@@ -62,6 +62,12 @@ class FrameRecords:
 
     def __len__(self) -> int:
         return len(self.truth)
+
+
+def hands_label(meta: dict) -> str:
+    """``"hand at face"`` for a whole person with a hand at the face, else ``"no hand"``."""
+    posture = meta.get("posture") or {}
+    return "hand at face" if posture.get("gesture") else "no hand"
 
 
 def _head_depth(sample) -> float:
@@ -115,7 +121,7 @@ def run_estimator_on(estimator_for, datasets: Sequence, progress: bool = True) -
                 timings.setdefault(k, []).append(v)
             for g, v in (("dataset", name), ("lighting", s.lighting), ("lux", f"{s.lux:g}"),
                          ("scenario", s.scenario), ("distance", distance_band(_head_depth(s))),
-                         ("identity", str(s.identity))):
+                         ("identity", str(s.identity)), ("hands", hands_label(s.meta))):
                 labels[g].append(v)
             bar.update(1)
     bar.close()

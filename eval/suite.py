@@ -1,8 +1,8 @@
 """The default validation suite: rendered once, cached, of people no default training run sees.
 
 ``stereohead validate MODEL`` without ``--data`` renders these datasets into a
-cache folder (``--suite-dir``, default ``$STEREOHEAD_CACHE/validation-suite-v1``
-or ``~/.cache/stereohead/validation-suite-v1``) and reuses them afterwards: the
+cache folder (``--suite-dir``, default ``$STEREOHEAD_CACHE/validation-suite-v2``
+or ``~/.cache/stereohead/validation-suite-v2``) and reuses them afterwards: the
 renders are deterministic and resumable, so an interrupted first run resumes.
 
 The suite: identities 1000-1019 (training defaults to 0:80; earlier test sets
@@ -18,7 +18,7 @@ from pathlib import Path
 
 __all__ = ["SUITE", "SUITE_VERSION", "default_suite_dir", "render_suite"]
 
-SUITE_VERSION = 1
+SUITE_VERSION = 2  # 2: whole people (1: busts)
 # Small shards, so that a suite still being rendered can already be scored on its complete shards.
 _COMMON = {"identities": "1000:1020", "lighting": "daylight,neon,side-lamp", "lux": "230,110,35", "shard_size": 25}
 #: name -> render settings (the keys of ``stereohead render``'s config).

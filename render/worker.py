@@ -244,9 +244,11 @@ class Worker:
         head_world = landmarks_world[LANDMARK_NAMES.index("head_centre")]
         lights = build_lights(self.presets[spec.lighting], spec.lux, room, head_world, camera_position, rng_light)
         emitters = emitters_for(lights, face_point(head_world, camera_position)[0])
+        record = None
+        if posture is not None:  # the neck's turn: the head's yaw relative to the torso
+            record = {**posture.record(), "neck_yaw_deg": round(yaw - placement.body_yaw_deg, 6)}
         return SampleLayout(surfaces, texture_keys, head_faces, person_surfaces, emitters, left_to_world,
-                            right_to_world, landmarks_world, placement,
-                            posture.record() if posture is not None else None)
+                            right_to_world, landmarks_world, placement, record)
 
     def _scene_for(self, surfaces: list[Surface], lights: list[Emitter]) -> StereoScene:
         """The loaded scene for this mesh layout and light count (loaded on first use)."""

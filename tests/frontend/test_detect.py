@@ -280,6 +280,29 @@ def test_disparity_detector_finds_the_head_behind_the_knees_of_a_seated_person()
     assert det.found and box_iou(det.box, [cx - 16, cy - 20, cx + 17, cy + 21]) >= 0.7
 
 
+def test_disparity_detector_finds_a_person_standing_on_a_floor_that_runs_to_far_walls():
+    # A person 3 m away stands on the floor, which runs back to the walls, 6 m away: one mass
+    # whose mean depth lies beyond a working space of 3.4 m, though the person is inside it.
+    v, u = np.mgrid[0:RIG.height, 0:RIG.width].astype(np.float32)
+    disp = RIG.depth_to_disparity
+    horizon = -60.0  # the floor plane's disparity is k (v - horizon)
+    k = disp(2.2) / (RIG.height - 1 - horizon)
+    d = np.maximum(k * (v - horizon), disp(6.0)).astype(np.float32)  # floor, then the walls
+    feet = horizon + disp(3.0) / k  # the row where the floor is 3 m away
+    cx, cy = 180.0, 60.0
+    person = _ellipse(cx, cy, 3.0) | ((np.abs(u - cx) <= 22) & (v >= cy + 13) & (v <= feet))
+    d[person] = disp(3.0)
+    dmap = DisparityMap(d, np.ones_like(d))
+    detector = DisparityHeadDetector(RIG, max_depth=3.4)
+    n, labels, _ = detector.masses(detector.feature_disparity(dmap))
+    mass = labels[int(cy), int(cx)]
+    assert n == 2 and mass == 1 and np.mean(d[labels == mass]) < disp(3.4)  # one mass, on average too far
+    det = detector.detect(np.zeros((RIG.height, RIG.width), np.uint8), dmap)
+    a, b = 16.0 * 2.0 / 3.0, 20.0 * 2.0 / 3.0
+    assert det.found and box_iou(det.box, [cx - a, cy - b, cx + a + 1, cy + b + 1]) >= 0.6
+    assert det.depth == pytest.approx(3.0, rel=0.03)
+
+
 def test_disparity_detector_rejects_implausible_sizes(scene):
     detector = DisparityHeadDetector(RIG)
     two_metres = float(RIG.depth_to_disparity(2.0))

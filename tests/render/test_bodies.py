@@ -45,6 +45,7 @@ def test_hands_near_face_share_is_the_flag(mi):
     every, _ = _layouts(mi, "studio", 8, hands_near_face=1.0)
     assert all(x.posture["gesture"] is None for x in none)
     assert all(x.posture["gesture"] is not None for x in every)
+    assert all(abs(x.posture["neck_yaw_deg"]) <= 60.0 + 1e-6 for x in none + every)
     bust, _ = _layouts(mi, "studio", 2, body="bust")
     assert all(x.posture is None for x in bust)
 

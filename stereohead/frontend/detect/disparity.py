@@ -315,9 +315,15 @@ class DisparityHeadDetector:
         only used to skip masses that are clearly too small.
         """
         grid_labels = labels[::4, ::4].ravel()
-        sums = np.bincount(grid_labels, weights=disparity[::4, ::4].ravel(), minlength=n)
+        grid_d = disparity[::4, ::4].ravel()
+        sums = np.bincount(grid_labels, weights=grid_d, minlength=n)
         counts = np.bincount(grid_labels, minlength=n)
         mean_d = np.divide(sums, counts, out=np.zeros(n), where=counts > 0)
+        # A mass that the floor joins to the far walls can average beyond the working space
+        # while the person standing on it is well inside: the depth test takes the mass's
+        # nearest part.
+        near_d = np.zeros(n)
+        np.maximum.at(near_d, grid_labels, grid_d)
         rig, model, sig = self.rig, self.size_model, self.max_size_sigma
         # Head size (pixels) per pixel of disparity: f * size / z = f * size * d / (f_d * b).
         per_d = 1.0 / (rig.disparity_focal * rig.baseline)
@@ -325,7 +331,7 @@ class DisparityHeadDetector:
         min_h = rig.fy * max(model.height_mean - sig * model.height_std, 0.02) * per_d * mean_d
         min_d = rig.disparity_focal * rig.baseline / self.max_depth
         # 80 % of the smallest head: the rough depth may be that of a nearer body.
-        ok = ((mean_d >= min_d) & (stats[:, cv2.CC_STAT_WIDTH] >= 0.8 * min_w)
+        ok = ((near_d >= min_d) & (stats[:, cv2.CC_STAT_WIDTH] >= 0.8 * min_w)
               & (stats[:, cv2.CC_STAT_HEIGHT] >= 0.8 * min_h)
               & (stats[:, cv2.CC_STAT_AREA] >= np.maximum(self.min_mass, 0.64 * self.min_fill * min_w * min_h)))
         ok[0] = False
