@@ -11,7 +11,7 @@ import pytest
 from stereohead import Estimator
 from stereohead.cli import main
 from stereohead.data.renders import open_dataset
-from stereohead.eval.frames import FrameRecords, summarize_frames
+from stereohead.eval.frames import GROUPS, FrameRecords, summarize_frames
 from stereohead.eval.gate import Thresholds, check_identities, training_identities, validate_model
 from stereohead.frontend.detect.base import box_iou
 from stereohead.live.outputs import run_estimator
@@ -230,8 +230,7 @@ def test_summary_counts_frames_without_an_answer_as_failures():
                        found=np.array([True, True, False, True]), predicted=np.zeros(4, bool),
                        iou=np.array([0.8, 0.7, 0.0, 0.2]), ms=np.full(4, 10.0),
                        timings={"disparity": np.full(4, 6.0), "network": np.full(4, 4.0)},
-                       labels={g: np.array(["a", "a", "b", "b"]) for g in
-                               ("dataset", "lighting", "lux", "scenario", "distance", "identity")},
+                       labels={g: np.array(["a", "a", "b", "b"]) for g in GROUPS},
                        sequence=np.array([0, 0, 0, 0]), is_sequence=np.ones(4, bool), datasets=["a", "b"])
     m = summarize_frames(rec)
     assert m["n_frames"] == 4 and m["n_answered"] == 3
