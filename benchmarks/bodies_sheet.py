@@ -21,10 +21,17 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from stereohead.data.renders import open_dataset  # noqa: E402
+from stereohead.data.renders import (  # noqa: E402
+    CLASS_BACKGROUND,
+    CLASS_BODY,
+    CLASS_HEAD,
+    CLASS_UNLABELLED,
+    open_dataset,
+)
 
 #: Colours of the class image: background, head, body, unlabelled.
-CLASS_COLOURS = {0: (0.15, 0.15, 0.3), 1: (0.85, 0.2, 0.2), 2: (0.2, 0.7, 0.3), 255: (0.5, 0.5, 0.5)}
+CLASS_COLOURS = {CLASS_BACKGROUND: (0.15, 0.15, 0.3), CLASS_HEAD: (0.85, 0.2, 0.2), CLASS_BODY: (0.2, 0.7, 0.3),
+                 CLASS_UNLABELLED: (0.5, 0.5, 0.5)}
 
 
 def class_rgb(classes: np.ndarray) -> np.ndarray:

@@ -38,7 +38,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from stereohead.data.renders import open_dataset
+from stereohead.data.renders import CLASS_BACKGROUND, CLASS_BODY, CLASS_HEAD, CLASS_UNLABELLED, open_dataset
 from stereohead.frontend.detect import DETECTORS, make_detector
 from stereohead.frontend.detect.base import box_iou
 from stereohead.frontend.stereo import StereoSettings, compute_disparity, search_range
@@ -86,8 +86,8 @@ def score_dataset(path: str, methods: list[str], n: int | None, stereo: dict | N
     return records
 
 
-#: Names of the class image's values (stereohead.data.renders.CLASS_*).
-CLASS_NAMES = {0: "background", 1: "head", 2: "body", 255: "unlabelled"}
+#: Names of the class image's values.
+CLASS_NAMES = {CLASS_BACKGROUND: "background", CLASS_HEAD: "head", CLASS_BODY: "body", CLASS_UNLABELLED: "unlabelled"}
 
 
 def landing(box, classes: np.ndarray) -> str:

@@ -192,8 +192,12 @@ class HeadAsset:
     @property
     def skin_rows(self) -> dict:
         """Template rows of the vertices of each skinned part."""
-        t = head_template()
-        return {name: getattr(t, name).src for name in SKINNED_PARTS}
+        return _skinned_parts()[0]
+
+    @property
+    def skin_weights(self) -> dict:
+        """Skinning weights (N, B) of the vertices of each skinned part (rows of :attr:`skin_rows`)."""
+        return _skinned_parts()[1]
 
     def part(self, name: str) -> MeshPart:
         """The part called ``name``."""
@@ -201,6 +205,14 @@ class HeadAsset:
             if p.name == name:
                 return p
         raise KeyError(name)
+
+
+@lru_cache(maxsize=1)
+def _skinned_parts() -> tuple[dict, dict]:
+    # Shared by every identity: gathered once, not per posed sample.
+    t = head_template()
+    rows = {name: getattr(t, name).src for name in SKINNED_PARTS}
+    return rows, {name: t.skeleton.weights[r] for name, r in rows.items()}
 
 
 @dataclass
@@ -333,7 +345,7 @@ def _stature(asset: HeadAsset) -> Stature:
                                              elbow_flexion=(60.0, 60.0)), np.eye(3))[body]
     sk = asset.skeleton
     thigh = [sk.index(n) for n in ("pelvis", "thigh_l", "thigh_r")]
-    seat_rows = sk.weights[asset.skin_rows["body"]][:, thigh].sum(axis=1) > 0.9
+    seat_rows = asset.skin_weights["body"][:, thigh].sum(axis=1) > 0.9
     return Stature(standing=float(standing[:, 1].max()), seated=float(seated[seat_rows, 1].max()))
 
 

@@ -256,11 +256,6 @@ def pose_body(asset, posed, posture: Posture, head_rotation: np.ndarray) -> list
     sk = asset.skeleton
     rot = bone_rotations(sk, asset.joints[0], asset.joints[1], posture, posed.landmarks, head_rotation)
     R, t = bone_transforms(sk, asset.joints[0], rot)
-    out = []
-    for part, verts in zip(asset.parts, posed.vertices):
-        rows = asset.skin_rows.get(part.name)
-        if rows is None:
-            out.append(verts)
-            continue
-        out.append(skin(verts, sk.weights[rows], R, t).astype(np.float32))
-    return out
+    weights = asset.skin_weights
+    return [skin(verts, weights[part.name], R, t).astype(np.float32) if part.name in weights else verts
+            for part, verts in zip(asset.parts, posed.vertices)]

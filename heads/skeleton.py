@@ -195,9 +195,8 @@ def skin(vertices: np.ndarray, weights: np.ndarray, R: np.ndarray, t: np.ndarray
     """
     v = np.asarray(vertices, np.float64)
     out = v.copy()
-    for b in range(R.shape[0]):
-        if np.allclose(R[b], np.eye(3), atol=0.0) and not t[b].any():
-            continue
+    moved = ~(np.all(R == np.eye(3), axis=(1, 2)) & ~t.any(axis=1))
+    for b in np.flatnonzero(moved):
         w = weights[:, b]
         hit = np.flatnonzero(w > 0)
         if hit.size:
