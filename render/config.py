@@ -20,7 +20,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 from stereohead.scenes.lighting import load_presets
 from stereohead.scenes.poses import PoseRanges
-from stereohead.scenes.scenario import SCENARIOS
+from stereohead.scenes.scenario import DISTANCE_RANGES, SCENARIOS, check_distance
 
 SAMPLERS = ("random", "grid", "sequence")
 #: What of a person is rendered: the whole figure, or the head-and-shoulders bust of earlier versions.
@@ -79,6 +79,8 @@ class RenderConfig:
     rig_file: str | None = None
     camera_height: float | None = None
     camera_tilt: float | None = None
+    # Camera-to-head band in metres for every scenario; None: each scenario's own (DISTANCE_RANGES).
+    distance: tuple[float, float] | None = None
     head_detail: str = "full"
     body: str = "whole"
     hands_near_face: float = 0.15  # share of samples with one hand at the face (whole bodies only)
@@ -147,6 +149,8 @@ class RenderConfig:
             raise ValueError(f"sequence_length must be >= 2, got {self.sequence_length}")
         for name in ("pan", "tilt", "roll"):
             setattr(self, name, _range(getattr(self, name), name))
+        if self.distance is not None:
+            self.distance = check_distance(self.distance)
         PoseRanges(pan=self.pan, tilt=self.tilt, roll=self.roll)  # the convention's domain, naming the angle
         if self.rig_file is not None:
             self._adopt_rig_file()
@@ -180,6 +184,13 @@ class RenderConfig:
         w, h = self.resolution
         return StereoRig.from_lens(w, h, self.focal_length_mm, self.sensor_width_mm, self.baseline,
                                    self.rig_orientation)
+
+    def distance_band(self) -> tuple[float, float]:
+        """The camera-to-head band the data covers, m: ``distance``, else its scenarios' bands together."""
+        if self.distance is not None:
+            return self.distance
+        bands = [DISTANCE_RANGES[s] for s in self.scenario]
+        return min(b[0] for b in bands), max(b[1] for b in bands)
 
     def settings(self) -> dict:
         """The JSON-able settings that define the data (all but the run-only fields)."""
@@ -235,7 +246,7 @@ def _coerce(name: str, value, current):
         return parse_resolution(value)
     if name == "identities" and isinstance(value, str):
         return parse_span(value, int)
-    if name in ("pan", "tilt", "roll") and isinstance(value, str):
+    if name in ("pan", "tilt", "roll", "distance") and isinstance(value, str):
         return parse_span(value, float)
     if name in ("lighting", "scenario") and isinstance(value, str):
         return parse_list(value)

@@ -104,7 +104,12 @@ def auto_expose(left_nits: np.ndarray, model: SensorModel) -> Exposure:
     luma = left_nits @ LUMA
     # A lamp in view is thousands of times brighter than the room: clip what the meter sees at
     # a few times the median so that a few such pixels do not stop the whole frame down.
-    luma = np.minimum(luma, METER_CLIP * float(np.median(luma)) + 1e-12)
+    reference = float(np.median(luma))
+    if reference <= 1e-3 * float(luma.mean()):
+        # Half the frame unlit (a ceiling that direct-light renders leave black, seen from a low
+        # camera): the median says nothing; the brighter quarter's threshold does.
+        reference = float(np.percentile(luma, 75))
+    luma = np.minimum(luma, METER_CLIP * reference + 1e-12)
     weights = np.ones((h, w), dtype=np.float32)
     weights[h // 4: 3 * h // 4, w // 4: 3 * w // 4] = 2.0
     mean_lum = float(max((luma * weights).sum() / weights.sum(), 1e-6))

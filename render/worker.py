@@ -128,6 +128,8 @@ class SampleLayout:
         The head's landmarks (order of ``LANDMARK_NAMES``).
     placement : Placement
         The scenario's placement of camera and person.
+    room : Room
+        The room around them.
     posture : dict or None
         The body's posture (:meth:`Posture.record`), None for a bust.
     """
@@ -141,6 +143,7 @@ class SampleLayout:
     right_to_world: np.ndarray
     landmarks_world: np.ndarray
     placement: object
+    room: object
     posture: dict | None = None
 
 
@@ -194,7 +197,7 @@ class Worker:
         whole = self.config.body == "whole"
         stature = (asset.stature.standing, asset.stature.seated) if whole else None
         room, placement = sample_setup(spec.scenario, rng_for(spec.scene_seed, 0, _SETUP_STREAM), self.rig_options,
-                                       self.rig, stature=stature)
+                                       self.rig, stature=stature, distance=self.config.distance)
         rng_light = rng_for(spec.scene_seed, 0, _LIGHT_STREAM)
         left_to_world = placement.camera_to_world
         right_to_world = second_camera_to_world(left_to_world, self.rig)
@@ -248,7 +251,7 @@ class Worker:
         if posture is not None:  # the neck's turn: the head's yaw relative to the torso
             record = {**posture.record(), "neck_yaw_deg": round(yaw - placement.body_yaw_deg, 6)}
         return SampleLayout(surfaces, texture_keys, head_faces, person_surfaces, emitters, left_to_world,
-                            right_to_world, landmarks_world, placement, record)
+                            right_to_world, landmarks_world, placement, room, record)
 
     def _scene_for(self, surfaces: list[Surface], lights: list[Emitter]) -> StereoScene:
         """The loaded scene for this mesh layout and light count (loaded on first use)."""
@@ -295,7 +298,7 @@ class Worker:
                 "exposure_s": exposure.exposure_s, "gain": exposure.gain, "metered_luminance": exposure.mean_luminance,
                 "distance": float(placement.distance), "head_pivot": [float(x) for x in placement.head_pivot],
                 "body_yaw_deg": float(placement.body_yaw_deg), "camera_to_world": left_to_world.round(6).tolist(),
-                "body": self.config.body, "posture": layout.posture,
+                "body": self.config.body, "posture": layout.posture, "backdrop": layout.room.backdrop,
             },
         }
         t3 = time.perf_counter()

@@ -47,6 +47,8 @@ from stereohead.scenes.lighting import (
 )
 from stereohead.scenes.poses import DEFAULT_GRID_STEPS, FPS, SAMPLERS, PoseRanges, pose_for_index
 from stereohead.scenes.room import (
+    CAMERA_Y,
+    DESK_BACKDROPS,
     MESH_MATERIALS,
     MESH_NAMES,
     ROOM_SPECS,
@@ -57,17 +59,20 @@ from stereohead.scenes.room import (
     Window,
     mesh_counts,
     nominal_room,
+    person_zone_y,
     room_meshes,
     sample_room,
     seated_chair,
 )
 from stereohead.scenes.scenario import (
+    DISTANCE_LIMITS,
     DISTANCE_RANGES,
     HEAD_CENTER_ABOVE_PIVOT,
     HEAD_RADIUS,
     SCENARIOS,
     Placement,
     RigOptions,
+    check_distance,
     head_in_image,
     sample_placement,
     sample_setup,
@@ -85,10 +90,12 @@ __all__ = [
     # poses
     "DEFAULT_GRID_STEPS", "FPS", "SAMPLERS", "PoseRanges", "pose_for_index",
     # rooms
-    "MESH_MATERIALS", "MESH_NAMES", "ROOM_SPECS", "Box", "Room", "RoomMesh", "RoomSpec", "Window",
-    "mesh_counts", "nominal_room", "room_meshes", "sample_room", "seated_chair",
+    "CAMERA_Y", "DESK_BACKDROPS", "MESH_MATERIALS", "MESH_NAMES", "ROOM_SPECS", "Box", "Room", "RoomMesh",
+    "RoomSpec", "Window", "mesh_counts", "nominal_room", "person_zone_y", "room_meshes", "sample_room",
+    "seated_chair",
     # scenarios
-    "DISTANCE_RANGES", "HEAD_CENTER_ABOVE_PIVOT", "HEAD_RADIUS", "SCENARIOS", "Placement", "RigOptions",
+    "DISTANCE_LIMITS", "DISTANCE_RANGES", "check_distance", "HEAD_CENTER_ABOVE_PIVOT", "HEAD_RADIUS", "SCENARIOS",
+    "Placement", "RigOptions",
     "head_in_image", "sample_placement", "sample_setup",
     # textures
     "MATERIALS", "TEXTURE_SIZE", "room_textures",

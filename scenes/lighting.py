@@ -58,6 +58,9 @@ else:  # pragma: no cover
 DEFAULT_LUX = 230.0
 #: The face point is the head position moved this far towards the camera, m.
 FACE_OFFSET_M = 0.1
+#: Least share of a source's light on the face's upright frontal plane that its calibration counts
+#: (see :func:`build_lights`); the portrait and studio scenes never come near it.
+FRONTAL_SHARE = 0.25
 #: Wavelength grid of :func:`spectrum_samples`, nm.
 WAVELENGTHS_NM = np.arange(360.0, 830.0 + 0.5, 5.0)
 #: Luminous efficacy of 555 nm radiation, lm/W.
@@ -528,6 +531,10 @@ def build_lights(preset: str | LightingPreset, lux: float, room: Room, head_posi
             group = [(spec.name, translation(pos))]
         unit = [Light(n, spec.kind, spec.spectrum, T[:3, 3].copy(), T, 1.0, spec.name) for n, T in group]
         e_unit = direct_illuminance(unit, face, normal)
+        # A camera well below or above the eyes (a dashboard, a desk) sees the face from a side the
+        # room's light barely reaches: the side it sees gets the lux, but the upright frontal plane
+        # (where a lux meter held up at the face reads it) gets at most 1 / FRONTAL_SHARE times it.
+        e_unit = max(e_unit, FRONTAL_SHARE * direct_illuminance(unit, face, to_cam_h))
         if not e_unit > 1e-9:
             raise ValueError(f"lighting preset {preset.name!r}, source {spec.name!r}: delivers no direct light "
                              "to the face point (it is behind the face or faces away); check its geometry keys")

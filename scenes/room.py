@@ -104,7 +104,19 @@ ROOM_SPECS: Mapping[str, RoomSpec] = {
     "robot": RoomSpec((5.0, 8.0), (7.2, 9.5), (2.6, 3.2), (2.0, 5.9), 2.2),
     # Second paper: the 6 x 6 x 3 m studio.
     "studio": RoomSpec((6.0, 6.0), (6.0, 6.0), (3.0, 3.0), (1.3, 4.3), 1.4),
+    # A camera on a monitor, kiosk or dashboard 0.4-1.2 m from a seated person (the office backdrop;
+    # the shelf and cabin backdrops change it, see DESK_BACKDROPS).
+    "desk": RoomSpec((3.0, 5.0), (3.2, 4.5), (2.5, 3.0), (0.5, 1.8), 1.2),
 }
+
+#: Where the camera's optical centre stands from the front wall (y, m) in each scenario: with a
+#: distance band, the person zone starts and ends where a person at that band can be.
+CAMERA_Y: Mapping[str, tuple[float, float]] = {
+    "portrait": (0.3, 0.8), "robot": (0.4, 1.2), "studio": (0.06, 0.06), "desk": (0.25, 0.5)}
+
+#: What stands behind a person at a desk camera: an office room, a wide book shelf close behind,
+#: or a car-cabin-sized dark enclosure (side windows, the back boxes standing in for rear seats).
+DESK_BACKDROPS = ("office", "shelf", "cabin")
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,6 +206,8 @@ class Room:
         Linear-RGB multiplier of each mesh's texture (every name in :data:`MESH_NAMES`).
     person_zone : (4,) tuple
         ``(x_min, x_max, y_min, y_max)`` of the free area for the head pivot.
+    backdrop : str
+        ``"room"`` for the portrait, robot and studio rooms; one of :data:`DESK_BACKDROPS` for ``desk``.
     """
 
     scenario: str
@@ -204,6 +218,7 @@ class Room:
     pieces: Mapping[str, Box]
     tints: Mapping[str, np.ndarray]
     person_zone: tuple[float, float, float, float]
+    backdrop: str = "room"
 
     @property
     def size(self) -> np.ndarray:
@@ -476,13 +491,41 @@ def _wall_item(wall: str, s: float, bottom: float, size: tuple[float, float, flo
     return Box(p, np.array(size, dtype=np.float64), _WALL_YAW[wall])
 
 
-def sample_room(scenario: str, rng: np.random.Generator) -> Room:
+def person_zone_y(scenario: str, distance: tuple[float, float] | None = None) -> tuple[float, float]:
+    """The y range of the head pivot for a camera-to-head distance band (default: the scenario's own).
+
+    The camera stands at :data:`CAMERA_Y` from the front wall; a head ``lo..hi`` m from it lies
+    between ``0.7 lo`` (a camera high above, or the head off to the side) and ``hi`` beyond it.
+    """
+    if distance is None:
+        return ROOM_SPECS[scenario].person_y
+    lo, hi = (float(d) for d in distance)
+    cam_lo, cam_hi = CAMERA_Y[scenario]
+    return (round(cam_lo + 0.7 * lo, 6), round(cam_hi + hi + 0.1, 6))
+
+
+def _cabin_tints(rng: np.random.Generator, tints: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A car interior's dark plastics and fabrics, a light headliner, dark seats and mats."""
+    panel = _grey(rng, 0.08, 0.3)
+    t = dict(tints, floor=_grey(rng, 0.05, 0.15), ceiling=_grey(rng, 0.35, 0.7), wall_front=panel,
+             wall_back=_grey(rng, 0.08, 0.3), wall_left=panel, wall_right=panel, door=panel,
+             window_frame=_grey(rng, 0.05, 0.2), rug=_grey(rng, 0.05, 0.2))
+    seat = _pastel(rng, (0.0, 0.3), (0.1, 0.4))
+    for name in ("table", "shelf", "cabinet", "chair"):
+        t[name] = seat
+    return {k: np.clip(v, 0.04, 1.05).astype(np.float32) for k, v in t.items()}
+
+
+def sample_room(scenario: str, rng: np.random.Generator, distance: tuple[float, float] | None = None) -> Room:
     """Sample a room for ``scenario`` (a key of :data:`ROOM_SPECS`).
 
     Parameters
     ----------
-    scenario : {'portrait', 'robot', 'studio'}
+    scenario : {'portrait', 'robot', 'studio', 'desk'}
     rng : numpy.random.Generator
+    distance : (lo, hi), optional
+        Camera-to-head band (m) the room must hold (:func:`person_zone_y`); default the
+        scenario's own, which draws the same rooms as before the option existed.
 
     Returns
     -------
@@ -491,44 +534,64 @@ def sample_room(scenario: str, rng: np.random.Generator) -> Room:
     if scenario not in ROOM_SPECS:
         raise ValueError(f"unknown scenario {scenario!r}; expected one of {tuple(ROOM_SPECS)}")
     spec = ROOM_SPECS[scenario]
-    W, D, H = (float(rng.uniform(*r)) for r in (spec.width, spec.depth, spec.height))
-    zone = (0.5, W - 0.5, spec.person_y[0], spec.person_y[1])
-    y_back = zone[3] + BACK_ZONE_GAP
+    person_y = person_zone_y(scenario, distance)
+    backdrop = "room" if scenario != "desk" else DESK_BACKDROPS[int(rng.integers(0, len(DESK_BACKDROPS)))]
+    y_back = person_y[1] + BACK_ZONE_GAP
+    if backdrop == "cabin":
+        W, H = float(rng.uniform(1.4, 1.8)), float(rng.uniform(1.6, 1.75))
+        D = y_back + float(rng.uniform(0.6, 0.9))
+    else:
+        W, D, H = (float(rng.uniform(*r)) for r in (spec.width, spec.depth, spec.height))
+        if backdrop == "shelf":  # the back wall just behind the furniture
+            D = y_back + float(rng.uniform(0.5, 0.7))
+        # a far distance band moves the person zone back: the room grows to hold the back furniture
+        D = max(D, y_back + 0.9)
+    window_y_max = spec.window_y_max if distance is None else max(1.0, min(spec.window_y_max, person_y[0] + 0.3))
+    zone = (0.5, W - 0.5, person_y[0], person_y[1])
     back_depth = D - y_back
 
-    # Window: front wall beside the camera, or a side wall in front of the face.
+    # Window: front wall beside the camera, or a side wall in front of the face (a cabin's side windows).
     wall = ("front", "left", "right")[rng.integers(0, 3)]
+    if backdrop == "cabin" and wall == "front":
+        wall = "left"
     sill = rng.uniform(0.8, 1.0)
-    wh = rng.uniform(1.1, min(1.6, H - sill - 0.25))
+    wh = rng.uniform(min(1.1, H - sill - 0.3), min(1.6, H - sill - 0.25))
     if wall == "front":
         ww = rng.uniform(1.0, 2.0)
         s = rng.uniform(0.3 + ww / 2, W - 0.3 - ww / 2)
         centre = np.array([s, 0.0, sill + wh / 2])
     else:
-        ww = rng.uniform(min(1.0, spec.window_y_max - 0.35), min(1.8, spec.window_y_max - 0.35))
-        s = rng.uniform(0.25 + ww / 2, spec.window_y_max - ww / 2)
+        ww = rng.uniform(min(1.0, window_y_max - 0.35), min(1.8, window_y_max - 0.35))
+        s = rng.uniform(0.25 + ww / 2, window_y_max - ww / 2)
         centre = np.array([0.0 if wall == "left" else W, s, sill + wh / 2])
     window = Window(wall, centre, float(ww), float(wh))
 
-    # Back wall: shelf, cabinet and table side by side in random order.
+    # Back wall: shelf, cabinet and table side by side in random order (a shelf backdrop: a wide
+    # shelf in the middle, behind the person).
     widths = {"shelf": rng.uniform(0.8, 1.2), "cabinet": rng.uniform(0.6, 1.0), "table": rng.uniform(1.1, 1.6)}
+    if backdrop == "shelf":
+        widths["shelf"] *= 2.0
     span = W - 0.2
     total = sum(widths.values()) + 0.3
     if total > span:                                  # narrow room: shrink proportionally
         widths = {k: v * (span - 0.3) / (total - 0.3) for k, v in widths.items()}
     gaps = rng.dirichlet(np.ones(4)) * (span - sum(widths.values()))
     order = [("shelf", "cabinet", "table")[k] for k in rng.permutation(3)]
+    if backdrop == "shelf":
+        order.remove("shelf")
+        order.insert(1, "shelf")
     pieces: dict[str, Box] = {}
     x = 0.1
     for k, name in enumerate(order):
         x += gaps[k]
         w = widths[name]
         if name == "shelf":
-            size = (w, rng.uniform(0.3, 0.4), rng.uniform(1.5, min(2.1, H - 0.5)))
+            size = (w, rng.uniform(0.3, 0.4), rng.uniform(min(1.5, H - 0.6), min(2.1, H - 0.5)))
         elif name == "cabinet":
-            size = (w, rng.uniform(0.4, 0.5), rng.uniform(0.75, 1.1))
+            size = (w, rng.uniform(0.4, 0.5), min(rng.uniform(0.75, 1.1), H - 0.35))
         else:
-            size = (w, rng.uniform(0.65, min(0.9, back_depth - 0.05)), rng.uniform(0.72, 0.77))
+            size = (w, rng.uniform(min(0.65, back_depth - 0.1), min(0.9, back_depth - 0.05)),
+                    rng.uniform(0.72, 0.77))
         # The table may stand a little out from the wall (its parked chair stays out of the person zone).
         gap_to_wall = rng.uniform(0.0, 0.05 if name != "table" else min(0.2, max(0.0, back_depth - size[1] - 0.02)))
         box = _wall_item("back", x + w / 2, 0.0, size, W, D)
@@ -537,25 +600,26 @@ def sample_room(scenario: str, rng: np.random.Generator) -> Room:
 
     # Clutter: on the table, on the cabinet and on top of the shelf.
     pieces["clutter_0"] = _on_top(rng, pieces["table"], (0.45, 0.35, 0.35))
-    pieces["clutter_1"] = _on_top(rng, pieces["cabinet"], (0.40, 0.35, 0.40))
+    pieces["clutter_1"] = _on_top(rng, pieces["cabinet"], (0.40, 0.35, min(0.40, H - pieces["cabinet"].top - 0.05)))
     pieces["clutter_2"] = _on_top(rng, pieces["shelf"], (0.45, 0.30, min(0.40, H - pieces["shelf"].top - 0.05)))
 
     # Picture over the cabinet or the table, on the back wall.
     under = pieces["cabinet" if rng.uniform() < 0.5 else "table"]
     pw, ph = rng.uniform(0.4, 0.9), rng.uniform(0.3, 0.7)
     pw = min(pw, under.size[0])              # stays clear of the neighbouring pieces
-    bottom = rng.uniform(max(under.top + 0.25, 1.1), max(under.top + 0.25, min(1.5, H - 0.2 - ph)))
-    ph = min(ph, H - 0.1 - bottom)
+    low = min(max(under.top + 0.25, 1.1), H - 0.15)
+    bottom = rng.uniform(low, max(low, min(1.5, H - 0.2 - ph)))
+    ph = max(0.02, min(ph, H - 0.1 - bottom))
     pieces["picture"] = _wall_item("back", float(under.position[0]), bottom, (pw, 0.02, ph), W, D)
 
     # Door on a side wall without the window.
     door_wall = ("left", "right")[rng.integers(0, 2)] if wall == "front" else ("right" if wall == "left" else "left")
-    dw, dh = rng.uniform(0.8, 0.95), rng.uniform(2.0, min(2.15, H - 0.15))
+    dw, dh = rng.uniform(0.8, 0.95), rng.uniform(min(2.0, H - 0.2), min(2.15, H - 0.15))
     ds = rng.uniform(0.3 + dw / 2, D - 0.3 - dw / 2)
     pieces["door"] = _wall_item(door_wall, ds, 0.0, (dw, 0.04, dh), W, D)
 
     # Rug under the person zone (flat, so it hides nothing).
-    rw, rd = rng.uniform(1.6, min(2.6, W - 0.4)), rng.uniform(1.2, 2.2)
+    rw, rd = rng.uniform(min(1.6, W - 0.4), min(2.6, W - 0.4)), rng.uniform(1.2, 2.2)
     rx = rng.uniform(0.2 + rw / 2, W - 0.2 - rw / 2)
     ry = np.clip(rng.uniform(zone[2], zone[3]), 0.2 + rd / 2, D - 0.2 - rd / 2)
     pieces["rug"] = Box(np.array([rx, ry, 0.0]), np.array([rw, rd, 0.004]), rng.uniform(-5.0, 5.0))
@@ -567,9 +631,12 @@ def sample_room(scenario: str, rng: np.random.Generator) -> Room:
     cy = table.position[1] - table.size[1] / 2 - chair_size[1] / 2 - 0.02
     pieces["chair"] = Box(np.array([cx, cy, 0.0]), chair_size, rng.uniform(-10.0, 10.0))
 
-    return Room(scenario, W, D, H, window, pieces, _sample_tints(rng), zone)
+    tints = _sample_tints(rng)
+    if backdrop == "cabin":
+        tints = _cabin_tints(rng, tints)
+    return Room(scenario, W, D, H, window, pieces, tints, zone, backdrop)
 
 
-def nominal_room(scenario: str) -> Room:
-    """A fixed (seed-0) room of ``scenario``, used when no room is given."""
-    return sample_room(scenario, np.random.default_rng(0))
+def nominal_room(scenario: str, distance: tuple[float, float] | None = None) -> Room:
+    """A fixed (seed-0) room of ``scenario`` (for the distance band), used when no room is given."""
+    return sample_room(scenario, np.random.default_rng(0), distance)

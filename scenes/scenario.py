@@ -13,6 +13,15 @@ Scenarios (world frame of :mod:`stereohead.scenes.frames`):
 ``studio``
     Second paper: 6 x 6 x 3 m studio, the camera hangs on the front wall at
     1.8 m, tilted down to look at the person, who stands or sits 1.5-4 m away.
+``desk``
+    A camera on a monitor, kiosk or car dashboard 0.4-1.2 m from a seated
+    person: level with the eyes or up to 0.3 m below them, looking at the
+    head, which fills much of the image; the shoulders leave it at close range.
+    Behind the person an office, a book shelf or a car cabin
+    (:data:`~stereohead.scenes.room.DESK_BACKDROPS`).
+
+Every scenario takes a camera-to-head distance band instead of its own
+(:data:`DISTANCE_RANGES`); the room then makes space for it.
 
 The *head pivot* is the origin of the head frame of :mod:`stereohead.pose` (the
 neck pivot, ~9 cm below eye level); the head itself is taken to fit in a sphere
@@ -30,7 +39,11 @@ from stereohead.rig import StereoRig
 from stereohead.scenes.frames import forward_from_yaw_tilt, rig_pose, rot_z, world_to_camera, yaw_tilt_from_forward
 from stereohead.scenes.room import SEAT_HEIGHT, Room, nominal_room, sample_room
 
-SCENARIOS = ("portrait", "robot", "studio")
+SCENARIOS = ("portrait", "robot", "studio", "desk")
+#: Camera-to-head-pivot distance band per scenario (m), as the samplers draw it unless told another.
+DISTANCE_RANGES = {"portrait": (1.7, 2.3), "robot": (2.5, 4.5), "studio": (1.5, 4.0), "desk": (0.4, 1.2)}
+#: Bounds of a distance band a user may ask for, m.
+DISTANCE_LIMITS = (0.3, 20.0)
 
 #: Eye level above the head pivot (the head's centre, roughly), m.
 HEAD_CENTER_ABOVE_PIVOT = 0.09
@@ -162,44 +175,66 @@ def _pivot_height(drawn: float, seated: bool, stature: tuple[float, float] | Non
     return SEAT_HEIGHT + stature[1] if seated else stature[0]
 
 
-def _portrait(room: Room, opts: RigOptions, rig: StereoRig, rng: np.random.Generator, stature):
+def check_distance(distance) -> tuple[float, float]:
+    """``distance`` as a ``(lo, hi)`` band of floats, m; ValueError naming what is wrong with it."""
+    try:
+        lo, hi = (float(d) for d in distance)
+    except (TypeError, ValueError):
+        raise ValueError(f"distance must be a band lo:hi in metres, got {distance!r}") from None
+    a, b = DISTANCE_LIMITS
+    if not (np.isfinite(lo) and np.isfinite(hi) and a <= lo < hi <= b):
+        raise ValueError(f"distance band {lo}:{hi} m: need {a} <= lo < hi <= {b} m")
+    return lo, hi
+
+
+def _portrait(room: Room, opts: RigOptions, rig: StereoRig, rng: np.random.Generator, stature, band):
     h = opts.camera_height if opts.camera_height is not None else rng.uniform(1.1, 1.3)
     cam = np.array([room.width / 2 + rng.uniform(-0.4, 0.4), rng.uniform(0.3, 0.8), h])
-    pivot = _at(cam, rng.uniform(1.7, 2.3), _pivot_height(rng.uniform(1.05, 1.25), True, stature),
+    pivot = _at(cam, rng.uniform(*band), _pivot_height(rng.uniform(1.05, 1.25), True, stature),
                 rng.uniform(-6.0, 6.0))
     return _aim(cam, pivot, 3.0, 2.0, opts, rng), pivot, float(np.clip(rng.normal(0, 8), -20, 20)), True
 
 
-def _robot(room: Room, opts: RigOptions, rig: StereoRig, rng: np.random.Generator, stature):
+def _robot(room: Room, opts: RigOptions, rig: StereoRig, rng: np.random.Generator, stature, band):
     h = opts.camera_height if opts.camera_height is not None else rng.uniform(1.2, 1.5)
     cam = np.array([room.width / 2 + rng.uniform(-1.0, 1.0), rng.uniform(0.4, 1.2), h])
     yaw = rng.uniform(-15.0, 15.0)
     tilt = opts.tilt_deg if opts.tilt_deg is not None else rng.uniform(-8.0, 3.0)
     T = rig_pose(cam, yaw, tilt)
     half_fov = np.degrees(np.arctan2(rig.width / 2, rig.fx))
-    pivot = _at(cam, rng.uniform(2.5, 4.5), _pivot_height(rng.uniform(1.45, 1.75), False, stature),
+    pivot = _at(cam, rng.uniform(*band), _pivot_height(rng.uniform(1.45, 1.75), False, stature),
                 yaw + rng.uniform(-half_fov, half_fov))
     return T, pivot, float(rng.uniform(-30.0, 30.0)), False
 
 
-def _studio(room: Room, opts: RigOptions, rig: StereoRig, rng: np.random.Generator, stature):
+def _studio(room: Room, opts: RigOptions, rig: StereoRig, rng: np.random.Generator, stature, band):
     h = opts.camera_height if opts.camera_height is not None else 1.8
     cam = np.array([room.width / 2 + rng.uniform(-0.3, 0.3), 0.06, h])
     seated = bool(rng.uniform() < 0.4)
     pivot_z = _pivot_height(rng.uniform(1.05, 1.25) if seated else rng.uniform(1.45, 1.75), seated, stature)
-    pivot = _at(cam, rng.uniform(1.5, 4.0), pivot_z, rng.uniform(-12.0, 12.0))
+    pivot = _at(cam, rng.uniform(*band), pivot_z, rng.uniform(-12.0, 12.0))
     # A wall camera above head height is always tilted down (>= 2 deg), even for tall people far away.
     return _aim(cam, pivot, 6.0, 3.0, opts, rng, min_tilt=2.0), pivot, float(rng.uniform(-20.0, 20.0)), seated
 
 
-_SAMPLERS = {"portrait": _portrait, "robot": _robot, "studio": _studio}
-#: Camera-to-pivot distance bounds per scenario (m), as the samplers draw them.
-DISTANCE_RANGES = {"portrait": (1.7, 2.3), "robot": (2.5, 4.5), "studio": (1.5, 4.0)}
+def _desk(room: Room, opts: RigOptions, rig: StereoRig, rng: np.random.Generator, stature, band):
+    # The head's height first: a monitor's or dashboard's camera is mounted relative to the eyes
+    # (level with them, or below and looking up), not at a height of the room.
+    pivot_z = _pivot_height(rng.uniform(1.05, 1.2), True, stature)
+    eyes = pivot_z + HEAD_CENTER_ABOVE_PIVOT
+    h = opts.camera_height if opts.camera_height is not None else eyes + rng.uniform(-0.3, 0.05)
+    cam = np.array([room.width / 2 + rng.uniform(-0.1, 0.1), rng.uniform(0.25, 0.5), h])
+    pivot = _at(cam, rng.uniform(*band), pivot_z, rng.uniform(-8.0, 8.0))
+    return _aim(cam, pivot, 4.0, 3.0, opts, rng), pivot, float(np.clip(rng.normal(0, 5), -12, 12)), True
+
+
+_SAMPLERS = {"portrait": _portrait, "robot": _robot, "studio": _studio, "desk": _desk}
 
 
 def sample_placement(scenario: str, rig_options: RigOptions | dict | None, rng: np.random.Generator, *,
                      room: Room | None = None, rig: StereoRig | None = None, max_tries: int = 1000,
-                     stature: tuple[float, float] | None = None) -> Placement:
+                     stature: tuple[float, float] | None = None,
+                     distance: tuple[float, float] | None = None) -> Placement:
     """Sample camera pose and person position for ``scenario``.
 
     Rejection sampling: a draw is kept when the camera is inside the room, the
@@ -208,7 +243,7 @@ def sample_placement(scenario: str, rig_options: RigOptions | dict | None, rng: 
 
     Parameters
     ----------
-    scenario : {'portrait', 'robot', 'studio'}
+    scenario : {'portrait', 'robot', 'studio', 'desk'}
     rig_options : RigOptions or dict or None
         Camera height / tilt overrides.
     rng : numpy.random.Generator
@@ -222,6 +257,9 @@ def sample_placement(scenario: str, rig_options: RigOptions | dict | None, rng: 
         The person's head pivot above the floor when standing and above the seat when
         seated (m): a whole body then stands on the floor or sits on the chair. None
         draws the pivot's height from the scenario's range (a bust, which floats).
+    distance : (lo, hi), optional
+        Camera-to-head-pivot band, m (default the scenario's :data:`DISTANCE_RANGES`).
+        The room should be sampled for the same band.
 
     Raises
     ------
@@ -232,23 +270,27 @@ def sample_placement(scenario: str, rig_options: RigOptions | dict | None, rng: 
     if scenario not in _SAMPLERS:
         raise ValueError(f"unknown scenario {scenario!r}; expected one of {SCENARIOS}")
     opts = RigOptions(**rig_options) if isinstance(rig_options, dict) else (rig_options or RigOptions())
-    room = room if room is not None else nominal_room(scenario)
+    band = DISTANCE_RANGES[scenario] if distance is None else check_distance(distance)
+    room = room if room is not None else nominal_room(scenario, None if distance is None else band)
     if room.scenario != scenario:
         raise ValueError(f"room was sampled for scenario {room.scenario!r}, not {scenario!r}")
     rig = rig if rig is not None else StereoRig.from_fov()
     for _ in range(max_tries):
-        T, pivot, body_yaw, seated = _SAMPLERS[scenario](room, opts, rig, rng, stature)
+        T, pivot, body_yaw, seated = _SAMPLERS[scenario](room, opts, rig, rng, stature, band)
         cam = T[:3, 3]
         if (room.contains(cam, 0.05) and room.in_person_zone(pivot)
                 and room.contains(pivot + [0.0, 0.0, HEAD_CENTER_ABOVE_PIVOT + HEAD_RADIUS], 0.05)
                 and head_in_image(rig, T, pivot)):
             return Placement(scenario, T, pivot, body_yaw, float(np.linalg.norm(pivot - cam)), seated)
-    raise ValueError(f"scenario {scenario!r}: no valid placement in {max_tries} tries with {opts} "
-                     f"(the head never lands inside the image / person zone)")
+    raise ValueError(f"scenario {scenario!r}: no valid placement in {max_tries} tries with {opts}, distance "
+                     f"{band[0]}:{band[1]} m (the head never lands inside the image / person zone; at close "
+                     "range a narrow lens cannot hold the whole head)")
 
 
 def sample_setup(scenario: str, rng: np.random.Generator, rig_options: RigOptions | dict | None = None,
-                 rig: StereoRig | None = None, stature: tuple[float, float] | None = None) -> tuple[Room, Placement]:
+                 rig: StereoRig | None = None, stature: tuple[float, float] | None = None,
+                 distance: tuple[float, float] | None = None) -> tuple[Room, Placement]:
     """A room and a placement in it, drawn from one generator (room first); see :func:`sample_placement`."""
-    room = sample_room(scenario, rng)
-    return room, sample_placement(scenario, rig_options, rng, room=room, rig=rig, stature=stature)
+    band = None if distance is None else check_distance(distance)
+    room = sample_room(scenario, rng, band)
+    return room, sample_placement(scenario, rig_options, rng, room=room, rig=rig, stature=stature, distance=band)

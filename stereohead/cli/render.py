@@ -10,7 +10,10 @@ RENDER_FLAGS = {
     "--seed": ("seed", "dataset seed: sample i depends only on (settings, seed, i)"),
     "--lighting": ("lighting", "comma-separated lighting presets, e.g. daylight,neon,side-lamp"),
     "--lux": ("lux", "illuminance at the face in lux; a comma-separated list is sampled uniformly (e.g. 230,110,35)"),
-    "--scenario": ("scenario", "comma-separated scenarios: portrait, robot, studio"),
+    "--scenario": ("scenario", "comma-separated scenarios: portrait, robot, studio, desk"),
+    "--distance": ("distance", "camera-to-head band LO:HI in metres for every scenario, e.g. 0.5:0.7 "
+                               "(default: the scenario's: portrait 1.7:2.3, robot 2.5:4.5, studio 1.5:4, "
+                               "desk 0.4:1.2)"),
     "--resolution": ("resolution", "image size WIDTHxHEIGHT (320x240; 640x480)"),
     "--spp": ("spp", "samples per pixel"),
     "--max-depth": ("max_depth", "path length of the path tracer"),

@@ -311,7 +311,13 @@ def test_room_layout_leaves_view_free():
         for _ in range(15):
             room, pl = S.sample_setup(scenario, rng)
             W, D, H = room.size
-            assert spec.width[0] <= W <= spec.width[1] and spec.depth[0] <= D <= spec.depth[1]
+            win = room.window
+            if room.backdrop in ("room", "office"):
+                assert spec.width[0] <= W <= spec.width[1] and spec.depth[0] <= D <= spec.depth[1]
+            elif room.backdrop == "shelf":   # the back wall just behind the furniture
+                assert room.back_zone_y + 0.5 <= D <= room.back_zone_y + 0.9
+            else:                            # a car cabin
+                assert room.backdrop == "cabin" and W < 2.0 and H < 1.8 and win.wall != "front"
             assert room.ceiling_height == H
             win = room.window
             assert win.wall in ("front", "left", "right")
@@ -370,7 +376,7 @@ def test_placements_are_valid(scenario):
         assert dlo - 1e-9 <= pl.distance <= dhi + 1e-9
         assert np.isclose(pl.distance, np.linalg.norm(pl.head_pivot - pl.camera_position))
         uv, z = S.project_world(rig, T, pl.head_pivot[None])
-        assert z[0] > 1.0
+        assert z[0] > 0.85 * dlo
         assert 10 <= uv[0, 0] <= rig.width - 10 and 10 <= uv[0, 1] <= rig.height - 10
         assert S.head_in_image(rig, T, pl.head_pivot)
         assert room.contains(pl.camera_position, 0.05) and room.in_person_zone(pl.head_pivot)
@@ -384,11 +390,59 @@ def test_placements_are_valid(scenario):
             assert np.linalg.norm(uv[0] - [rig.cx, rig.cy]) < 0.25 * rig.width       # near the centre
         elif scenario == "robot":
             assert not pl.seated and 1.45 <= h <= 1.75 and 1.2 <= zc <= 1.5
+        elif scenario == "desk":  # at the eyes or below them, looking at the head
+            eyes = h + S.HEAD_CENTER_ABOVE_PIVOT
+            assert pl.seated and eyes - 0.3 - 1e-9 <= zc <= eyes + 0.05 + 1e-9
+            assert np.linalg.norm(uv[0] - [rig.cx, rig.cy]) < 0.3 * rig.width
         else:
             assert zc == 1.8 and T[2, 2] < 0                                     # tilted down
             assert (1.05 <= h <= 1.25) if pl.seated else (1.45 <= h <= 1.75)
     if scenario == "studio":
         assert 0 < sum(seated) < len(seated)
+
+
+@pytest.mark.parametrize("scenario", S.SCENARIOS)
+def test_distance_band_moves_every_scenario(scenario):
+    """Any scenario takes a band: every placement lies in it, the room makes space for it."""
+    band = {"portrait": (0.6, 0.9), "robot": (5.0, 7.0), "studio": (1.0, 1.3), "desk": (2.0, 3.0)}[scenario]
+    rig = StereoRig.from_fov(640, 480)
+    for k in range(12):
+        room, pl = S.sample_setup(scenario, np.random.default_rng([11, k]), rig=rig, stature=(1.7, 0.8),
+                                  distance=band)
+        assert band[0] - 1e-9 <= pl.distance <= band[1] + 1e-9
+        assert room.in_person_zone(pl.head_pivot) and S.head_in_image(rig, pl.camera_to_world, pl.head_pivot)
+        assert room.back_zone_y + 0.9 - 1e-9 <= room.depth or room.backdrop != "room"
+
+
+def test_distance_band_errors():
+    with pytest.raises(ValueError, match="distance band 1.0:0.5"):
+        S.check_distance((1.0, 0.5))
+    with pytest.raises(ValueError, match="lo:hi"):
+        S.check_distance("near")
+    with pytest.raises(ValueError, match="0.3 <= lo"):
+        S.sample_setup("desk", np.random.default_rng(0), distance=(0.1, 0.5))
+    # a band the lens cannot show a whole head at says so
+    with pytest.raises(ValueError, match="narrow lens"):
+        S.sample_setup("portrait", np.random.default_rng(0), rig=StereoRig.from_fov(640, 480, 20.0),
+                       distance=(0.3, 0.35))
+
+
+def test_desk_backdrops_and_light():
+    """Desk rooms are an office, a shelf close behind or a cabin; every preset lights the face."""
+    rig = StereoRig.from_fov(640, 480)
+    seen = set()
+    for k in range(40):
+        room, pl = S.sample_setup("desk", np.random.default_rng([12, k]), rig=rig, stature=(1.75, 0.85))
+        seen.add(room.backdrop)
+        for preset in ("daylight", "neon", "side-lamp"):
+            lights = S.build_lights(preset, 35.0, room, pl.head_center, pl.camera_position,
+                                    np.random.default_rng(k))
+            face, normal = S.face_point(pl.head_center, pl.camera_position)
+            # the side the camera sees gets the lux, or the upright frontal plane gets it at most 4-fold
+            e_cam = S.direct_illuminance(lights, face, normal)
+            assert e_cam <= 35.0 * (1 + 1e-6)
+            assert all(room.contains(light.position, 0.0) for light in lights)
+    assert seen == set(S.DESK_BACKDROPS)
 
 
 def test_placement_overrides_and_head_frame():
