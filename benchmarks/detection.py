@@ -3,11 +3,13 @@ r"""How well do the head detectors find the rendered heads? Detection, false-det
 Usage::
 
     python benchmarks/detection.py data/newuser data/robot data/studio \
-        [--methods disparity,skin] [--n N] [--min-depth M | --max-disparity N] [--match-border on|off]
+        [--methods disparity,skin] [--n N] [--min-depth M | --max-disparity N | --band] [--match-border on|off]
 
 For every sample the pair goes through :func:`stereohead.frontend.stereo.compute_disparity`
 (default :class:`StereoSettings`; ``--min-depth`` sets the search range from each
-dataset's rig, :func:`stereohead.frontend.stereo.search_range`) and each detector; a detector is reset whenever
+dataset's rig, :func:`stereohead.frontend.stereo.search_range`; ``--band`` sets it, and the disparity
+detector's far end, from each dataset's camera-to-head band as the front end does) and each detector; a
+detector is reset whenever
 the sample's sequence changes (in a random dataset every sample is its own
 sequence, so the skin detector initialises from Viola-Jones on every frame).
 The result is scored against the ground-truth ``head_box`` (used here only):
@@ -41,21 +43,31 @@ import numpy as np
 from stereohead.data.renders import CLASS_BACKGROUND, CLASS_BODY, CLASS_HEAD, CLASS_UNLABELLED, open_dataset
 from stereohead.frontend.detect import DETECTORS, make_detector
 from stereohead.frontend.detect.base import box_iou
+from stereohead.frontend.pipeline import FrontEnd
 from stereohead.frontend.stereo import StereoSettings, compute_disparity, search_range
+from stereohead.patterns.build import source_distance_band
 
 IOU_HIT = 0.5
 
 
 def score_dataset(path: str, methods: list[str], n: int | None, stereo: dict | None = None,
-                  min_depth: float | None = None) -> list[dict]:
+                  min_depth: float | None = None, band: bool = False) -> list[dict]:
     """One record per (sample, method): grouping keys, found, IoU, wall and thread-CPU ms of detect().
 
     ``stereo`` holds :class:`StereoSettings` fields; ``min_depth`` (metres), if
-    given, sets ``max_disparity`` from the dataset's rig.
+    given, sets ``max_disparity`` from the dataset's rig; ``band`` sets the search range
+    and the detectors' working space from the dataset's distance band, as the estimator
+    of a model trained on such renders does (:class:`~stereohead.frontend.pipeline.FrontEnd`).
     """
     ds = open_dataset(path)
-    detectors = {m: make_detector(m, ds.rig) for m in methods}
     fields = dict(stereo or {})
+    options = {}
+    if band:
+        distance = source_distance_band(ds)
+        frontend = FrontEnd(ds.rig, distance=distance)
+        fields.setdefault("max_disparity", frontend.stereo.max_disparity)
+        options = {"max_depth": frontend.detector.max_depth}
+    detectors = {m: make_detector(m, ds.rig, **(options if m == "disparity" else {})) for m in methods}
     if min_depth is not None:
         fields["max_disparity"] = search_range(ds.rig, min_depth)
     settings = StereoSettings(**fields)
@@ -148,9 +160,12 @@ def main(argv=None) -> None:
     ap.add_argument("--max-disparity", type=int, default=None, help="search range in pixels (default 64)")
     ap.add_argument("--match-border", choices=("on", "off"), default=None,
                     help="match the left band the search range leaves (default: StereoSettings')")
+    ap.add_argument("--band", action="store_true",
+                    help="search range and working space from each dataset's distance band, as the front end "
+                         "of a model trained on such renders sets them")
     args = ap.parse_args(argv)
-    if args.min_depth is not None and args.max_disparity is not None:
-        raise SystemExit("give --min-depth or --max-disparity, not both")
+    if sum(x is not None for x in (args.min_depth, args.max_disparity)) + args.band > 1:
+        raise SystemExit("give one of --min-depth, --max-disparity and --band")
     stereo = {}
     if args.max_disparity is not None:
         stereo["max_disparity"] = args.max_disparity
@@ -163,7 +178,7 @@ def main(argv=None) -> None:
     cv2.setNumThreads(1)  # timings of one core, as on the robot
     records = []
     for path in args.datasets:
-        records += score_dataset(path, methods, args.n, stereo, args.min_depth)
+        records += score_dataset(path, methods, args.n, stereo, args.min_depth, args.band)
     print_tables(records)
 
 

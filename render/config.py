@@ -20,7 +20,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 from stereohead.scenes.lighting import load_presets
 from stereohead.scenes.poses import PoseRanges
-from stereohead.scenes.scenario import DISTANCE_RANGES, SCENARIOS, check_distance
+from stereohead.scenes.scenario import SCENARIOS, check_distance, distance_band
 
 SAMPLERS = ("random", "grid", "sequence")
 #: What of a person is rendered: the whole figure, or the head-and-shoulders bust of earlier versions.
@@ -81,6 +81,9 @@ class RenderConfig:
     camera_tilt: float | None = None
     # Camera-to-head band in metres for every scenario; None: each scenario's own (DISTANCE_RANGES).
     distance: tuple[float, float] | None = None
+    # Degrees the rig is moved about the vertical through the head (person, room and light stay): the
+    # same scenes as seen by a second rig of a camera set; None (or 0): the scenario's own rig.
+    orbit: float | None = None
     head_detail: str = "full"
     body: str = "whole"
     hands_near_face: float = 0.15  # share of samples with one hand at the face (whole bodies only)
@@ -151,6 +154,8 @@ class RenderConfig:
             setattr(self, name, _range(getattr(self, name), name))
         if self.distance is not None:
             self.distance = check_distance(self.distance)
+        if self.orbit is not None and not -90.0 <= float(self.orbit) <= 90.0:
+            raise ValueError(f"orbit must be in [-90, 90] degrees, got {self.orbit}")
         PoseRanges(pan=self.pan, tilt=self.tilt, roll=self.roll)  # the convention's domain, naming the angle
         if self.rig_file is not None:
             self._adopt_rig_file()
@@ -187,10 +192,7 @@ class RenderConfig:
 
     def distance_band(self) -> tuple[float, float]:
         """The camera-to-head band the data covers, m: ``distance``, else its scenarios' bands together."""
-        if self.distance is not None:
-            return self.distance
-        bands = [DISTANCE_RANGES[s] for s in self.scenario]
-        return min(b[0] for b in bands), max(b[1] for b in bands)
+        return distance_band(self.scenario, self.distance)
 
     def settings(self) -> dict:
         """The JSON-able settings that define the data (all but the run-only fields)."""

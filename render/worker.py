@@ -20,12 +20,13 @@ from stereohead.data.renders import CLASS_BACKGROUND, CLASS_BODY, CLASS_HEAD
 from stereohead.heads.assemble import LANDMARK_NAMES, PART_NAMES, pose_head
 from stereohead.heads.body import NECK_YAW_LIMIT_DEG, body_turn, pose_body, sample_posture, settle_feet
 from stereohead.heads.cache import cached_head
+from stereohead.pose import matrix_to_pose
 from stereohead.render.config import RenderConfig
 from stereohead.render.recipe import SampleSpec, rng_for
 from stereohead.render.scene import Emitter, StereoScene, Surface
 from stereohead.render.sensor import SensorModel, capture_pair
 from stereohead.rig import StereoRig
-from stereohead.scenes.frames import second_camera_to_world
+from stereohead.scenes.frames import rot_z, second_camera_to_world
 from stereohead.scenes.lighting import WAVELENGTHS_NM, build_lights, face_point, load_presets, spectrum_samples
 from stereohead.scenes.room import room_meshes
 from stereohead.scenes.scenario import RigOptions, sample_setup
@@ -191,8 +192,15 @@ class Worker:
     def _head(self, identity: int):
         return self._heads.get_or_make(identity, lambda: cached_head(identity, self.config.head_detail))
 
-    def layout(self, spec: SampleSpec) -> SampleLayout:
-        """Geometry of a sample in world coordinates (:class:`SampleLayout`)."""
+    def layout(self, spec: SampleSpec, orbit_deg: float | None = None) -> SampleLayout:
+        """Geometry of a sample in world coordinates (:class:`SampleLayout`).
+
+        ``orbit_deg`` moves the rig (only the rig: person, room and lights stay) about the
+        vertical through the head's centre, counter-clockwise seen from above: the same
+        scene seen by a second rig of a camera set whose rotation relative to the first is known.
+        None: the configuration's ``orbit``.
+        """
+        orbit_deg = float(self.config.orbit or 0.0) if orbit_deg is None else float(orbit_deg)
         asset = self._head(spec.identity)
         whole = self.config.body == "whole"
         stature = (asset.stature.standing, asset.stature.seated) if whole else None
@@ -247,6 +255,12 @@ class Worker:
         head_world = landmarks_world[LANDMARK_NAMES.index("head_centre")]
         lights = build_lights(self.presets[spec.lighting], spec.lux, room, head_world, camera_position, rng_light)
         emitters = emitters_for(lights, face_point(head_world, camera_position)[0])
+        if orbit_deg:
+            about = np.eye(4)
+            about[:3, :3] = rot_z(orbit_deg)
+            about[:3, 3] = head_world - rot_z(orbit_deg) @ head_world
+            left_to_world = about @ left_to_world
+            right_to_world = second_camera_to_world(left_to_world, self.rig)
         record = None
         if posture is not None:  # the neck's turn: the head's yaw relative to the torso
             record = {**posture.record(), "neck_yaw_deg": round(yaw - placement.body_yaw_deg, 6)}
@@ -263,10 +277,15 @@ class Worker:
         return self._scenes[key]
 
     # -- one sample -----------------------------------------------------------------------------
-    def render_sample(self, spec: SampleSpec) -> dict:
-        """Render one sample; returns the dataset writer's sample dict."""
+    def render_sample(self, spec: SampleSpec, orbit_deg: float | None = None) -> dict:
+        """Render one sample; returns the dataset writer's sample dict.
+
+        ``orbit_deg``: seen from a rig moved about the head (see :meth:`layout`); the pose
+        label is then the head's pose relative to that rig's left camera.
+        """
+        orbit_deg = float(self.config.orbit or 0.0) if orbit_deg is None else float(orbit_deg)
         t0 = time.perf_counter()
-        layout = self.layout(spec)
+        layout = self.layout(spec, orbit_deg)
         head_faces, left_to_world, placement = layout.head_faces, layout.left_to_world, layout.placement
         scene = self._scene_for(layout.surfaces, layout.emitters)
         scene.update_surfaces(layout.surfaces, layout.texture_keys)
@@ -286,10 +305,14 @@ class Worker:
                                                       CLASS_BODY, CLASS_BACKGROUND)).astype(np.uint8)
         left, right, exposure = capture_pair(left_lin, right_lin, self.sensor, np.random.default_rng(spec.noise_seed))
         world_to_cam = np.linalg.inv(left_to_world)
+        pose = spec.pose
+        if orbit_deg:  # the head's rotation relative to the moved rig's left camera
+            R_world_head = placement.camera_to_world[:3, :3] @ spec.pose.matrix()
+            pose = matrix_to_pose(left_to_world[:3, :3].T @ R_world_head)
         lm_cam = layout.landmarks_world @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
         sample = {
             "left": left, "right": right, "depth": depth, "mask": mask, "classes": classes,
-            "pose": spec.pose.as_array().astype(np.float32),
+            "pose": pose.as_array().astype(np.float32),
             "landmarks_3d": lm_cam.astype(np.float32),
             "landmarks_2d": self.rig.project(lm_cam).astype(np.float32),
             "identity": spec.identity, "lighting": spec.lighting, "lux": spec.lux, "scenario": spec.scenario,
@@ -299,6 +322,7 @@ class Worker:
                 "distance": float(placement.distance), "head_pivot": [float(x) for x in placement.head_pivot],
                 "body_yaw_deg": float(placement.body_yaw_deg), "camera_to_world": left_to_world.round(6).tolist(),
                 "body": self.config.body, "posture": layout.posture, "backdrop": layout.room.backdrop,
+                **({"orbit_deg": float(orbit_deg)} if orbit_deg else {}),
             },
         }
         t3 = time.perf_counter()

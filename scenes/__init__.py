@@ -73,6 +73,7 @@ from stereohead.scenes.scenario import (
     Placement,
     RigOptions,
     check_distance,
+    distance_band,
     head_in_image,
     sample_placement,
     sample_setup,
@@ -94,8 +95,8 @@ __all__ = [
     "RoomSpec", "Window", "mesh_counts", "nominal_room", "person_zone_y", "room_meshes", "sample_room",
     "seated_chair",
     # scenarios
-    "DISTANCE_LIMITS", "DISTANCE_RANGES", "check_distance", "HEAD_CENTER_ABOVE_PIVOT", "HEAD_RADIUS", "SCENARIOS",
-    "Placement", "RigOptions",
+    "DISTANCE_LIMITS", "DISTANCE_RANGES", "check_distance", "distance_band", "HEAD_CENTER_ABOVE_PIVOT",
+    "HEAD_RADIUS", "SCENARIOS", "Placement", "RigOptions",
     "head_in_image", "sample_placement", "sample_setup",
     # textures
     "MATERIALS", "TEXTURE_SIZE", "room_textures",

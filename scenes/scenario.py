@@ -187,6 +187,21 @@ def check_distance(distance) -> tuple[float, float]:
     return lo, hi
 
 
+def distance_band(scenarios, distance=None) -> tuple[float, float]:
+    """The camera-to-head band (m) that renders of ``scenarios`` with the ``distance`` setting cover.
+
+    ``distance`` (a band, or None for each scenario's own) is a render setting; a dataset's
+    manifest holds both (``settings["scenario"]``, ``settings.get("distance")``).
+    """
+    if distance is not None:
+        return check_distance(distance)
+    scenarios = [scenarios] if isinstance(scenarios, str) else list(scenarios)
+    unknown = [s for s in scenarios if s not in DISTANCE_RANGES]
+    if not scenarios or unknown:
+        raise ValueError(f"unknown scenario(s) {unknown or scenarios}; known: {', '.join(SCENARIOS)}")
+    return min(DISTANCE_RANGES[s][0] for s in scenarios), max(DISTANCE_RANGES[s][1] for s in scenarios)
+
+
 def _portrait(room: Room, opts: RigOptions, rig: StereoRig, rng: np.random.Generator, stature, band):
     h = opts.camera_height if opts.camera_height is not None else rng.uniform(1.1, 1.3)
     cam = np.array([room.width / 2 + rng.uniform(-0.4, 0.4), rng.uniform(0.3, 0.8), h])

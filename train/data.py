@@ -36,7 +36,8 @@ def load_pattern_sets(paths: Sequence[str | os.PathLike], kind: str,
         The ``fields``, e.g. ``patterns`` (N, C, 32, 24) float32, ``pose`` (N, 3), ``identity`` (N,).
     sources : list of dict
         Per dataset: ``path``, ``manifest_sha256`` (of its manifest.json), ``n``
-        (patterns in it) and ``n_used`` (detected ones).
+        (patterns in it), ``n_used`` (detected ones), its ``settings``, and the ``rig``,
+        ``distance`` band and ``scenario`` list of the renders it came from.
     """
     if not paths:
         raise ValueError("no pattern dataset given")
@@ -49,7 +50,12 @@ def load_pattern_sets(paths: Sequence[str | os.PathLike], kind: str,
                         "manifest_sha256": storage.sha256_file(ds.path / storage.MANIFEST_NAME),
                         "n": len(ds), "n_used": int(len(a["patterns"])),
                         # crop, detector and stereo settings: the estimator runs the front end the model saw
-                        "settings": ds.manifest["settings"]})
+                        "settings": ds.manifest["settings"],
+                        # the camera and distance band the renders had: the estimator says when it runs
+                        # on another (stereohead.runtime.coverage)
+                        "rig": ds.manifest.get("rig"),
+                        "distance": (ds.manifest.get("source") or {}).get("distance"),
+                        "scenario": (ds.manifest.get("source") or {}).get("scenario", [])})
     arrays = {k: np.concatenate([p[k] for p in parts]) for k in fields}
     if len(arrays["patterns"]) == 0:
         raise ValueError(f"no detected patterns in {', '.join(map(str, paths))}")

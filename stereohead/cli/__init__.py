@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 
 #: Command -> the module of its group, which defines ``add_commands(subparsers)``.
 COMMANDS = {
@@ -41,6 +42,10 @@ def main(argv: list[str] | None = None) -> int:
     from stereohead.data.errors import DatasetError
     from stereohead.render.mitsuba_env import MitsubaUnavailableError
 
+    def one_line(message, category, *_args, **_kwargs) -> str:  # a warning is a line a user reads
+        return f"stereohead {args.command}: warning: {message}\n"
+
+    warnings.formatwarning = one_line
     try:
         return args.func(args)
     except (ValueError, FileNotFoundError, NotADirectoryError, DatasetError, MitsubaUnavailableError) as exc:

@@ -31,6 +31,9 @@ def _add_estimate(sub) -> None:
                    help="camera/video frames are already rectified (renders, on-board rectification): "
                         "take them as they are")
     p.add_argument("--model", default=None, help="model folder (default: the recommended model that ships)")
+    p.add_argument("--distance", default=None, metavar="LO:HI",
+                   help="camera-to-head band in metres to search, e.g. 0.4:0.9 (default: the band the model "
+                        "was trained for)")
     p.add_argument("--unvalidated", action="store_true",
                    help="run a camera/video source with a model that has no passing validation record")
     p.add_argument("--method", choices=METHODS, default="network",
@@ -54,7 +57,7 @@ def _add_estimate(sub) -> None:
 def _cmd_estimate(args) -> int:
     from stereohead.live.outputs import run_estimator
     from stereohead.live.select import InputChoice
-    from stereohead.runtime.estimator import Estimator, resolve_model_dir
+    from stereohead.runtime.estimator import Estimator, as_rig, resolve_model_dir
     from stereohead.runtime.tracking import FilterSettings
 
     choice = InputChoice(dataset=args.source, left=args.left, right=args.right, camera=args.camera,
@@ -75,6 +78,10 @@ def _cmd_estimate(args) -> int:
     else:
         source, rig = choice.open_files()
     model_dir = None if args.method == "cog" else resolve_model_dir(args.model)
+    # a rig file's path travels on, so that advice on training data can name it
+    rig_source = rig
+    if args.rig is not None and Path(args.rig).is_file() and as_rig(args.rig) == rig:
+        rig_source = args.rig
     if choice.live:
         if model_dir is not None:
             _validation_gate(model_dir, rig, args.unvalidated)
@@ -82,7 +89,8 @@ def _cmd_estimate(args) -> int:
     try:
         fps = args.fps or getattr(source, "fps", None) or 25.0
         filter_ = FilterSettings(fps=fps) if args.filter == "kalman" else False
-        est = Estimator.load(model_dir, rig, method=args.method, filter=filter_, backend=args.backend)
+        est = Estimator.load(model_dir, rig_source, method=args.method, filter=filter_, backend=args.backend,
+                             distance=_band(args.distance))
         if args.view == "rerun":
             from stereohead.live.view import RerunView
 
@@ -107,6 +115,20 @@ def _cmd_estimate(args) -> int:
     print(f"{done}; head found in {stats['found']} ({stats['found'] / max(stats['frames'], 1):.1%}); "
           f"{rate:.1f} frames/s ({est.method}, {est.backend})", file=sys.stderr)
     return 0
+
+
+def _band(text: str | None) -> tuple[float, float] | None:
+    """``--distance LO:HI`` as a checked band (None when not given)."""
+    if text is None:
+        return None
+    parts = text.split(":")
+    try:
+        lo, hi = (float(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"--distance must be LO:HI in metres, e.g. 0.4:0.9, not {text!r}") from None
+    if not 0 < lo < hi:
+        raise ValueError(f"--distance {text}: need 0 < LO < HI metres")
+    return lo, hi
 
 
 def _validation_gate(model_dir, rig, unvalidated: bool) -> None:

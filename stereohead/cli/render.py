@@ -35,6 +35,8 @@ RENDER_FLAGS = {
                           "--resolution, --focal-length, --sensor-width, --baseline and --rig-orientation"),
     "--camera-height": ("camera_height", "camera height above the floor in metres (default: the scenario's)"),
     "--camera-tilt": ("camera_tilt", "camera tilt in degrees, > 0 looks down (default: the scenario's)"),
+    "--orbit": ("orbit", "degrees by which the rig is moved about the vertical through the head, person, room and "
+                         "light staying: the same scenes seen by a second rig of a camera set (default 0)"),
     "--head-detail": ("head_detail", "head model detail: full or test (small, fast)"),
     "--body": ("body", "whole: the whole person, seated or standing (default); bust: head and shoulders only"),
     "--hands-near-face": ("hands_near_face", "share of samples with one hand at the face (chin, ear, cheek, "
@@ -54,7 +56,8 @@ RENDER_FLAGS = {
 _INT_FIELDS = {"seed", "spp", "max_depth", "emitter_samples", "sequence_length", "shard_size", "workers", "threads"}
 
 
-_FLOAT_FIELDS = {"baseline", "focal_length_mm", "sensor_width_mm", "camera_height", "camera_tilt", "hands_near_face"}
+_FLOAT_FIELDS = {"baseline", "focal_length_mm", "sensor_width_mm", "camera_height", "camera_tilt", "hands_near_face",
+                 "orbit"}
 
 
 def _add_render(sub) -> None:

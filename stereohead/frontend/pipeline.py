@@ -15,10 +15,17 @@ import numpy as np
 
 from stereohead.frontend.detect import DEFAULT_DETECTOR, make_detector
 from stereohead.frontend.detect.base import HeadDetection
+from stereohead.frontend.detect.disparity import DEFAULT_MAX_DEPTH_M
 from stereohead.frontend.fusion import PatternFusion
 from stereohead.frontend.pattern import DEFAULT_ANCHOR, check_anchor, check_kind, extract_pattern
 from stereohead.frontend.refine import refine_disparity
-from stereohead.frontend.stereo import DisparityMap, StereoSettings, compute_disparity, depth_from_disparity
+from stereohead.frontend.stereo import (
+    DisparityMap,
+    StereoSettings,
+    compute_disparity,
+    depth_from_disparity,
+    nearest_depth,
+)
 from stereohead.rig import StereoRig
 
 __all__ = ["FrontEnd", "FrontEndResult"]
@@ -69,6 +76,10 @@ class FrontEnd:
     fuse : int
         Frames over which the depth channel is averaged (:class:`~stereohead.frontend.fusion.PatternFusion`);
         1 (default) gives single-frame patterns, as pattern datasets hold.
+    distance : (lo, hi), optional
+        Camera-to-head band the front end must work in, metres: the default search range
+        reaches its nearest face (:func:`~stereohead.frontend.stereo.nearest_depth`), and the
+        detector looks beyond its far end. None: heads 1.4 m or farther, up to 5 m.
     **detector_options
         Passed to the detector's constructor.
 
@@ -81,11 +92,14 @@ class FrontEnd:
 
     def __init__(self, rig: StereoRig, stereo: StereoSettings | None = None,
                  detector: str = DEFAULT_DETECTOR, kind: str = "depth+gray", anchor: str = DEFAULT_ANCHOR,
-                 fuse: int = 1, **detector_options):
+                 fuse: int = 1, distance: tuple[float, float] | None = None, **detector_options):
         if not isinstance(rig, StereoRig):
             raise TypeError(f"rig must be a StereoRig, got {type(rig).__name__}")
         self.rig = rig
-        self.stereo = stereo if stereo is not None else StereoSettings.for_rig(rig)
+        self.distance = None if distance is None else tuple(float(d) for d in distance)
+        self.stereo = stereo if stereo is not None else StereoSettings.for_rig(rig, nearest_depth(distance))
+        if distance is not None and detector == "disparity":
+            detector_options.setdefault("max_depth", max(DEFAULT_MAX_DEPTH_M, self.distance[1] + 1.0))
         self.kind = kind
         self.anchor = check_anchor(anchor)
         # Only the depth channel is fused; a gray-only pattern has none.

@@ -37,6 +37,8 @@ from stereohead.rig import StereoRig
 
 __all__ = [
     "NEAREST_DEPTH_M",
+    "nearest_depth",
+    "blank_regions",
     "StereoSettings",
     "DisparityMap",
     "search_range",
@@ -68,9 +70,27 @@ REFINE_METHODS = ("plane", "step")
 #: What settings recorded before a field existed (a model's or a pattern dataset's) were made
 #: with: the field's value that reproduces them, not today's default.
 _BEFORE_RECORDED = {"match_border": False, "refine_window": 0, "refine_method": "step"}
-#: Nearest depth (m) the rig-derived search range of :meth:`StereoSettings.for_rig` reaches:
-#: the scenarios put the head 1.4 m or farther from the camera.
+#: Nearest depth (m) the rig-derived search range of :meth:`StereoSettings.for_rig` reaches
+#: when no working distance is given: the portrait, robot and studio scenarios put the head
+#: 1.4 m or farther from the camera.
 NEAREST_DEPTH_M = 1.2
+#: The face and hair stand this far in front of the head pivot whose distance a band gives, m.
+FACE_AHEAD_OF_PIVOT_M = 0.15
+
+
+def nearest_depth(distance: tuple[float, float] | None) -> float:
+    """Nearest depth (m) the matcher must reach for heads ``distance = (lo, hi)`` m from the camera.
+
+    The face stands :data:`FACE_AHEAD_OF_PIVOT_M` in front of the nearest head; never
+    farther than :data:`NEAREST_DEPTH_M` (what the front end searched before bands existed),
+    never nearer than 0.2 m. None: :data:`NEAREST_DEPTH_M`.
+    """
+    if distance is None:
+        return NEAREST_DEPTH_M
+    lo, hi = (float(d) for d in distance)
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+        raise ValueError(f"a distance band needs 0 < lo < hi metres, got {lo}:{hi}")
+    return max(0.2, min(NEAREST_DEPTH_M, lo - FACE_AHEAD_OF_PIVOT_M))
 
 
 def _is_int(value) -> bool:
@@ -451,6 +471,7 @@ def compute_disparity(
     if min(rows, cols) < settings.block_size:
         raise ValueError(f"image {rows}x{cols} is smaller than block_size={settings.block_size}")
 
+    blank = [blank_regions(image, settings.block_size) for image in pair]
     if settings.match_border:
         # Widen by the band OpenCV cannot match, then cut it off again: the image's own left
         # columns now have the full search range in front of them.
@@ -468,6 +489,7 @@ def compute_disparity(
     if not settings.match_border:
         # OpenCV 4.x already leaves this band invalid in every mode; the contract should not hang on that.
         disparity[:, :nd] = np.nan
+    _drop_blank_matches(disparity, *blank)
     # Fill along the epipolar lines, i.e. before a vertical rig's disparity is turned back.
     dense = _fill_from_farther_neighbour(disparity) if settings.fill_invalid else disparity
     if orientation == "vertical":
@@ -476,6 +498,38 @@ def compute_disparity(
     # Confidence of the matches alone: filled pixels get 0.
     confidence = matching_confidence(gray_left, disparity, settings)
     return DisparityMap(dense, confidence)
+
+
+def blank_regions(image: np.ndarray, block_size: int = 5) -> np.ndarray | None:
+    """Pixels in or within a matching block of the image's blank (all-zero) regions; None if it has none.
+
+    A rectified pair from converging or distorted cameras has black margins where no
+    camera pixel maps: their edge with the image is a strong, false texture that the
+    matcher pairs across. Zero pixels count only as regions of at least 5 x 5 (dark
+    hair in the dark is not a margin).
+    """
+    gray = image if image.ndim == 2 else image.max(axis=2)
+    zero = cv2.compare(gray, 0, cv2.CMP_EQ)
+    if not cv2.countNonZero(zero):
+        return None
+    zero = cv2.morphologyEx(zero, cv2.MORPH_OPEN, np.ones((5, 5), np.uint8))
+    if not cv2.countNonZero(zero):
+        return None
+    k = int(block_size) + 2
+    return cv2.dilate(zero, np.ones((k, k), np.uint8)).astype(bool)
+
+
+def _drop_blank_matches(disparity: np.ndarray, left_blank: np.ndarray | None,
+                        right_blank: np.ndarray | None) -> None:
+    """NaN (in place) where the reference pixel, or the pixel it matched, lies in a blank region."""
+    if left_blank is not None:
+        disparity[left_blank] = np.nan
+    if right_blank is not None:
+        rows, cols = disparity.shape
+        matched = np.flatnonzero(np.isfinite(disparity))
+        y, x = np.divmod(matched, cols)
+        xr = np.clip(np.rint(x - disparity.ravel()[matched]).astype(np.int64), 0, cols - 1)
+        disparity.ravel()[matched[right_blank[y, xr]]] = np.nan
 
 
 def matching_confidence(gray: np.ndarray, disparity: np.ndarray, settings: StereoSettings) -> np.ndarray:

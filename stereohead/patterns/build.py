@@ -32,6 +32,8 @@ from stereohead.data import storage
 from stereohead.data.patterns import CROPS, LABELS, PatternWriter, write_pattern_shard
 from stereohead.data.renders import open_dataset
 from stereohead.frontend.pattern import CHANNELS, PATTERN_HEIGHT, PATTERN_WIDTH
+from stereohead.frontend.stereo import nearest_depth
+from stereohead.scenes.scenario import distance_band
 
 __all__ = ["build_patterns", "source_entry"]
 
@@ -49,9 +51,27 @@ def source_entry(source) -> dict[str, Any]:
     manifest_file = source.path / storage.MANIFEST_NAME
     defining = {k: v for k, v in source.manifest.items() if k not in ("n", "complete", "shards")}
     identity = hashlib.sha256(json.dumps(storage.canonical(defining), sort_keys=True).encode("utf-8")).hexdigest()
+    settings = source.manifest.get("settings", {}) or {}
+    band = source_distance_band(source)
     return {"path": str(source.path.resolve()), "format": source.manifest["format"], "n": len(source),
             "complete": source.complete, "manifest_sha256": storage.sha256_file(manifest_file),
-            "identity_sha256": identity}
+            "identity_sha256": identity,
+            # the camera-to-head band the renders cover: a model trained on them records it
+            "scenario": list(settings.get("scenario", [])),
+            "distance": None if band is None else list(band)}
+
+
+def source_distance_band(source) -> tuple[float, float] | None:
+    """The camera-to-head band (m) a rendered dataset covers, from its manifest's settings.
+
+    None for a dataset whose settings name neither a band nor a known scenario (one
+    written with the dataset API rather than rendered).
+    """
+    settings = source.manifest.get("settings", {}) or {}
+    try:
+        return distance_band(settings.get("scenario", []), settings.get("distance"))
+    except (ValueError, TypeError):
+        return None
 
 
 class _ShardBuilder:
@@ -66,7 +86,8 @@ class _ShardBuilder:
         self.out = Path(out)
         self.crop = crop
         self.stereo = StereoSettings.from_dict(stereo)
-        self.frontend = FrontEnd(self.source.rig, self.stereo, detector=detector or DEFAULT_DETECTOR)
+        self.frontend = FrontEnd(self.source.rig, self.stereo, detector=detector or DEFAULT_DETECTOR,
+                                 distance=source_distance_band(self.source))
 
     def _truth_pattern(self, left: np.ndarray, right: np.ndarray, box: np.ndarray):
         if not (box[0] >= 0 and box[2] > box[0] and box[3] > box[1]):
@@ -220,7 +241,7 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
         raise ValueError(f"stereo must be a StereoSettings or a dict of its fields, got {type(stereo).__name__}")
     src = _open_source(source)
     if not isinstance(stereo, StereoSettings):
-        stereo = StereoSettings.for_rig(src.rig, **(stereo or {}))
+        stereo = StereoSettings.for_rig(src.rig, nearest_depth(source_distance_band(src)), **(stereo or {}))
     out = Path(out)
     if out.resolve() == src.path.resolve():
         raise ValueError(f"the pattern folder {out} is the source dataset itself; choose another --out")

@@ -33,8 +33,9 @@ from stereohead.frontend.cog import COG_CONFIDENCE, cog_yaw
 from stereohead.frontend.detect import DEFAULT_DETECTOR
 from stereohead.frontend.pattern import DEFAULT_ANCHOR
 from stereohead.frontend.pipeline import FrontEnd, FrontEndResult
-from stereohead.frontend.stereo import StereoSettings, morphological_feature
+from stereohead.frontend.stereo import StereoSettings, morphological_feature, nearest_depth
 from stereohead.rig import StereoRig
+from stereohead.runtime.coverage import CoverageMonitor, TrainedCamera
 from stereohead.runtime.tracking import FilterSettings, PoseFilter
 
 __all__ = ["Estimator", "EstimateResult", "METHODS", "BACKENDS", "CSV_COLUMNS", "RECOMMENDED_MODEL",
@@ -210,11 +211,20 @@ class Estimator:
         How the network runs (:data:`BACKENDS`).
     threads : int
         Threads for the network (onnxruntime intra-op, or PyTorch's).
+    distance : (lo, hi), optional
+        Camera-to-head band (m) to work in: the matcher searches as near as its faces
+        (:func:`~stereohead.frontend.stereo.nearest_depth`). Default: the band the model
+        was trained for (:class:`~stereohead.runtime.coverage.TrainedCamera`), else
+        heads 1.4 m or farther.
+
+    Warns (:class:`~stereohead.runtime.coverage.CoverageWarning`, once each) when the rig
+    is not the one the model was trained for, when heads turn up outside its band, and
+    when none is found at all in the first frames.
     """
 
     def __init__(self, rig, model=None, *, method: str = "network", filter: bool | FilterSettings = True,
                  stereo: StereoSettings | None = None, detector: str = DEFAULT_DETECTOR, backend: str = "auto",
-                 threads: int = 1):
+                 threads: int = 1, distance: tuple[float, float] | None = None):
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
         if backend not in BACKENDS:
@@ -224,12 +234,26 @@ class Estimator:
         self.rig = as_rig(rig)
         self.method, self.model = method, model if method == "network" else None
         anchor = DEFAULT_ANCHOR
+        trained = TrainedCamera(None, None)
         if self.model is not None:
-            # the front end the model's training patterns were made with
-            stereo = stereo if stereo is not None else model_stereo_settings(self.model.metadata)
+            trained = TrainedCamera.from_metadata(self.model.metadata)
+        band = distance if distance is not None else trained.distance
+        if self.model is not None and stereo is None:
+            # the matcher the model's training patterns were made with, searching as near as this
+            # rig's heads in the band come
+            stereo = model_stereo_settings(self.model.metadata)
+            if stereo is not None:
+                reach = StereoSettings.for_rig(self.rig, nearest_depth(band)).max_disparity
+                stereo = StereoSettings.from_dict({**stereo.to_dict(), "max_disparity": reach})
+        if self.model is not None:
             anchor = model_pattern_anchor(self.model.metadata) or DEFAULT_ANCHOR
         kind = self.model.inputs if self.model is not None else "gray"
-        self.frontend = FrontEnd(self.rig, stereo, detector=detector, kind=kind, anchor=anchor)
+        self.frontend = FrontEnd(self.rig, stereo, detector=detector, kind=kind, anchor=anchor, distance=band)
+        nd = self.frontend.stereo.num_disparities
+        self.coverage = CoverageMonitor(trained, self.rig, self.rig.disparity_focal * self.rig.baseline / nd,
+                                        float(getattr(self.frontend.detector, "max_depth", math.inf)), nd,
+                                        rig_path=str(rig) if isinstance(rig, (str, os.PathLike)) else None)
+        self.coverage.check_rig()
         self.backend = "none" if self.model is None else self._choose_backend(backend, threads)
         settings = filter if isinstance(filter, FilterSettings) else FilterSettings()
         self.filter = PoseFilter(settings, n=3 if method == "network" else 1) if filter is not False else None
@@ -291,6 +315,7 @@ class Estimator:
         timings: dict = {}
         front = self.frontend.process(left, right, timings)
         det = front.detection
+        self.coverage.update(bool(det.found), float(det.depth))
         t1 = time.perf_counter()
         raw = _NAN3.copy()
         if det.found:

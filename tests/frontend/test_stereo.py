@@ -16,11 +16,13 @@ from stereohead.frontend.stereo import (
     DisparityMap,
     StereoSettings,
     bad_pixel_rate,
+    blank_regions,
     compute_disparity,
     constrained_disparity,
     depth_from_disparity,
     matching_confidence,
     morphological_feature,
+    nearest_depth,
     search_range,
 )
 from stereohead.rig import StereoRig
@@ -358,3 +360,60 @@ def test_search_range_for_a_rig_reaches_the_nearest_depth_and_no_further():
         StereoSettings.for_rig(rig, nearest_m=0)
     with pytest.raises(ValueError, match="rig must be a StereoRig"):
         StereoSettings.for_rig("640x480")
+
+
+# --- working distance and black margins -----------------------------------------------------------
+
+def test_nearest_depth_of_a_band_reaches_its_faces_and_never_less_than_before():
+    assert nearest_depth(None) == NEAREST_DEPTH_M
+    assert nearest_depth((1.7, 2.3)) == NEAREST_DEPTH_M          # the far bands search as before
+    assert nearest_depth((0.5, 0.7)) == pytest.approx(0.35)       # the face 15 cm in front of the nearest head
+    assert nearest_depth((0.3, 0.5)) == 0.2
+    with pytest.raises(ValueError, match="0 < lo < hi"):
+        nearest_depth((0.7, 0.5))
+    rig = StereoRig.from_fov(640, 480)
+    settings = StereoSettings.for_rig(rig, nearest_depth((0.5, 0.7)))
+    assert settings.num_disparities - 1 >= rig.disparity_focal * rig.baseline / 0.35
+
+
+def test_a_front_end_for_a_band_searches_it():
+    from stereohead.frontend.pipeline import FrontEnd
+
+    rig = StereoRig.from_fov(640, 480)
+    near = FrontEnd(rig, distance=(0.4, 1.2))
+    assert near.stereo.max_disparity >= rig.fx * rig.baseline / 0.25 and near.detector.max_depth == 5.0
+    assert FrontEnd(rig).stereo == StereoSettings.for_rig(rig)
+    assert FrontEnd(rig, distance=(6.0, 8.0)).detector.max_depth == 9.0
+
+
+def _margined(image: np.ndarray, left: int, top: int) -> np.ndarray:
+    out = image.copy()
+    out[:, :left] = 0
+    out[:top] = 0
+    return out
+
+
+def test_black_margins_of_a_rectification_give_no_disparity_and_leave_the_rest():
+    left = random_texture()
+    right = warp_to_right(left, 12.0)
+    clean = compute_disparity(left, right, RANGE)
+    # converging cameras: each rectified image has its own black wedge
+    ml, mr = _margined(left, 0, 40), right.copy()
+    mr[:, W - 70:] = 0
+    dmap = compute_disparity(ml, mr, RANGE)
+    blank_l, blank_r = blank_regions(ml), blank_regions(mr)
+    assert blank_l[:40].all() and not blank_l[60:].any() and blank_r[:, W - 70:].all()
+    assert np.isnan(dmap.disparity[blank_l]).all() and (dmap.confidence[blank_l] == 0).all()
+    # a pixel whose partner lies in the right image's margin has no disparity either
+    partner_blank = np.zeros((H, W), bool)
+    partner_blank[:, W - 70 + 12:] = True
+    assert np.isnan(dmap.disparity[partner_blank]).mean() > 0.999  # but a stray false match elsewhere
+    # away from the margins the disparity is that of the clean pair
+    away = interior() & ~blank_l & ~partner_blank
+    away[:, W - 100:] = False
+    same = np.isclose(dmap.disparity[away], clean.disparity[away], equal_nan=True)
+    assert same.mean() > 0.99
+    # dark hair is not a margin: zero pixels count only as regions
+    speckled = left.copy()
+    speckled[::7, ::7] = 0
+    assert blank_regions(speckled) is None and blank_regions(left) is None

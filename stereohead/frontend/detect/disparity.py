@@ -27,7 +27,10 @@ from stereohead.frontend.detect.base import (
 from stereohead.frontend.stereo import DisparityMap, morphological_feature
 from stereohead.rig import StereoRig
 
-__all__ = ["HeadCandidate", "DisparityHeadDetector"]
+__all__ = ["HeadCandidate", "DisparityHeadDetector", "DEFAULT_MAX_DEPTH_M"]
+
+#: Far end of the working space without a distance band, m (at 5 m a 9 cm baseline gives about 5 px).
+DEFAULT_MAX_DEPTH_M = 5.0
 
 
 def _trimmed_extent(cols: np.ndarray, width: int, trim: float = 0.01) -> tuple[float, float]:
@@ -97,8 +100,9 @@ class HeadCandidate:
         farther than the head; NaN when there are fewer than ``min_surround``,
         or when not measured because size or fill already failed.
     body : float
-        Share of the region below the box with features at least as near as the
-        head (neck and shoulders, at most ``body_depth`` behind it); NaN when not measured.
+        Share of the region below the box with disparities at least as near as the
+        head (neck and shoulders, at most ``body_depth`` behind it); NaN when not measured
+        or when the box ends at the image's bottom (see ``max_cut_crown``).
     cut : bool
         The box touches the left, top or right edge of the region the matcher
         covers (image border, or the band a search range leaves without
@@ -169,7 +173,7 @@ class DisparityHeadDetector:
         Surrounding features needed to tell whether the head stands in front of
         them; with fewer (a texture-less wall) the test cannot object.
     min_body : float
-        Share of the region below the box that must hold features no more than
+        Share of the region below the box that must hold disparities no more than
         ``body_depth`` behind the head (neck, shoulders).
     body_depth : float
         How far behind the head's median depth the neck and shoulders may be, metres.
@@ -190,6 +194,9 @@ class DisparityHeadDetector:
         Plausible heads with at least this share of farther surroundings (or too
         few to measure) are preferred to the other plausible ones, whatever their
         depth: a patch of a side wall passes ``min_farther`` more easily than this.
+    max_cut_crown : float
+        A box that reaches the image's bottom has no shoulders in view to test; its crown
+        must then be narrower than this share of its width (a head's top is round).
     max_depth : float
         Far end of the working space, metres: farther masses are not looked at
         (at 5 m a 9 cm baseline gives about 5 px of disparity).
@@ -207,9 +214,9 @@ class DisparityHeadDetector:
                  pixel_error: float = 2.0, neighbour_window: int = 5, min_neighbours: float = 0.4,
                  jump: float = 0.08, min_fill: float = 0.35, margin: float = 0.08, min_farther: float = 0.5,
                  min_surround: int = 20, min_body: float = 0.15, height_factor: float = 1.0,
-                 jump_window: int = 7, depth_tier: float = 0.1, max_depth: float = 5.0,
+                 jump_window: int = 7, depth_tier: float = 0.1, max_depth: float = DEFAULT_MAX_DEPTH_M,
                  min_crown: float = 0.5, body_depth: float = 0.25, column_share: float = 0.2,
-                 clear_farther: float = 0.9, reach: float = 0.6):
+                 clear_farther: float = 0.9, reach: float = 0.6, max_cut_crown: float = 0.95):
         if not isinstance(rig, StereoRig):
             raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")
         if not isinstance(size_model, HeadSizeModel):
@@ -217,7 +224,8 @@ class DisparityHeadDetector:
         for name, value in (("confidence_threshold", confidence_threshold), ("min_neighbours", min_neighbours),
                             ("min_fill", min_fill), ("min_body", min_body), ("min_farther", min_farther),
                             ("margin", margin), ("jump", jump), ("min_crown", min_crown),
-                            ("column_share", column_share), ("clear_farther", clear_farther)):
+                            ("column_share", column_share), ("clear_farther", clear_farther),
+                            ("max_cut_crown", max_cut_crown)):
             if not (0.0 <= value <= 1.0):
                 raise ValueError(f"{name} must lie in [0, 1], not {value!r}")
         for name, value in (("max_size_sigma", max_size_sigma), ("height_factor", height_factor),
@@ -252,6 +260,7 @@ class DisparityHeadDetector:
         self.height_factor = float(height_factor)
         self.depth_tier = float(depth_tier)
         self.reach = float(reach)
+        self.max_cut_crown = float(max_cut_crown)
         self.max_depth = float(max_depth)
         # Masses smaller than a third of the box of the smallest head at the far end of the
         # working space cannot hold one.
@@ -340,13 +349,15 @@ class DisparityHeadDetector:
 
     def candidate(self, labels: np.ndarray, stats: np.ndarray, disparity: np.ndarray, label: int,
                   region: tuple[int, int, int, int] | None = None,
-                  beyond: float = math.inf) -> HeadCandidate | None:
+                  beyond: float = math.inf, matched: np.ndarray | None = None) -> HeadCandidate | None:
         """The head hypothesis at the top of mass ``label``; None if the mass has no usable top.
 
         ``region`` (x0, y0, x1, y1, exclusive) is where the matcher could find
         disparities at all (default: the whole map); a box touching its left,
         top or right edge is marked ``cut``. Masses whose top is clearly farther
-        than ``beyond`` metres are skipped (None).
+        than ``beyond`` metres are skipped (None). ``matched`` is the matcher's own
+        disparity (NaN: none), in which the body below a head is looked for (default:
+        ``disparity``).
         """
         rig, model = self.rig, self.size_model
         x, y, w, h, _ = (int(v) for v in stats[label])
@@ -410,7 +421,11 @@ class DisparityHeadDetector:
             return HeadCandidate(box, z, log_likelihood, size_sigma, fill, crown, math.nan, math.nan, cut, pixels)
         head_disparity = rig.disparity_focal * rig.baseline / z
         farther = self._farther_share(labels, disparity, box, label, head_disparity)
-        body = self._body_share(disparity, box, z)
+        body = self._body_share(disparity if matched is None else matched, box, z)
+        if math.isnan(body) and crown > self.max_cut_crown:
+            # No shoulders to see: then the top must be round, as a head's is, not flat like a
+            # torso's or a box's.
+            body = 0.0
         return HeadCandidate(box, z, log_likelihood, size_sigma, fill, crown, farther, body, cut, pixels)
 
     def _farther_share(self, labels: np.ndarray, disparity: np.ndarray, box: np.ndarray, label: int,
@@ -437,18 +452,25 @@ class DisparityHeadDetector:
         """Share of the region below the box (half a box high) with features at most ``body_depth`` behind the head.
 
         A head sits on a neck and shoulders; a speck of matching noise on the
-        ceiling or a picture frame does not.
+        ceiling or a picture frame does not. The matcher's disparity counts, not only
+        the confident features: a plain shirt seen close up has little texture, yet
+        the matcher carries its depth across it. NaN (cannot tell) when the box ends
+        within an eighth of its height of the image's bottom: a head close to the
+        camera leaves its shoulders out of the frame.
         """
         x0, y0, x1, y1 = (int(v) for v in box)
         w, h = x1 - x0, y1 - y0
         bx0, bx1 = max(0, x0 - w // 4), min(disparity.shape[1], x1 + w // 4)
         by1 = min(disparity.shape[0], y1 + h // 2)
+        if by1 - y1 < max(2, h // 8) and y1 + h // 2 > disparity.shape[0]:
+            return math.nan
         if by1 <= y1 or bx1 <= bx0:
             return 0.0
         below = disparity[y1:by1, bx0:bx1]
         rig = self.rig
         limit = rig.disparity_focal * rig.baseline / (head_depth + self.body_depth)
-        return float((below >= limit).mean())
+        with np.errstate(invalid="ignore"):
+            return float((below >= limit).mean())
 
     def plausible(self, c: HeadCandidate) -> bool:
         """Whether ``c`` passes the tests a head must pass.
@@ -457,7 +479,7 @@ class DisparityHeadDetector:
         """
         return (not c.cut and c.depth <= self.max_depth and c.size_sigma <= self.max_size_sigma
                 and c.fill >= self.min_fill and c.crown >= self.min_crown
-                and not (c.farther < self.min_farther) and c.body >= self.min_body)
+                and not (c.farther < self.min_farther) and not (c.body < self.min_body))
 
     def _clear(self, c: HeadCandidate) -> bool:
         """Whether a head stands clearly in front of its surroundings (or they cannot be measured)."""
@@ -487,7 +509,7 @@ class DisparityHeadDetector:
         region = _matched_region(dmap.valid)
         limit = math.inf
         for label in big:
-            c = self.candidate(labels, stats, disparity, int(label), region, beyond=limit)
+            c = self.candidate(labels, stats, disparity, int(label), region, beyond=limit, matched=dmap.disparity)
             found = []
             if c is not None and not self.plausible(c):
                 # A mass can join things at very different depths over a smooth ramp: a seated
@@ -496,7 +518,8 @@ class DisparityHeadDetector:
                 # The head is the top of one of the mass's near layers: the nearest, or the
                 # nearest two or three together (knees, then the torso and head behind them).
                 for new_label, stats in self._near_layers(labels, stats, disparity, int(label)):
-                    layer_c = self.candidate(labels, stats, disparity, new_label, region, beyond=limit)
+                    layer_c = self.candidate(labels, stats, disparity, new_label, region, beyond=limit,
+                                             matched=dmap.disparity)
                     if layer_c is not None:
                         found.append(layer_c)
                         if self.plausible(layer_c):
@@ -506,6 +529,20 @@ class DisparityHeadDetector:
                 if prune and self.plausible(c) and self._clear(c):
                     limit = min(limit, self._tier(c.depth))
                 yield c
+
+    def _competes(self, c: HeadCandidate, nearest: HeadCandidate) -> bool:
+        """Whether ``c`` competes with the nearest plausible head for being the head.
+
+        Within ``depth_tier`` of it, or within ``reach`` behind it and above or below it
+        (its centre within one and a half box widths sideways): a hand or a knee held out in
+        front of a head stands in its columns, a wall corner just behind a near head beside it.
+        """
+        if c.depth <= nearest.depth * (1.0 + self.depth_tier):
+            return True
+        if c.depth > self._tier(nearest.depth):
+            return False
+        width = max(c.box[2] - c.box[0], nearest.box[2] - nearest.box[0])
+        return abs((c.box[0] + c.box[2]) - (nearest.box[0] + nearest.box[2])) / 2 <= 1.5 * width
 
     def _tier(self, depth: float) -> float:
         """Farthest depth that competes with a plausible head at ``depth`` (see ``depth_tier`` and ``reach``)."""
@@ -568,8 +605,8 @@ class DisparityHeadDetector:
         # is the user's; among heads about as near, or nearer than it by no more than a hand
         # or a knee reaches forward, the topmost (the paper's scan from the top), which is
         # the head rather than a shoulder, a hand or a knee of the same person.
-        nearest = min(c.depth for c in heads)
-        best = min((c for c in heads if c.depth <= self._tier(nearest)), key=lambda c: c.box[1])
+        first = min(heads, key=lambda c: c.depth)
+        best = min((c for c in heads if self._competes(c, first)), key=lambda c: c.box[1])
         mask = np.zeros(dmap.disparity.shape, bool)
         mask[best.pixels[:, 0], best.pixels[:, 1]] = True
         return HeadDetection(True, best.box, mask, float(best.depth), float(best.log_likelihood), self.name)

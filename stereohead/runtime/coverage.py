@@ -1,0 +1,184 @@
+"""Does a model fit the camera it runs on? Its training camera and distance band against this one.
+
+A pose network learns the patterns of the rig and the working distance its training
+renders had: another baseline or field of view changes the depth channel's relief
+and the detector's head sizes, and a head nearer than the matcher's search range is
+never found at all. A model records both (:class:`TrainedCamera`, from the pattern
+datasets it was trained on); the estimator compares them with its own rig and with
+where it finds heads, and says once, in words a user can act on, what differs and
+which command renders training data for this camera (:class:`CoverageMonitor`).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+from stereohead.rig import StereoRig
+
+__all__ = ["TrainedCamera", "CoverageWarning", "CoverageMonitor", "camera_differences", "render_command",
+           "fov_deg"]
+
+#: Relative difference of a baseline or field of view that counts as another camera.
+RIG_TOLERANCE = 0.10
+#: Heads this much nearer or farther than the trained band (relative, then + 0.1 m) count as outside it.
+BAND_SLACK = 0.15
+#: Consecutive frames without a head, from the start, after which the monitor explains why.
+FRAMES_WITHOUT_HEAD = 30
+
+
+class CoverageWarning(UserWarning):
+    """A model runs on a camera or at a distance its training data did not cover."""
+
+
+def fov_deg(rig: StereoRig) -> tuple[float, float]:
+    """Horizontal and vertical field of view of ``rig``, degrees."""
+    return (math.degrees(2 * math.atan(rig.width / 2 / rig.fx)),
+            math.degrees(2 * math.atan(rig.height / 2 / rig.fy)))
+
+
+@dataclass(frozen=True)
+class TrainedCamera:
+    """The camera and working distance a model's training renders had.
+
+    Attributes
+    ----------
+    rig : StereoRig or None
+        The training data's rig (None: unrecorded, or its datasets disagree).
+    distance : (lo, hi) or None
+        Camera-to-head band (m) the training renders covered, all datasets together.
+    scenarios : tuple of str
+    """
+
+    rig: StereoRig | None
+    distance: tuple[float, float] | None
+    scenarios: tuple[str, ...] = ()
+
+    @classmethod
+    def from_metadata(cls, metadata: dict) -> "TrainedCamera":
+        """Read it from a model's ``model.json`` (``training.data[*]``, ensemble members' too)."""
+        data = _data_entries(metadata.get("training", {}) or {})
+        rigs = [d.get("rig") for d in data]
+        rig = StereoRig.from_dict(rigs[0]) if rigs and all(r is not None and r == rigs[0] for r in rigs) else None
+        bands = [d.get("distance") for d in data]
+        distance = None
+        if bands and all(b is not None for b in bands):
+            distance = (min(float(b[0]) for b in bands), max(float(b[1]) for b in bands))
+        scenarios = tuple(sorted({s for d in data for s in d.get("scenario", [])}))
+        return cls(rig, distance, scenarios)
+
+    def describe(self) -> str:
+        """One phrase: the rig's size, baseline and field of view, and the band."""
+        parts = []
+        if self.rig is not None:
+            h, _ = fov_deg(self.rig)
+            parts.append(f"{self.rig.width}x{self.rig.height}, baseline {self.rig.baseline:.3f} m, "
+                         f"horizontal field of view {h:.1f} deg")
+        if self.distance is not None:
+            parts.append(f"heads {self.distance[0]:g}-{self.distance[1]:g} m from the camera")
+        return "; ".join(parts) if parts else "an unrecorded camera"
+
+
+def _data_entries(training: dict) -> list[dict]:
+    found = [d for d in training.get("data", []) if isinstance(d, dict)]
+    for member in training.get("members", []):
+        found += _data_entries(member)
+    return found
+
+
+def camera_differences(trained: StereoRig, rig: StereoRig, tolerance: float = RIG_TOLERANCE) -> list[str]:
+    """The figures in which ``rig`` differs from ``trained`` by more than ``tolerance``, one line each.
+
+    Compared: the orientation, the baseline and both fields of view. The image size alone
+    is no difference (patterns are resampled to 24 x 32 cells), only the optics are.
+    """
+    out = []
+    if rig.orientation != trained.orientation:
+        out.append(f"{rig.orientation} baseline against {trained.orientation} trained")
+    if abs(rig.baseline - trained.baseline) > tolerance * trained.baseline:
+        out.append(f"baseline {rig.baseline:.3f} m against {trained.baseline:.3f} m trained "
+                   f"({100 * (rig.baseline / trained.baseline - 1):+.0f} %)")
+    for name, now, then in zip(("horizontal", "vertical"), fov_deg(rig), fov_deg(trained)):
+        if abs(now - then) > tolerance * then:
+            out.append(f"{name} field of view {now:.1f} deg against {then:.1f} deg trained "
+                       f"({100 * (now / then - 1):+.0f} %)")
+    return out
+
+
+def render_command(distance: tuple[float, float] | None, rig_path: str | None = None) -> str:
+    """The command that renders training data for a camera (its rig file) and a band."""
+    rig = f"--rig {rig_path}" if rig_path else "--rig RIG.json"
+    if distance is None:
+        return f"stereohead render {rig} --scenario desk --distance LO:HI --n 3000 --out data/my-camera"
+    lo, hi = distance
+    scenario = "desk" if hi <= 1.5 else "portrait"
+    return f"stereohead render {rig} --scenario {scenario} --distance {lo:g}:{hi:g} --n 3000 --out data/my-camera"
+
+
+class CoverageMonitor:
+    """Watches an estimator's frames and warns once per kind when the model does not cover them.
+
+    Parameters
+    ----------
+    trained : TrainedCamera
+    rig : StereoRig
+        The camera the estimator runs on.
+    nearest_m, farthest_m : float
+        Nearest depth the matcher's search range reaches and far end of the detector's
+        working space, on ``rig``.
+    search_px : int
+        The matcher's search range, pixels.
+    rig_path : str, optional
+        The rig file, named in the suggested command.
+    """
+
+    def __init__(self, trained: TrainedCamera, rig: StereoRig, nearest_m: float, farthest_m: float,
+                 search_px: int, rig_path: str | None = None):
+        self.trained, self.rig = trained, rig
+        self.nearest_m, self.farthest_m, self.search_px = nearest_m, farthest_m, search_px
+        self.rig_path = rig_path
+        self.said: set[str] = set()
+        self.frames = 0
+        self.found_any = False
+
+    def _say(self, kind: str, message: str) -> None:
+        if kind not in self.said:
+            self.said.add(kind)
+            warnings.warn(message, CoverageWarning, stacklevel=3)
+
+    def _advice(self, band: tuple[float, float] | None) -> str:
+        return (f"render training data for this camera with `{render_command(band, self.rig_path)}`, "
+                "then build patterns, train and validate (docs/cameras.md)")
+
+    def check_rig(self) -> list[str]:
+        """Warn (once) when the rig is not the trained one; returns the differences."""
+        if self.trained.rig is None:
+            return []
+        diffs = camera_differences(self.trained.rig, self.rig)
+        if diffs:
+            self._say("rig", f"this model was trained for another camera ({self.trained.describe()}): "
+                             f"{'; '.join(diffs)}. Its poses on this camera are not validated: "
+                             + self._advice(self.trained.distance))
+        return diffs
+
+    def update(self, found: bool, depth: float) -> None:
+        """One frame: whether a head was found and its median depth (m)."""
+        self.frames += 1
+        band = self.trained.distance
+        if found:
+            self.found_any = True
+            if band is not None and math.isfinite(depth):
+                lo, hi = band[0] * (1 - BAND_SLACK) - 0.1, band[1] * (1 + BAND_SLACK) + 0.1
+                if not lo <= depth <= hi:
+                    self._say("distance", f"a head was found {depth:.2f} m from the camera; this model was "
+                                          f"trained for heads {band[0]:g}-{band[1]:g} m away, so its poses "
+                                          f"there are not validated: "
+                                          + self._advice((round(max(0.3, depth - 0.15), 2), round(depth + 0.25, 2))))
+        elif not self.found_any and self.frames == FRAMES_WITHOUT_HEAD:
+            trained = f"this model was trained for {self.trained.describe()}; " if band is not None else ""
+            self._say("none", f"no head found in the first {self.frames} pairs. {trained}the matcher searches "
+                              f"depths from {self.nearest_m:.2f} m ({self.search_px} px on this rig) and the "
+                              f"detector up to {self.farthest_m:.1f} m. A nearer person needs `--distance LO:HI` "
+                              "(metres, camera to head) to be searched for, and a model trained for it: "
+                              + self._advice(None))

@@ -1,0 +1,116 @@
+"""A model says when it runs on a camera or at a distance its training renders did not cover."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from stereohead import Estimator
+from stereohead.frontend.stereo import NEAREST_DEPTH_M, StereoSettings
+from stereohead.model.loading import load_model
+from stereohead.rig import StereoRig
+from stereohead.runtime.coverage import (
+    FRAMES_WITHOUT_HEAD,
+    CoverageMonitor,
+    CoverageWarning,
+    TrainedCamera,
+    camera_differences,
+    fov_deg,
+    render_command,
+)
+from stereohead.runtime.estimator import RECOMMENDED_MODEL
+
+TRAINED = StereoRig.from_fov(320, 240, 58.0, 0.09)
+
+
+def _meta(rig: StereoRig, distance, scenario=("portrait",)) -> dict:
+    entry = {"settings": {}, "rig": rig.to_dict(), "distance": list(distance), "scenario": list(scenario)}
+    return {"training": {"data": [entry, dict(entry)]}}
+
+
+def test_trained_camera_reads_rig_and_band_and_joins_bands():
+    meta = _meta(TRAINED, (1.7, 2.3))
+    meta["training"]["data"][1] = {**meta["training"]["data"][1], "distance": [0.4, 1.2], "scenario": ["desk"]}
+    trained = TrainedCamera.from_metadata(meta)
+    assert trained.rig == TRAINED and trained.distance == (0.4, 2.3) and trained.scenarios == ("desk", "portrait")
+    # datasets of different rigs, or unrecorded ones: no rig to compare with
+    meta["training"]["data"][1]["rig"] = StereoRig.from_fov(640, 480).to_dict()
+    assert TrainedCamera.from_metadata(meta).rig is None
+    assert TrainedCamera.from_metadata({"training": {"data": [{"settings": {}}]}}) == TrainedCamera(None, None)
+
+
+def test_camera_differences_compare_optics_not_pixels():
+    # the same optics at twice the pixels is the same camera for a pattern
+    assert camera_differences(TRAINED, StereoRig.from_fov(640, 480, 58.0, 0.09)) == []
+    desk = StereoRig(512, 256, 387.5, 387.5, 255.5, 127.5, 0.115)
+    lines = camera_differences(TRAINED, desk)
+    assert any(line.startswith("baseline 0.115 m against 0.090 m trained (+28 %)") for line in lines)
+    assert any("horizontal field of view 66.9 deg against 58.0 deg" in line for line in lines)
+    assert abs(fov_deg(desk)[0] - 66.9) < 0.05
+    assert camera_differences(TRAINED, StereoRig.from_fov(320, 240, 58.0, 0.09, "vertical"))[0].startswith(
+        "vertical baseline")
+
+
+def test_monitor_warns_once_per_kind_with_the_command_to_run():
+    trained = TrainedCamera(TRAINED, (1.7, 2.3), ("portrait",))
+    other = StereoRig(512, 256, 387.5, 387.5, 255.5, 127.5, 0.115)
+    monitor = CoverageMonitor(trained, other, nearest_m=1.2, farthest_m=5.0, search_px=48, rig_path="my.json")
+    with pytest.warns(CoverageWarning, match=r"stereohead render --rig my.json --scenario portrait "
+                                             r"--distance 1.7:2.3") as caught:
+        monitor.check_rig()
+        monitor.check_rig()
+    assert len(caught) == 1 and "baseline 0.115 m" in str(caught[0].message)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for _ in range(3 * FRAMES_WITHOUT_HEAD):
+            monitor.update(False, float("nan"))
+    assert len(caught) == 1
+    text = str(caught[0].message)
+    assert f"first {FRAMES_WITHOUT_HEAD} pairs" in text and "depths from 1.20 m (48 px" in text
+    assert "--distance LO:HI" in text
+    # a head at 0.6 m, far outside the band: said once, with a band around it
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for depth in (0.6, 0.62, 2.0):
+            monitor.update(True, depth)
+    assert len(caught) == 1 and "0.60 m from the camera" in str(caught[0].message)
+    assert "--scenario desk --distance 0.45:0.85" in str(caught[0].message)
+    # heads inside the band say nothing
+    quiet = CoverageMonitor(trained, TRAINED, 1.2, 5.0, 32)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        quiet.check_rig()
+        for depth in (1.6, 2.0, 2.5):
+            quiet.update(True, depth)
+
+
+def test_render_command_picks_the_close_range_scenario():
+    assert render_command((0.5, 0.7), "r.json") == ("stereohead render --rig r.json --scenario desk --distance 0.5:0.7 "
+                                                    "--n 3000 --out data/my-camera")
+    assert "--scenario portrait --distance 1.7:2.3" in render_command((1.7, 2.3))
+    assert "--distance LO:HI" in render_command(None)
+
+
+def test_the_recommended_model_states_its_camera_and_the_estimator_warns_on_another():
+    model = load_model(RECOMMENDED_MODEL)
+    trained = TrainedCamera.from_metadata(model.metadata)
+    assert trained.distance == (1.7, 2.3) and trained.rig.width == 320 and trained.rig.baseline == 0.09
+    card = (RECOMMENDED_MODEL / "README.md").read_text()
+    assert "1.7-2.3 m" in card and "0.090 m" in card
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Estimator(trained.rig, model, backend="torch")  # its own camera: no warning
+    desk = StereoRig(512, 256, 387.5, 387.5, 255.5, 127.5, 0.115)
+    with pytest.warns(CoverageWarning, match="trained for another camera"):
+        est = Estimator(desk, model, backend="torch")
+    # searches where the model's band puts heads on this rig, with the model's matcher otherwise
+    assert est.frontend.stereo.max_disparity == StereoSettings.for_rig(desk, NEAREST_DEPTH_M).max_disparity
+    with pytest.warns(CoverageWarning):
+        near = Estimator(desk, model, backend="torch", distance=(0.5, 0.7))
+    assert near.frontend.stereo.max_disparity >= desk.fx * desk.baseline / 0.35
+    blank = np.zeros((256, 512, 3), np.uint8)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for _ in range(FRAMES_WITHOUT_HEAD):
+            near.process(blank, blank)
+    assert [str(w.message) for w in caught if "no head found" in str(w.message)]
