@@ -538,7 +538,7 @@ def sample_room(scenario: str, rng: np.random.Generator, distance: tuple[float, 
     backdrop = "room" if scenario != "desk" else DESK_BACKDROPS[int(rng.integers(0, len(DESK_BACKDROPS)))]
     y_back = person_y[1] + BACK_ZONE_GAP
     if backdrop == "cabin":
-        W, H = float(rng.uniform(1.4, 1.8)), float(rng.uniform(1.6, 1.75))
+        W, H = float(rng.uniform(1.4, 1.8)), float(rng.uniform(1.65, 1.8))
         D = y_back + float(rng.uniform(0.6, 0.9))
     else:
         W, D, H = (float(rng.uniform(*r)) for r in (spec.width, spec.depth, spec.height))

@@ -42,6 +42,8 @@ from stereohead.scenes.room import SEAT_HEIGHT, Room, nominal_room, sample_room
 SCENARIOS = ("portrait", "robot", "studio", "desk")
 #: Camera-to-head-pivot distance band per scenario (m), as the samplers draw it unless told another.
 DISTANCE_RANGES = {"portrait": (1.7, 2.3), "robot": (2.5, 4.5), "studio": (1.5, 4.0), "desk": (0.4, 1.2)}
+#: Rooms :func:`sample_setup` draws before it gives up on placing the person.
+ROOM_TRIES = 5
 #: Bounds of a distance band a user may ask for, m.
 DISTANCE_LIMITS = (0.3, 20.0)
 
@@ -298,8 +300,8 @@ def sample_placement(scenario: str, rig_options: RigOptions | dict | None, rng: 
                 and head_in_image(rig, T, pivot)):
             return Placement(scenario, T, pivot, body_yaw, float(np.linalg.norm(pivot - cam)), seated)
     raise ValueError(f"scenario {scenario!r}: no valid placement in {max_tries} tries with {opts}, distance "
-                     f"{band[0]}:{band[1]} m (the head never lands inside the image / person zone; at close "
-                     "range a narrow lens cannot hold the whole head)")
+                     f"{band[0]}:{band[1]} m (the head never lands inside the image and the room: at close "
+                     "range a narrow lens cannot hold the whole head, or the room is too small for the person)")
 
 
 def sample_setup(scenario: str, rng: np.random.Generator, rig_options: RigOptions | dict | None = None,
@@ -307,5 +309,13 @@ def sample_setup(scenario: str, rng: np.random.Generator, rig_options: RigOption
                  distance: tuple[float, float] | None = None) -> tuple[Room, Placement]:
     """A room and a placement in it, drawn from one generator (room first); see :func:`sample_placement`."""
     band = None if distance is None else check_distance(distance)
-    room = sample_room(scenario, rng, band)
-    return room, sample_placement(scenario, rig_options, rng, room=room, rig=rig, stature=stature, distance=band)
+    for attempt in range(ROOM_TRIES):
+        room = sample_room(scenario, rng, band)
+        try:
+            return room, sample_placement(scenario, rig_options, rng, room=room, rig=rig, stature=stature,
+                                          distance=band)
+        except ValueError:
+            # a room too small for this person (a tall one in a low cabin): the next room, still
+            # from the same generator, so the draw stays a function of the seed
+            if attempt == ROOM_TRIES - 1:
+                raise

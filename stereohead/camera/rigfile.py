@@ -31,7 +31,7 @@ from stereohead.data.storage import atomic_write
 from stereohead.rig import StereoRig
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "StereoCalibration", "save_rig", "load_rig", "load_calibration",
-           "rig_from_projections", "q_matrix"]
+           "load_resize", "rig_from_projections", "q_matrix"]
 
 FORMAT = "stereohead-rig"
 FORMAT_VERSION = 1
@@ -258,8 +258,12 @@ def _same_rig(a: StereoRig, b: StereoRig) -> bool:
     return bool(np.allclose(va, vb, rtol=_AGREEMENT, atol=_AGREEMENT))
 
 
-def save_rig(path: str | Path, rig: StereoRig, calibration: StereoCalibration | None = None) -> Path:
+def save_rig(path: str | Path, rig: StereoRig, calibration: StereoCalibration | None = None,
+             resize=None) -> Path:
     """Write a rig file (atomically); returns its path.
+
+    ``resize`` (a :class:`~stereohead.camera.resize.PairResize`) records how this rig's
+    images are made from a larger rectified rig's (``stereohead rig resize``).
 
     Raises
     ------
@@ -274,6 +278,13 @@ def save_rig(path: str | Path, rig: StereoRig, calibration: StereoCalibration | 
         if not _same_rig(rig, calibration.rectified_rig()):
             raise ValueError(f"the rig {rig} is not the calibration's rectified rig {calibration.rectified_rig()}")
         doc["calibration"] = calibration.to_dict()
+    if resize is not None:
+        if calibration is not None:
+            raise ValueError("a resized rig has no calibration of its own: its images come from the large rig's")
+        if tuple(resize.size) != (rig.width, rig.height):
+            raise ValueError(f"the resize makes {resize.size[0]}x{resize.size[1]} images, the rig is "
+                             f"{rig.width}x{rig.height}")
+        doc["resize"] = resize.to_dict()
     if not path.parent.is_dir():
         raise FileNotFoundError(f"folder {path.parent} does not exist")
     atomic_write(path, (json.dumps(doc, indent=1) + "\n").encode(), prefix=f".{path.name}.")
@@ -332,3 +343,16 @@ def load_calibration(path: str | Path) -> StereoCalibration | None:
         return None
     load_rig(path)  # the same checks, one place
     return StereoCalibration.from_dict(doc["calibration"], where=f"rig file {path}")
+
+
+def load_resize(path: str | Path):
+    """The :class:`~stereohead.camera.resize.PairResize` a rig file records (None: not a resized rig)."""
+    from stereohead.camera.resize import PairResize
+
+    doc, path = _read(path)
+    if doc.get("resize") is None:
+        return None
+    try:
+        return PairResize.from_dict(doc["resize"])
+    except ValueError as exc:
+        raise ValueError(f"rig file {path}: {exc}") from None

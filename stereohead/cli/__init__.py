@@ -19,7 +19,7 @@ COMMANDS = {
     "patterns": "patterns",
     "train": "train", "export": "train", "ensemble": "train", "evaluate": "train",
     "estimate": "estimate", "validate": "estimate",
-    "calibrate": "camera", "rectify": "camera", "rig": "camera",
+    "calibrate": "camera", "rectify": "camera", "rig": "camera", "resize": "camera",
 }
 _GROUPS = tuple(dict.fromkeys(COMMANDS.values()))
 

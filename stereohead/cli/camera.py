@@ -1,4 +1,4 @@
-"""Real-camera commands: ``calibrate``, ``rectify`` and ``rig convert``."""
+"""Real-camera commands: ``calibrate``, ``rectify``, ``rig convert | make | resize`` and ``resize``."""
 
 from __future__ import annotations
 
@@ -75,6 +75,50 @@ def add_commands(sub) -> None:
     c.add_argument("--overwrite", action="store_true", help="replace existing output files")
     c.set_defaults(func=_cmd_rig_convert)
 
+    m = rig_sub.add_parser(
+        "make", help="write the rig file of a pair that comes rectified, from its figures",
+        description="Write a stereohead rig file for rectified pairs from their size, focal length, principal "
+                    "point and baseline (what a camera's SDK or a rectification tool reports).")
+    m.add_argument("output", metavar="OUT", help="rig file to write")
+    m.add_argument("--size", required=True, metavar="WxH", help="rectified image size, e.g. 2048x1024")
+    m.add_argument("--focal", required=True, type=float, metavar="PX", help="focal length in pixels (fx = fy)")
+    m.add_argument("--principal", default=None, metavar="CX,CY",
+                   help="principal point in pixels (default: the image centre)")
+    m.add_argument("--baseline", required=True, type=float, metavar="METRES", help="baseline in metres")
+    m.add_argument("--orientation", choices=("horizontal", "vertical"), default="horizontal",
+                   help="second camera to the right (horizontal, default) or below (vertical)")
+    m.add_argument("--overwrite", action="store_true", help="replace an existing rig file")
+    m.set_defaults(func=_cmd_rig_make)
+
+    r = rig_sub.add_parser(
+        "resize", help="the rig of a rectified pair cropped and scaled to a working size",
+        description="Write the rig file of a rectified rig's images cropped (black margins, say) and scaled "
+                    "(to the model's working resolution). The file records the crop and scale, so that "
+                    "`stereohead resize` brings the large rig's pairs to it.")
+    r.add_argument("input", metavar="IN", help="rig file of the large rectified pairs")
+    r.add_argument("output", metavar="OUT", help="rig file to write")
+    size = r.add_mutually_exclusive_group(required=True)
+    size.add_argument("--scale", type=float, default=None, help="scale factor, e.g. 0.25")
+    size.add_argument("--width", type=int, default=None, help="width of the result in pixels")
+    crop = r.add_mutually_exclusive_group()
+    crop.add_argument("--crop", default=None, metavar="X0,Y0,X1,Y1",
+                      help="part of the large images to keep, pixels (exclusive ends); default all")
+    crop.add_argument("--trim-black", default=None, metavar="LEFT,RIGHT",
+                      help="one rectified pair (two image files): crop away the all-black borders they share")
+    r.add_argument("--overwrite", action="store_true", help="replace an existing rig file")
+    r.set_defaults(func=_cmd_rig_resize)
+
+    p = sub.add_parser("resize", help="crop and scale rectified pairs as a resized rig file says",
+                       description="Bring rectified pairs of a large rig to the working size of a rig file made "
+                                   "by `stereohead rig resize` (its crop, then its scale, area-averaged). Writes "
+                                   "OUT/left, OUT/right and OUT/rig.json, as `stereohead rectify` does.")
+    p.add_argument("--rig", required=True, metavar="RIG.json", help="rig file from `stereohead rig resize`")
+    p.add_argument("--left", required=True, metavar="GLOB", help="left rectified images")
+    p.add_argument("--right", required=True, metavar="GLOB", help="right rectified images")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_resize)
+
 
 def _cmd_calibrate(args) -> int:
 
@@ -122,4 +166,85 @@ def _cmd_rig_convert(args) -> int:
     info = convert(args.input, args.output, args.from_format, args.to_format, resolution=args.resolution,
                    alpha=args.alpha, overwrite=args.overwrite)
     print(f"{args.input} ({info['from']}) -> {args.output} ({info['to']}); rectified rig: {info['rig']}")
+    return 0
+
+
+def _pixels_pair(text: str, what: str) -> tuple[float, float]:
+    parts = text.lower().replace("x", ",").split(",")
+    try:
+        a, b = (float(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"{what} must be two numbers, e.g. 2048x1024 or 1023.5,511.5, not {text!r}") from None
+    return a, b
+
+
+def _cmd_rig_make(args) -> int:
+    from stereohead.camera.rigfile import save_rig
+    from stereohead.rig import StereoRig
+
+    out = Path(args.output)
+    if out.exists() and not args.overwrite:
+        raise ValueError(f"{out} exists; pass --overwrite to replace it")
+    w, h = _pixels_pair(args.size, "--size")
+    if w != int(w) or h != int(h):
+        raise ValueError(f"--size must be whole pixels, not {args.size}")
+    cx, cy = _pixels_pair(args.principal, "--principal") if args.principal else ((w - 1) / 2, (h - 1) / 2)
+    rig = StereoRig(int(w), int(h), args.focal, args.focal, cx, cy, args.baseline, args.orientation)
+    save_rig(out, rig)
+    print(f"{out}: rectified {rig.width}x{rig.height}, f {rig.fx:.1f} px, principal point ({cx:.1f}, {cy:.1f}), "
+          f"{rig.orientation} baseline {rig.baseline:.4f} m")
+    return 0
+
+
+def _cmd_rig_resize(args) -> int:
+    import cv2
+
+    from stereohead.camera.resize import resize_rig, trim_black
+    from stereohead.camera.rigfile import load_resize, load_rig, save_rig
+
+    out = Path(args.output)
+    if out.exists() and not args.overwrite:
+        raise ValueError(f"{out} exists; pass --overwrite to replace it")
+    if load_resize(args.input) is not None:
+        raise ValueError(f"{args.input} is a resized rig already; resize the rig it was made from")
+    rig = load_rig(args.input)
+    crop = None
+    if args.crop:
+        try:
+            crop = tuple(int(v) for v in args.crop.split(","))
+        except ValueError:
+            crop = ()
+        if len(crop) != 4:
+            raise ValueError(f"--crop must be X0,Y0,X1,Y1 in whole pixels, not {args.crop!r}")
+    elif args.trim_black:
+        paths = args.trim_black.split(",")
+        if len(paths) != 2:
+            raise ValueError(f"--trim-black takes LEFT,RIGHT image files, not {args.trim_black!r}")
+        images = [cv2.imread(p, cv2.IMREAD_UNCHANGED) for p in paths]
+        for p, image in zip(paths, images):
+            if image is None:
+                raise ValueError(f"cannot read image {p}")
+            if image.shape[1::-1] != (rig.width, rig.height):
+                raise ValueError(f"{p} is {image.shape[1]}x{image.shape[0]}, the rig {rig.width}x{rig.height}")
+        crop = trim_black(*images)
+    small, resize = resize_rig(rig, scale=args.scale, crop=crop, width=args.width)
+    save_rig(out, small, resize=resize)
+    x0, y0, x1, y1 = resize.crop
+    print(f"{out}: {rig.width}x{rig.height} cropped to {x0},{y0},{x1},{y1} and scaled by {resize.scale:.4g} -> "
+          f"{small.width}x{small.height}, f {small.fx:.2f} px, principal point ({small.cx:.2f}, {small.cy:.2f}), "
+          f"baseline {small.baseline:.4f} m")
+    return 0
+
+
+def _cmd_resize(args) -> int:
+    from stereohead.camera.resize import resize_folder
+    from stereohead.camera.rigfile import load_resize, load_rig
+
+    resize = load_resize(args.rig)
+    if resize is None:
+        raise ValueError(f"{args.rig} records no resize; make one with `stereohead rig resize`")
+    stats = resize_folder(resize, load_rig(args.rig), args.left, args.right, args.out, progress=not args.quiet)
+    for r in stats["unpaired"]:
+        print(f"skipped {r['left'] or r['right']}: {r['detail']}")
+    print(f"{args.out}: {stats['written']} pairs at {resize.size[0]}x{resize.size[1]}, rig {args.out}/rig.json")
     return 0

@@ -506,7 +506,7 @@ def blank_regions(image: np.ndarray, block_size: int = 5) -> np.ndarray | None:
     A rectified pair from converging or distorted cameras has black margins where no
     camera pixel maps: their edge with the image is a strong, false texture that the
     matcher pairs across. Zero pixels count only as regions of at least 5 x 5 (dark
-    hair in the dark is not a margin).
+    hair in the dark is not a margin). ``block_size`` 0: the regions, not widened.
     """
     gray = image if image.ndim == 2 else image.max(axis=2)
     zero = cv2.compare(gray, 0, cv2.CMP_EQ)
@@ -515,6 +515,8 @@ def blank_regions(image: np.ndarray, block_size: int = 5) -> np.ndarray | None:
     zero = cv2.morphologyEx(zero, cv2.MORPH_OPEN, np.ones((5, 5), np.uint8))
     if not cv2.countNonZero(zero):
         return None
+    if block_size <= 0:  # the regions themselves
+        return zero.astype(bool)
     k = int(block_size) + 2
     return cv2.dilate(zero, np.ones((k, k), np.uint8)).astype(bool)
 
