@@ -24,20 +24,22 @@ from tqdm.auto import tqdm
 
 from stereohead.frontend.detect.base import box_iou
 from stereohead.pose import ANGLES
+from stereohead.scenes.poses import SEQUENCE_SAMPLERS
 
-__all__ = ["FrameRecords", "run_estimator_on", "summarize_frames", "distance_band", "DISTANCE_BANDS", "GROUPS",
+__all__ = ["FrameRecords", "run_estimator_on", "summarize_frames", "distance_label", "DISTANCE_EDGES", "GROUPS",
            "IOU_FOUND"]
 
 #: A detection counts as the head when its box overlaps the true head box this much (IoU).
 IOU_FOUND = 0.5
 #: Distance bands (metres, true head depth) of the breakdown.
-DISTANCE_BANDS = (0.0, 2.5, 3.5, 4.5, math.inf)
+#: Edges (m) of the head-depth groups of a validation report: desk, arm's length, portrait, robot.
+DISTANCE_EDGES = (0.0, 0.8, 1.5, 2.5, 3.5, 4.5, math.inf)
 GROUPS = ("dataset", "lighting", "lux", "scenario", "distance", "identity", "hands")
 
 
-def distance_band(depth_m: float) -> str:
-    """The :data:`DISTANCE_BANDS` label of a head depth, e.g. ``"2.5-3.5 m"``."""
-    for lo, hi in zip(DISTANCE_BANDS[:-1], DISTANCE_BANDS[1:]):
+def distance_label(depth_m: float) -> str:
+    """The :data:`DISTANCE_EDGES` group of a head depth, e.g. ``"2.5-3.5 m"``."""
+    for lo, hi in zip(DISTANCE_EDGES[:-1], DISTANCE_EDGES[1:]):
         if lo <= depth_m < hi:
             return f"<{hi:g} m" if lo == 0 else (f">={lo:g} m" if math.isinf(hi) else f"{lo:g}-{hi:g} m")
     return "unknown"
@@ -100,7 +102,7 @@ def run_estimator_on(estimator_for, datasets: Sequence, progress: bool = True) -
         name = Path(ds.path).name
         names.append(name)
         est = estimator_for(ds.rig)
-        rendered_sequences = ds.manifest["settings"].get("sampler") == "sequence"
+        rendered_sequences = ds.manifest["settings"].get("sampler") in SEQUENCE_SAMPLERS
         last = None
         for i in range(len(ds)):
             s = ds[i]
@@ -120,7 +122,7 @@ def run_estimator_on(estimator_for, datasets: Sequence, progress: bool = True) -
             for k, v in r.timings.items():
                 timings.setdefault(k, []).append(v)
             for g, v in (("dataset", name), ("lighting", s.lighting), ("lux", f"{s.lux:g}"),
-                         ("scenario", s.scenario), ("distance", distance_band(_head_depth(s))),
+                         ("scenario", s.scenario), ("distance", distance_label(_head_depth(s))),
                          ("identity", str(s.identity)), ("hands", hands_label(s.meta))):
                 labels[g].append(v)
             bar.update(1)

@@ -19,10 +19,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 from stereohead.scenes.lighting import load_presets
-from stereohead.scenes.poses import PoseRanges
+from stereohead.scenes.poses import SAMPLERS, PoseRanges
 from stereohead.scenes.scenario import SCENARIOS, check_distance, distance_band
 
-SAMPLERS = ("random", "grid", "sequence")
 #: What of a person is rendered: the whole figure, or the head-and-shoulders bust of earlier versions.
 BODIES = ("whole", "bust")
 DETAILS = ("full", "test")

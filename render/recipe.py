@@ -16,7 +16,7 @@ import numpy as np
 
 from stereohead.pose import Pose
 from stereohead.render.config import RenderConfig
-from stereohead.scenes.poses import PoseRanges, pose_for_index
+from stereohead.scenes.poses import SEQUENCE_SAMPLERS, PoseRanges, pose_for_index
 
 # Stream tags keep the generators of different aspects independent.
 _IDENTITY, _LIGHTING, _LUX, _SCENARIO, _SCENE, _RENDER, _NOISE = range(101, 108)
@@ -57,7 +57,7 @@ def sample_spec(config: RenderConfig, index: int) -> SampleSpec:
         config.sampler, index, config.seed, pose_ranges(config),
         grid_steps=tuple(config.grid_steps), sequence_length=config.sequence_length,
     )
-    key = sequence if config.sampler == "sequence" else index
+    key = sequence if config.sampler in SEQUENCE_SAMPLERS else index
     seed = config.seed
     lo, hi = config.identities
     return SampleSpec(

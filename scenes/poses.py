@@ -24,6 +24,12 @@ Samplers
     few dozen segment parameters and locates the frame among them: the cost does
     not grow with the frame index or depend on earlier calls.
 
+``glances``
+    As ``sequence``, but a person at a desk or a wheel: :data:`AHEAD_SHARE` of the
+    fixations rest on what is straight ahead (the screen or the road: pan and roll about
+    0, tilt a little down, spread by :data:`AHEAD_SPREAD_DEG`), the others are glances
+    anywhere in the ranges (a mirror, the keyboard, a passenger, a side window).
+
 Default ranges: pan +-90 deg (the papers' range), tilt +-40 deg (a natural range
 for looking up and down without strain: voluntary neck flexion/extension reach
 ~50-60 deg, everyday looking stays well inside +-40 deg) and roll +-20 deg.
@@ -39,7 +45,9 @@ import numpy as np
 
 from stereohead.pose import ANGLES, Pose
 
-SAMPLERS = ("random", "grid", "sequence")
+SAMPLERS = ("random", "grid", "sequence", "glances")
+#: Samplers whose samples are frames of sequences (one person, room and light per sequence).
+SEQUENCE_SAMPLERS = ("sequence", "glances")
 #: Frame rate assumed by the ``sequence`` sampler (the cameras ran at 15-30 fps).
 FPS = 25.0
 #: Peak angular speed of head turns, deg/s (bounds).
@@ -51,6 +59,10 @@ MIN_TURN_S = 0.25
 #: Drift: per-angle amplitude as a fraction of the range width (capped in degrees) and frequency band.
 DRIFT_FRACTION, DRIFT_MAX_DEG, DRIFT_HZ = 0.04, 4.0, (0.05, 0.3)
 DEFAULT_GRID_STEPS = (19, 9, 5)          # 10 deg steps over the default ranges
+#: ``glances``: share of fixations on what is ahead, where "ahead" is (pan, tilt, roll) and its spread, deg.
+AHEAD_SHARE = 0.6
+AHEAD_DEG = (0.0, -5.0, 0.0)
+AHEAD_SPREAD_DEG = (6.0, 5.0, 3.0)
 
 _TAG = {"random": 0x52414E44, "sequence": 0x53455131}
 _DOMAIN = {"pan": (-180.0, 180.0), "tilt": (-90.0, 90.0), "roll": (-180.0, 180.0)}
@@ -102,7 +114,8 @@ def _grid(i: int, ranges: PoseRanges, steps: Sequence[int]) -> tuple[np.ndarray,
 
 
 @lru_cache(maxsize=256)
-def _sequence_params(seed: int, sequence_id: int, ranges: PoseRanges, length: int, fps: float):
+def _sequence_params(seed: int, sequence_id: int, ranges: PoseRanges, length: int, fps: float,
+                     glances: bool = False):
     """All random parameters of one sequence (pure; cached only for speed)."""
     rng = np.random.default_rng([seed, sequence_id, _TAG["sequence"]])
     r = ranges.as_array()
@@ -123,11 +136,20 @@ def _sequence_params(seed: int, sequence_id: int, ranges: PoseRanges, length: in
     start = np.concatenate([[0.0], np.cumsum(hold + turn)[:-1]]) - rng.uniform(0.0, hold[0])
     freq = rng.uniform(*DRIFT_HZ, (2, 3))
     phase = rng.uniform(0.0, 2 * np.pi, (2, 3))
+    if glances:  # drawn after the rest, so a sequence's timing is the same under both samplers
+        ahead = rng.uniform(size=len(targets)) < AHEAD_SHARE
+        near = rng.normal(AHEAD_DEG, AHEAD_SPREAD_DEG, (len(targets), 3))
+        targets = np.where(ahead[:, None], np.clip(near, lo, hi), targets)
+        amplitude = np.linalg.norm(np.diff(targets, axis=0), axis=1)
+        turn = np.maximum(MIN_TURN_S, 1.875 * amplitude / speed)
+        offset = -start[0]
+        start = np.concatenate([[0.0], np.cumsum(hold + turn)[:-1]]) - offset
     return targets, hold, turn, start, amp, freq, phase
 
 
-def _sequence(frame: int, seed: int, sequence_id: int, ranges: PoseRanges, length: int, fps: float) -> np.ndarray:
-    targets, hold, turn, start, amp, freq, phase = _sequence_params(seed, sequence_id, ranges, length, fps)
+def _sequence(frame: int, seed: int, sequence_id: int, ranges: PoseRanges, length: int, fps: float,
+              glances: bool = False) -> np.ndarray:
+    targets, hold, turn, start, amp, freq, phase = _sequence_params(seed, sequence_id, ranges, length, fps, glances)
     t = frame / fps
     k = int(np.clip(np.searchsorted(start, t, side="right") - 1, 0, len(hold) - 1))
     tau = (t - start[k] - hold[k]) / turn[k]
@@ -149,7 +171,7 @@ def pose_for_index(sampler: str, i: int, seed: int, ranges: PoseRanges = PoseRan
 
     Parameters
     ----------
-    sampler : {'random', 'grid', 'sequence'}
+    sampler : {'random', 'grid', 'sequence', 'glances'}
     i : int
         Sample index, >= 0.
     seed : int
@@ -158,9 +180,9 @@ def pose_for_index(sampler: str, i: int, seed: int, ranges: PoseRanges = PoseRan
     grid_steps : (3,) ints
         Grid points per angle (pan, tilt, roll) for ``grid``.
     sequence_length : int
-        Frames per sequence for ``sequence``.
+        Frames per sequence for ``sequence`` and ``glances``.
     fps : float
-        Frame rate for ``sequence``.
+        Frame rate for ``sequence`` and ``glances``.
 
     Returns
     -------
@@ -175,11 +197,11 @@ def pose_for_index(sampler: str, i: int, seed: int, ranges: PoseRanges = PoseRan
         a, seq, frame = _random(i, seed, ranges), i, 0
     elif sampler == "grid":
         a, seq, frame = _grid(i, ranges, grid_steps)
-    elif sampler == "sequence":
+    elif sampler in ("sequence", "glances"):
         if sequence_length < 1 or not fps > 0:
             raise ValueError(f"sequence_length ({sequence_length}) and fps ({fps}) must be positive")
         seq, frame = divmod(i, int(sequence_length))
-        a = _sequence(frame, seed, seq, ranges, int(sequence_length), float(fps))
+        a = _sequence(frame, seed, seq, ranges, int(sequence_length), float(fps), sampler == "glances")
     else:
         raise ValueError(f"unknown pose sampler {sampler!r}; expected one of {SAMPLERS}")
     return Pose(float(a[0]), float(a[1]), float(a[2])), int(seq), int(frame)

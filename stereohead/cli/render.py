@@ -20,8 +20,9 @@ RENDER_FLAGS = {
     "--emitter-samples": ("emitter_samples", "light samples per camera sample (Mitsuba's direct integrator, "
                                              "max-depth 2): less render noise than more spp for the time"),
     "--identities": ("identities", "identity ids lo:hi (hi exclusive), e.g. 0:80 for training, 80:100 for new users"),
-    "--sampler": ("sampler", "pose sampler: random, grid or sequence"),
-    "--sequence-length": ("sequence_length", "frames per sequence for --sampler sequence"),
+    "--sampler": ("sampler", "pose sampler: random, grid, sequence (looking around a room) or glances (at a "
+                             "desk or a wheel: mostly ahead, glances away)"),
+    "--sequence-length": ("sequence_length", "frames per sequence for --sampler sequence or glances"),
     "--grid-steps": ("grid_steps", "pan,tilt,roll steps in degrees for --sampler grid"),
     "--pan": ("pan", "pan range lo:hi in degrees (default -90:90)"),
     "--tilt": ("tilt", "tilt range lo:hi in degrees (default -40:40)"),

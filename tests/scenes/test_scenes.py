@@ -513,6 +513,26 @@ def test_grid_sampler_covers_corners_and_cycles():
     assert S.pose_for_index("grid", 0, 0, ranges, grid_steps=(1, 1, 1))[0] == Pose(0.0, 0.0, 0.0)
 
 
+def test_glances_sampler_rests_ahead_and_glances_away():
+    """A person at a desk or a wheel: most of the time near straight ahead, glances across the range."""
+    ranges = S.PoseRanges()
+    L = 250
+    frames = np.array([S.pose_for_index("glances", seq * L + f, 4, ranges, sequence_length=L)[0].as_array()
+                       for seq in range(12) for f in range(L)])
+    r = ranges.as_array()
+    assert np.all(frames >= r[:, 0]) and np.all(frames <= r[:, 1])
+    near = np.all(np.abs(frames - poses_module.AHEAD_DEG) <= 3 * np.array(poses_module.AHEAD_SPREAD_DEG) + 5, axis=1)
+    uniform = np.array([S.pose_for_index("sequence", seq * L + f, 4, ranges, sequence_length=L)[0].as_array()
+                        for seq in range(12) for f in range(L)])
+    near_uniform = np.all(np.abs(uniform - poses_module.AHEAD_DEG) <= 3 * np.array(poses_module.AHEAD_SPREAD_DEG) + 5,
+                          axis=1)
+    assert near.mean() > 0.4 and near.mean() > 3 * near_uniform.mean()
+    assert np.abs(frames[:, 0]).max() > 60                  # and glances far to the side
+    steps = np.linalg.norm(np.diff(frames.reshape(12, L, 3), axis=1), axis=2)
+    assert steps.max() < 8.0                                # as smooth as the sequence sampler
+    assert S.pose_for_index("glances", 777, 4, ranges, sequence_length=L)[1:] == (3, 27)
+
+
 def test_sequence_sampler_smooth_and_covering():
     ranges = S.PoseRanges()
     L = 150
