@@ -24,6 +24,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     # the estimator (what runs on the robot)
     "stereohead.runtime.estimator": ("Estimator", "EstimateResult"),
     "stereohead.runtime.tracking": ("FilterSettings", "PoseFilter"),
+    "stereohead.runtime.coverage": ("TrainedCamera", "CoverageWarning"),
     "stereohead.frontend.pipeline": ("FrontEnd", "FrontEndResult"),
     "stereohead.frontend.stereo": ("StereoSettings", "DisparityMap", "compute_disparity", "depth_from_disparity"),
     "stereohead.frontend.refine": ("refine_disparity",),
@@ -35,6 +36,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "stereohead.camera.rigfile": ("StereoCalibration", "load_rig", "save_rig", "load_calibration"),
     "stereohead.camera.calibrate": ("Board", "calibrate_stereo"),
     "stereohead.camera.rectify": ("rectify_folder",),
+    "stereohead.camera.resize": ("PairResize", "resize_rig", "load_resize", "resize_folder"),
     "stereohead.camera.formats": ("read_calibration", "write_calibration"),
     "stereohead.live.sources": ("ImagePairFrames", "DatasetFrames"),
     "stereohead.live.capture": ("camera_frames", "video_pair_frames", "side_by_side_video_frames"),

@@ -24,7 +24,7 @@ import numpy as np
 from stereohead.frontend.stereo import blank_regions
 from stereohead.rig import StereoRig
 
-__all__ = ["PairResize", "resize_rig", "trim_black", "resize_folder"]
+__all__ = ["PairResize", "resize_rig", "trim_black", "resize_folder", "load_resize"]
 
 
 @dataclass(frozen=True)
@@ -91,6 +91,19 @@ class PairResize:
             return cls(tuple(d["source_size"]), tuple(d["crop"]), float(d["scale"]))
         except (KeyError, TypeError) as exc:
             raise ValueError(f"a resize entry needs source_size, crop and scale ({exc})") from None
+
+
+def load_resize(path: str | Path) -> "PairResize | None":
+    """The resize a rig file records (``stereohead rig resize``); None for a rig that is not resized."""
+    from stereohead.camera.rigfile import read_rig_document
+
+    doc, path = read_rig_document(path)
+    if doc.get("resize") is None:
+        return None
+    try:
+        return PairResize.from_dict(doc["resize"])
+    except ValueError as exc:
+        raise ValueError(f"rig file {path}: {exc}") from None
 
 
 def resize_rig(rig: StereoRig, scale: float | None = None, crop: tuple[int, int, int, int] | None = None,

@@ -31,7 +31,7 @@ from stereohead.data.storage import atomic_write
 from stereohead.rig import StereoRig
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "StereoCalibration", "save_rig", "load_rig", "load_calibration",
-           "load_resize", "rig_from_projections", "q_matrix"]
+           "rig_from_projections", "q_matrix"]
 
 FORMAT = "stereohead-rig"
 FORMAT_VERSION = 1
@@ -291,6 +291,11 @@ def save_rig(path: str | Path, rig: StereoRig, calibration: StereoCalibration | 
     return path
 
 
+def read_rig_document(path: str | Path) -> tuple[dict, Path]:
+    """The checked JSON document of a rig file and its path (the entries beside the rig)."""
+    return _read(path)
+
+
 def _read(path: str | Path) -> tuple[dict, Path]:
     path = Path(path)
     if not path.is_file():
@@ -344,15 +349,3 @@ def load_calibration(path: str | Path) -> StereoCalibration | None:
     load_rig(path)  # the same checks, one place
     return StereoCalibration.from_dict(doc["calibration"], where=f"rig file {path}")
 
-
-def load_resize(path: str | Path):
-    """The :class:`~stereohead.camera.resize.PairResize` a rig file records (None: not a resized rig)."""
-    from stereohead.camera.resize import PairResize
-
-    doc, path = _read(path)
-    if doc.get("resize") is None:
-        return None
-    try:
-        return PairResize.from_dict(doc["resize"])
-    except ValueError as exc:
-        raise ValueError(f"rig file {path}: {exc}") from None

@@ -199,8 +199,8 @@ def _cmd_rig_make(args) -> int:
 def _cmd_rig_resize(args) -> int:
     import cv2
 
-    from stereohead.camera.resize import resize_rig, trim_black
-    from stereohead.camera.rigfile import load_resize, load_rig, save_rig
+    from stereohead.camera.resize import load_resize, resize_rig, trim_black
+    from stereohead.camera.rigfile import load_rig, save_rig
 
     out = Path(args.output)
     if out.exists() and not args.overwrite:
@@ -237,8 +237,8 @@ def _cmd_rig_resize(args) -> int:
 
 
 def _cmd_resize(args) -> int:
-    from stereohead.camera.resize import resize_folder
-    from stereohead.camera.rigfile import load_resize, load_rig
+    from stereohead.camera.resize import load_resize, resize_folder
+    from stereohead.camera.rigfile import load_rig
 
     resize = load_resize(args.rig)
     if resize is None:

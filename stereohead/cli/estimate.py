@@ -90,7 +90,8 @@ def _cmd_estimate(args) -> int:
         fps = args.fps or getattr(source, "fps", None) or 25.0
         filter_ = FilterSettings(fps=fps) if args.filter == "kalman" else False
         est = Estimator.load(model_dir, rig_source, method=args.method, filter=filter_, backend=args.backend,
-                             distance=_band(args.distance))
+                             distance=_band(args.distance),
+                             report=lambda message: print(f"stereohead estimate: warning: {message}", file=sys.stderr))
         if args.view == "rerun":
             from stereohead.live.view import RerunView
 

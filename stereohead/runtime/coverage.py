@@ -131,10 +131,13 @@ class CoverageMonitor:
         The matcher's search range, pixels.
     rig_path : str, optional
         The rig file, named in the suggested command.
+    report : callable, optional
+        Called with each message (default: ``warnings.warn(message, CoverageWarning)``).
     """
 
     def __init__(self, trained: TrainedCamera, rig: StereoRig, nearest_m: float, farthest_m: float,
-                 search_px: int, rig_path: str | None = None):
+                 search_px: int, rig_path: str | None = None, report=None):
+        self.report = report
         self.trained, self.rig = trained, rig
         self.nearest_m, self.farthest_m, self.search_px = nearest_m, farthest_m, search_px
         self.rig_path = rig_path
@@ -145,7 +148,10 @@ class CoverageMonitor:
     def _say(self, kind: str, message: str) -> None:
         if kind not in self.said:
             self.said.add(kind)
-            warnings.warn(message, CoverageWarning, stacklevel=3)
+            if self.report is not None:
+                self.report(message)
+            else:
+                warnings.warn(message, CoverageWarning, stacklevel=3)
 
     def _advice(self, band: tuple[float, float] | None) -> str:
         return (f"render training data for this camera with `{render_command(band, self.rig_path)}`, "

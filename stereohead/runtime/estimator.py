@@ -217,14 +217,15 @@ class Estimator:
         was trained for (:class:`~stereohead.runtime.coverage.TrainedCamera`), else
         heads 1.4 m or farther.
 
-    Warns (:class:`~stereohead.runtime.coverage.CoverageWarning`, once each) when the rig
-    is not the one the model was trained for, when heads turn up outside its band, and
-    when none is found at all in the first frames.
+    report : callable, optional
+        Receives each message of the coverage check, once each: the rig is not the one the
+        model was trained for, heads turn up outside its band, none is found at all in the
+        first frames (default: a :class:`~stereohead.runtime.coverage.CoverageWarning`).
     """
 
     def __init__(self, rig, model=None, *, method: str = "network", filter: bool | FilterSettings = True,
                  stereo: StereoSettings | None = None, detector: str = DEFAULT_DETECTOR, backend: str = "auto",
-                 threads: int = 1, distance: tuple[float, float] | None = None):
+                 threads: int = 1, distance: tuple[float, float] | None = None, report=None):
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
         if backend not in BACKENDS:
@@ -252,7 +253,8 @@ class Estimator:
         nd = self.frontend.stereo.num_disparities
         self.coverage = CoverageMonitor(trained, self.rig, self.rig.disparity_focal * self.rig.baseline / nd,
                                         float(getattr(self.frontend.detector, "max_depth", math.inf)), nd,
-                                        rig_path=str(rig) if isinstance(rig, (str, os.PathLike)) else None)
+                                        rig_path=str(rig) if isinstance(rig, (str, os.PathLike)) else None,
+                                        report=report)
         self.coverage.check_rig()
         self.backend = "none" if self.model is None else self._choose_backend(backend, threads)
         settings = filter if isinstance(filter, FilterSettings) else FilterSettings()

@@ -4,8 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from stereohead.camera.resize import PairResize, resize_rig, trim_black
-from stereohead.camera.rigfile import load_resize, load_rig
+from stereohead.camera.resize import PairResize, load_resize, resize_rig, trim_black
+from stereohead.camera.rigfile import load_rig
 from stereohead.cli import main
 from stereohead.rig import StereoRig
 

@@ -114,3 +114,29 @@ def test_the_recommended_model_states_its_camera_and_the_estimator_warns_on_anot
         for _ in range(FRAMES_WITHOUT_HEAD):
             near.process(blank, blank)
     assert [str(w.message) for w in caught if "no head found" in str(w.message)]
+
+
+def test_estimate_command_says_once_what_the_model_does_not_cover(tmp_path, capsys):
+    import cv2
+
+    from stereohead.camera.rigfile import save_rig
+    from stereohead.cli import main
+
+    rig_path = tmp_path / "desk.json"
+    save_rig(rig_path, StereoRig(512, 256, 387.5, 387.5, 255.5, 127.5, 0.115))
+    texture = (np.random.default_rng(0).random((256, 512)) * 255).astype(np.uint8)
+    for side in ("L", "R"):
+        (tmp_path / side).mkdir()
+        for k in range(FRAMES_WITHOUT_HEAD + 2):
+            cv2.imwrite(str(tmp_path / side / f"{k:03d}.png"), texture)
+    code = main(["estimate", "--left", f"{tmp_path}/L/*.png", "--right", f"{tmp_path}/R/*.png",
+                 "--rig", str(rig_path), "--out", str(tmp_path / "poses.csv"), "--quiet", "--backend", "torch"])
+    assert code == 0
+    err = capsys.readouterr().err.splitlines()
+    warned = [line for line in err if line.startswith("stereohead estimate: warning:")]
+    assert len(warned) == 2, err
+    assert "trained for another camera" in warned[0] and f"--rig {rig_path} --scenario portrait" in warned[0]
+    assert "no head found in the first 30 pairs" in warned[1]
+    assert main(["estimate", "--left", f"{tmp_path}/L/*.png", "--right", f"{tmp_path}/R/*.png", "--rig",
+                 str(rig_path), "--out", str(tmp_path / "p2.csv"), "--distance", "0.7:0.5"]) == 2
+    assert "need 0 < LO < HI" in capsys.readouterr().err
