@@ -66,7 +66,8 @@ def score_dataset(path: str, methods: list[str], n: int | None, stereo: dict | N
         distance = source_distance_band(ds)
         frontend = FrontEnd(ds.rig, distance=distance)
         fields.setdefault("max_disparity", frontend.stereo.max_disparity)
-        options = {"max_depth": frontend.detector.max_depth}
+        options = {"max_depth": frontend.detector.max_depth,
+                   "confidence_threshold": frontend.detector.confidence_threshold}
     detectors = {m: make_detector(m, ds.rig, **(options if m == "disparity" else {})) for m in methods}
     if min_depth is not None:
         fields["max_disparity"] = search_range(ds.rig, min_depth)

@@ -27,10 +27,17 @@ from stereohead.frontend.detect.base import (
 from stereohead.frontend.stereo import DisparityMap, morphological_feature
 from stereohead.rig import StereoRig
 
-__all__ = ["HeadCandidate", "DisparityHeadDetector", "DEFAULT_MAX_DEPTH_M"]
+__all__ = ["HeadCandidate", "DisparityHeadDetector", "DEFAULT_MAX_DEPTH_M", "NEAR_BAND_M",
+           "NEAR_CONFIDENCE_THRESHOLD"]
 
 #: Far end of the working space without a distance band, m (at 5 m a 9 cm baseline gives about 5 px).
 DEFAULT_MAX_DEPTH_M = 5.0
+#: A band whose nearest head is nearer than this (m) is close range: a head there spans several
+#: times the pixels it spans at 2 m, so its skin and hair vary less within one matching block and
+#: fewer of its pixels pass the texture confidence; the front end then takes this threshold
+#: (chosen on desk renders of training people, see docs/benchmarks.md).
+NEAR_BAND_M = 1.0
+NEAR_CONFIDENCE_THRESHOLD = 0.4
 
 
 def _trimmed_extent(cols: np.ndarray, width: int, trim: float = 0.01) -> tuple[float, float]:
