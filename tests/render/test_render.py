@@ -121,6 +121,9 @@ def test_other_settings_into_same_folder_is_an_error(tiny_dataset, capsys):
     (["--scenario", "beach"], "beach"),
     (["--identities", "5:5"], "identities"),
     (["--config", "/nonexistent/render.toml"], "does not exist"),
+    (["--distance", "0.9:0.5"], "distance band 0.9:0.5"),
+    (["--distance", "near"], "lo:hi"),
+    (["--orbit", "120"], "orbit"),
 ])
 def test_bad_input_is_a_clear_error(flags, message, tmp_path, capsys, mi):
     code = main(["render", "--n", "1", "--out", str(tmp_path / "x"), "--quiet", *TINY_FLAGS, *flags])
@@ -140,6 +143,14 @@ def test_config_file_with_overrides(tmp_path, capsys):
     cfg.write_text('[render]\nluxx = 3\n')
     with pytest.raises(ValueError, match="luxx"):
         load_config(cfg)
+
+
+def test_distance_band_is_recorded_and_old_datasets_still_match():
+    c = load_config(None, distance="0.5:0.7", scenario="desk,portrait")
+    assert c.distance == (0.5, 0.7) and c.settings()["distance"] == [0.5, 0.7] and c.distance_band() == (0.5, 0.7)
+    d = load_config(None, scenario="desk,portrait")
+    assert d.settings()["distance"] is None and d.distance_band() == (0.4, 2.3)  # the scenarios' bands together
+    assert d.settings()["orbit"] is None
 
 
 def test_preview_writes_png(tiny_dataset, tmp_path):

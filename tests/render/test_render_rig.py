@@ -118,3 +118,30 @@ def test_rig_file_errors_are_clear(tmp_path):
     path = save_rig(tmp_path / "rig.json", StereoRig(320, 240, 300.0, 310.0, 160.0, 120.0, 0.1))
     with pytest.raises(ValueError, match="square pixels"):
         load_config(rig_file=str(path))
+
+
+def test_orbit_shows_the_same_scene_through_a_second_rig(render_small, tmp_path):
+    """--orbit moves only the rig about the head: landmarks stay in the world, labels follow the rig."""
+    from stereohead.data.renders import open_dataset
+    from stereohead.heads.assemble import LANDMARK_NAMES
+    from stereohead.pose import pose_to_matrix
+
+    common = {"scenario": "desk", "n": 3, "sampler": "random", "seed": 4}
+    a = open_dataset(render_small(tmp_path / "a", **common))
+    b = open_dataset(render_small(tmp_path / "b", orbit=20.0, **common))
+    for i in range(3):
+        sa, sb = a[i], b[i]
+        Ta, Tb = np.asarray(sa.meta["camera_to_world"]), np.asarray(sb.meta["camera_to_world"])
+        # the same head in the world, seen from a camera 20 deg further round it
+        world_a = sa.landmarks_3d @ Ta[:3, :3].T + Ta[:3, 3]
+        world_b = sb.landmarks_3d @ Tb[:3, :3].T + Tb[:3, 3]
+        np.testing.assert_allclose(world_a, world_b, atol=1e-4)
+        head = world_a[LANDMARK_NAMES.index("head_centre")]  # the orbit's centre
+        assert abs(np.linalg.norm(Ta[:2, 3] - head[:2]) - np.linalg.norm(Tb[:2, 3] - head[:2])) < 1e-4
+        R_ba = Tb[:3, :3].T @ Ta[:3, :3]
+        assert np.degrees(np.arccos((np.trace(R_ba) - 1) / 2)) == pytest.approx(20.0, abs=1e-3)
+        # the pose labels differ by exactly the rigs' relative rotation
+        rel = pose_to_matrix(*sb.pose) @ pose_to_matrix(*sa.pose).T
+        assert np.degrees(np.arccos(np.clip((np.trace(rel @ R_ba.T) - 1) / 2, -1, 1))) < 0.1
+        assert sb.meta["orbit_deg"] == 20.0 and "orbit_deg" not in sa.meta
+        assert sa.lighting == sb.lighting and sa.identity == sb.identity
