@@ -26,6 +26,9 @@ RIG_TOLERANCE = 0.10
 BAND_SLACK = 0.15
 #: Consecutive frames without a head, from the start, after which the monitor explains why.
 FRAMES_WITHOUT_HEAD = 30
+#: Heads found outside the band: this many, and this share of the heads found, before it is said
+#: (one false box on a shelf behind the person is no reason).
+OUTSIDE_FRAMES, OUTSIDE_SHARE = 5, 0.2
 
 
 class CoverageWarning(UserWarning):
@@ -143,7 +146,8 @@ class CoverageMonitor:
         self.rig_path = rig_path
         self.said: set[str] = set()
         self.frames = 0
-        self.found_any = False
+        self.found = 0
+        self.outside: list[float] = []
 
     def _say(self, kind: str, message: str) -> None:
         if kind not in self.said:
@@ -173,15 +177,21 @@ class CoverageMonitor:
         self.frames += 1
         band = self.trained.distance
         if found:
-            self.found_any = True
+            self.found += 1
             if band is not None and math.isfinite(depth):
                 lo, hi = band[0] * (1 - BAND_SLACK) - 0.1, band[1] * (1 + BAND_SLACK) + 0.1
                 if not lo <= depth <= hi:
-                    self._say("distance", f"a head was found {depth:.2f} m from the camera; this model was "
-                                          f"trained for heads {band[0]:g}-{band[1]:g} m away, so its poses "
-                                          f"there are not validated: "
-                                          + self._advice((round(max(0.3, depth - 0.15), 2), round(depth + 0.25, 2))))
-        elif not self.found_any and self.frames == FRAMES_WITHOUT_HEAD:
+                    self.outside.append(depth)
+                if len(self.outside) >= OUTSIDE_FRAMES and len(self.outside) >= OUTSIDE_SHARE * self.found:
+                    near, far = min(self.outside), max(self.outside)
+                    typical = sorted(self.outside)[len(self.outside) // 2]
+                    self._say("distance", f"{len(self.outside)} of {self.found} heads were found outside the "
+                                          f"band this model was trained for ({band[0]:g}-{band[1]:g} m from the "
+                                          f"camera), at {near:.2f}-{far:.2f} m, so its poses there are not "
+                                          "validated: "
+                                          + self._advice((round(max(0.3, min(near, typical) - 0.15), 2),
+                                                          round(max(far, typical) + 0.25, 2))))
+        elif self.found == 0 and self.frames == FRAMES_WITHOUT_HEAD:
             trained = f"this model was trained for {self.trained.describe()}; " if band is not None else ""
             self._say("none", f"no head found in the first {self.frames} pairs. {trained}the matcher searches "
                               f"depths from {self.nearest_m:.2f} m ({self.search_px} px on this rig) and the "

@@ -68,13 +68,18 @@ def test_monitor_warns_once_per_kind_with_the_command_to_run():
     text = str(caught[0].message)
     assert f"first {FRAMES_WITHOUT_HEAD} pairs" in text and "depths from 1.20 m (48 px" in text
     assert "--distance LO:HI" in text
-    # a head at 0.6 m, far outside the band: said once, with a band around it
+    # heads at 0.6 m, far outside the band: said once, with a band around them; a single false
+    # box far off is no reason
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        for depth in (0.6, 0.62, 2.0):
+        for depth in (2.0, 0.6, 2.0, 2.1, 0.62, 0.6, 0.61):
             monitor.update(True, depth)
-    assert len(caught) == 1 and "0.60 m from the camera" in str(caught[0].message)
-    assert "--scenario desk --distance 0.45:0.85" in str(caught[0].message)
+        assert not caught
+        for depth in (0.6, 0.63, 2.0, 0.6):
+            monitor.update(True, depth)
+    assert len(caught) == 1 and "5 of 8 heads were found outside" in str(caught[0].message)
+    assert "at 0.60-0.62 m" in str(caught[0].message)
+    assert "--scenario desk --distance 0.45:0.87" in str(caught[0].message)
     # heads inside the band say nothing
     quiet = CoverageMonitor(trained, TRAINED, 1.2, 5.0, 32)
     with warnings.catch_warnings():
