@@ -158,7 +158,7 @@ class CoverageMonitor:
                 warnings.warn(message, CoverageWarning, stacklevel=3)
 
     def _advice(self, band: tuple[float, float] | None) -> str:
-        return (f"render training data for this camera with `{render_command(band, self.rig_path)}`, "
+        return (f"render training data with `{render_command(band, self.rig_path)}`, "
                 "then build patterns, train and validate (docs/cameras.md)")
 
     def check_rig(self) -> list[str]:
@@ -184,13 +184,16 @@ class CoverageMonitor:
                     self.outside.append(depth)
                 if len(self.outside) >= OUTSIDE_FRAMES and len(self.outside) >= OUTSIDE_SHARE * self.found:
                     near, far = min(self.outside), max(self.outside)
-                    typical = sorted(self.outside)[len(self.outside) // 2]
+                    # heads that agree on a distance suggest its band; scattered ones are likelier
+                    # boxes on the room behind a person nearer than the search reaches
+                    suggested = (round(max(0.3, near - 0.15), 2), round(far + 0.25, 2)) if far <= 1.5 * near else None
                     self._say("distance", f"{len(self.outside)} of {self.found} heads were found outside the "
                                           f"band this model was trained for ({band[0]:g}-{band[1]:g} m from the "
                                           f"camera), at {near:.2f}-{far:.2f} m, so its poses there are not "
-                                          "validated: "
-                                          + self._advice((round(max(0.3, min(near, typical) - 0.15), 2),
-                                                          round(max(far, typical) + 0.25, 2))))
+                                          f"validated. The matcher searches depths from {self.nearest_m:.2f} m: "
+                                          "a person nearer is not seen, and boxes then lie on the room behind "
+                                          "(give `--distance LO:HI`). For this camera and distance, "
+                                          + self._advice(suggested))
         elif self.found == 0 and self.frames == FRAMES_WITHOUT_HEAD:
             trained = f"this model was trained for {self.trained.describe()}; " if band is not None else ""
             self._say("none", f"no head found in the first {self.frames} pairs. {trained}the matcher searches "
