@@ -16,11 +16,15 @@ The known rotation comes from ``--rotation`` (yaw about the camera's y axis, the
 about x, then roll about z, degrees: the :mod:`stereohead.pose` convention for rig B's
 frame in rig A's), or, for rendered datasets, from their recorded camera poses. Render
 such a pair of datasets with ``stereohead render ... --orbit DEG`` (the same scenes, the
-rig moved about the vertical through the head)::
+rig moved about the vertical through the head), with a pan range that keeps the face
+within the model's range in both rigs (the second rig sees pan shifted by about ``-DEG``)::
 
-    stereohead render --scenario desk --resolution 640x480 --identities 80:100 --seed 3 --n 40 --out A
     stereohead render --scenario desk --resolution 640x480 --identities 80:100 --seed 3 --n 40 \
-        --orbit 20 --out B
+        --pan -70:70 --out A
+    stereohead render --scenario desk --resolution 640x480 --identities 80:100 --seed 3 --n 40 \
+        --pan -70:70 --orbit 20 --out B
+
+The check's error combines the two rigs' own pose errors: it can be no smaller than they are.
 
 Printed: the relative-rotation error (mean, median, 90th percentile, degrees), the same for
 the ground-truth poses where the datasets have them (0 up to the labels' rounding: a check
@@ -96,7 +100,7 @@ def run(path_a: str, path_b: str, model: str | None, rotation: str | None,
                          "p90": float(np.percentile(e, 90)) if e.size else None},
            "truth_error_deg": float(np.mean(truth_errors)) if truth_errors else None,
            "known_angle_deg": float(np.mean([rotation_angle_deg(R) for R in known])),
-           "known_rotation_pose": [round(x, 3) for x in matrix_to_pose(known[0].T).as_array()]}
+           "known_rotation_pose": [round(float(x), 3) for x in matrix_to_pose(known[0].T).as_array()]}
     for name, rows in per_rig.items():
         if rows:
             mae = np.mean(rows, axis=0)
