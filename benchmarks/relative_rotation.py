@@ -20,9 +20,9 @@ rig moved about the vertical through the head), with a pan range that keeps the 
 within the model's range in both rigs (the second rig sees pan shifted by about ``-DEG``)::
 
     stereohead render --scenario desk --resolution 640x480 --identities 80:100 --seed 3 --n 40 \
-        --pan -70:70 --out A
+        --pan=-70:70 --out A
     stereohead render --scenario desk --resolution 640x480 --identities 80:100 --seed 3 --n 40 \
-        --pan -70:70 --orbit 20 --out B
+        --pan=-70:70 --orbit 20 --out B
 
 The check's error combines the two rigs' own pose errors: it can be no smaller than they are.
 
