@@ -5,8 +5,9 @@ Usage::
     python benchmarks/relative_rotation.py PAIRS_A PAIRS_B [--model M] [--rotation YAW,PITCH,ROLL] \
         [--distance LO:HI] [--json FILE]
 
-``PAIRS_A`` and ``PAIRS_B`` are datasets of the same moments seen by two rectified rigs
-(frame ``i`` of one is frame ``i`` of the other): a trinocular rig's two pairs, or two pairs
+``PAIRS_A`` and ``PAIRS_B`` are the same moments seen by two rectified rigs (frame ``i`` of
+one is frame ``i`` of the other), each a dataset folder or ``LEFT_GLOB,RIGHT_GLOB,RIG.json``
+(rectified image files of a recording and their rig): a trinocular rig's two pairs, or two pairs
 of one camera set. The estimator (no Kalman filter) gives the head's rotation in each
 rig's left camera, ``R_A`` and ``R_B``; whatever the head does, ``R_B R_A^T`` is the
 rotation from rig A's camera frame to rig B's, fixed by the rigs' mounting. Its angle
@@ -54,53 +55,74 @@ def relative_rotation(pose_a, pose_b) -> np.ndarray:
     return pose_to_matrix(*pose_b) @ pose_to_matrix(*pose_a).T
 
 
-def known_rotations(a, b, rotation: str | None) -> list[np.ndarray]:
-    """Per frame, rig A's camera frame to rig B's: from ``--rotation``, else the datasets' camera poses."""
-    n = min(len(a), len(b))
+def open_pairs(spec: str):
+    """A rig, its frame count and its frames, from a dataset folder or ``LEFT_GLOB,RIGHT_GLOB,RIG.json``.
+
+    Frames are ``(left, right, pose or None, camera_to_world or None)``; image files of a
+    recording (rectified) have neither labels nor camera poses.
+    """
+    from pathlib import Path
+
+    if Path(spec).is_dir():
+        ds = open_dataset(spec)
+        frames = ((s.left, s.right, s.pose, s.meta.get("camera_to_world")) for s in ds)
+        return ds.rig, len(ds), frames
+    parts = spec.split(",")
+    if len(parts) != 3:
+        raise SystemExit(f"{spec!r}: give a dataset folder or LEFT_GLOB,RIGHT_GLOB,RIG.json")
+    from stereohead.camera.rigfile import load_rig
+    from stereohead.live.sources import ImagePairFrames
+
+    source = ImagePairFrames(parts[0], parts[1])
+    return load_rig(parts[2]), len(source), ((f.left, f.right, None, None) for f in source)
+
+
+def known_rotation(rotation: str | None, ta, tb) -> np.ndarray:
+    """Rig A's camera frame to rig B's: from ``--rotation``, else from the two recorded camera poses."""
     if rotation is not None:
         yaw, pitch, roll = (float(x) for x in rotation.split(","))
         # rig B's axes in rig A's frame; the rotation from A's frame to B's is its transpose
-        R = pose_to_matrix(yaw, pitch, roll).T
-        return [R] * n
-    out = []
-    for i in range(n):
-        ta, tb = a[i].meta.get("camera_to_world"), b[i].meta.get("camera_to_world")
-        if ta is None or tb is None:
-            raise SystemExit("the datasets record no camera poses; give --rotation YAW,PITCH,ROLL")
-        out.append(np.asarray(tb)[:3, :3].T @ np.asarray(ta)[:3, :3])
-    return out
+        return pose_to_matrix(yaw, pitch, roll).T
+    if ta is None or tb is None:
+        raise SystemExit("the pairs record no camera poses; give --rotation YAW,PITCH,ROLL")
+    return np.asarray(tb)[:3, :3].T @ np.asarray(ta)[:3, :3]
 
 
-def run(path_a: str, path_b: str, model: str | None, rotation: str | None,
+def run(spec_a: str, spec_b: str, model: str | None, rotation: str | None,
         distance: tuple[float, float] | None) -> dict:
     """Estimates through both rigs and the errors of their relative rotation (see the module docstring)."""
-    a, b = open_dataset(path_a), open_dataset(path_b)
+    rig_a, n_a, frames_a = open_pairs(spec_a)
+    rig_b, n_b, frames_b = open_pairs(spec_b)
+    if n_a != n_b:
+        raise SystemExit(f"{n_a} frames through rig A but {n_b} through rig B: frame i must be the same moment")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        est_a = Estimator.load(model, a.rig, filter=False, distance=distance)
-        est_b = Estimator.load(model, b.rig, filter=False, distance=distance)
-    known = known_rotations(a, b, rotation)
-    errors, truth_errors, per_rig = [], [], {"A": [], "B": []}
-    found_both = 0
-    for i, R_ba in enumerate(known):
-        sa, sb = a[i], b[i]
-        ra, rb = est_a.process(sa.left, sa.right), est_b.process(sb.left, sb.right)
-        if sa.pose is not None and sb.pose is not None:
-            truth_errors.append(rotation_angle_deg(relative_rotation(sa.pose, sb.pose) @ R_ba.T))
+        est_a = Estimator.load(model, rig_a, filter=False, distance=distance)
+        est_b = Estimator.load(model, rig_b, filter=False, distance=distance)
+    errors, truth_errors, angles, per_rig = [], [], [], {"A": [], "B": []}
+    found_both, first = 0, None
+    for (la, ra_img, pose_a, ta), (lb, rb_img, pose_b, tb) in zip(frames_a, frames_b):
+        R_ba = known_rotation(rotation, ta, tb)
+        first = R_ba if first is None else first
+        angles.append(rotation_angle_deg(R_ba))
+        ra, rb = est_a.process(la, ra_img), est_b.process(lb, rb_img)
+        if pose_a is not None and pose_b is not None:
+            truth_errors.append(rotation_angle_deg(relative_rotation(pose_a, pose_b) @ R_ba.T))
         if not (ra.found and rb.found):
             continue
         found_both += 1
         errors.append(rotation_angle_deg(relative_rotation(ra.raw, rb.raw) @ R_ba.T))
-        for name, r, s in (("A", ra, sa), ("B", rb, sb)):
-            if s.pose is not None:
-                per_rig[name].append(np.abs(np.asarray(r.raw[:2]) - np.asarray(s.pose[:2])))
+        for name, r, pose in (("A", ra, pose_a), ("B", rb, pose_b)):
+            if pose is not None:
+                per_rig[name].append(np.abs(np.asarray(r.raw[:2]) - np.asarray(pose[:2])))
     e = np.asarray(errors)
-    out = {"frames": len(known), "found_both": found_both,
+    out = {"frames": n_a, "found_both": found_both,
            "error_deg": {"mean": float(e.mean()) if e.size else None, "median": float(np.median(e)) if e.size else None,
                          "p90": float(np.percentile(e, 90)) if e.size else None},
            "truth_error_deg": float(np.mean(truth_errors)) if truth_errors else None,
-           "known_angle_deg": float(np.mean([rotation_angle_deg(R) for R in known])),
-           "known_rotation_pose": [round(float(x), 3) for x in matrix_to_pose(known[0].T).as_array()]}
+           "known_angle_deg": float(np.mean(angles)) if angles else None,
+           "known_rotation_pose": None if first is None else
+           [round(float(x), 3) for x in matrix_to_pose(first.T).as_array()]}
     for name, rows in per_rig.items():
         if rows:
             mae = np.mean(rows, axis=0)
@@ -110,8 +132,8 @@ def run(path_a: str, path_b: str, model: str | None, rotation: str | None,
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("pairs_a")
-    ap.add_argument("pairs_b")
+    ap.add_argument("pairs_a", help="rig A's frames: a dataset folder, or LEFT_GLOB,RIGHT_GLOB,RIG.json")
+    ap.add_argument("pairs_b", help="rig B's frames, the same moments, in the same order")
     ap.add_argument("--model", default=None, help="model folder (default: the recommended model)")
     ap.add_argument("--rotation", default=None, metavar="YAW,PITCH,ROLL",
                     help="rig B's frame in rig A's, degrees (default: from the datasets' camera poses)")
