@@ -57,13 +57,10 @@ from stereohead.scenes.room import (
     RoomMesh,
     RoomSpec,
     Window,
-    mesh_counts,
-    nominal_room,
-    person_zone_y,
     room_meshes,
-    sample_room,
     seated_chair,
 )
+from stereohead.scenes.room_sampling import mesh_counts, nominal_room, person_zone_y, sample_room
 from stereohead.scenes.scenario import (
     DISTANCE_LIMITS,
     DISTANCE_RANGES,

@@ -37,7 +37,8 @@ import numpy as np
 from stereohead.pose import Pose
 from stereohead.rig import StereoRig
 from stereohead.scenes.frames import forward_from_yaw_tilt, rig_pose, rot_z, world_to_camera, yaw_tilt_from_forward
-from stereohead.scenes.room import SEAT_HEIGHT, Room, nominal_room, sample_room
+from stereohead.scenes.room import SEAT_HEIGHT, Room
+from stereohead.scenes.room_sampling import nominal_room, sample_room
 
 SCENARIOS = ("portrait", "robot", "studio", "desk")
 #: Camera-to-head-pivot distance band per scenario (m), as the samplers draw it unless told another.
@@ -265,8 +266,8 @@ def sample_placement(scenario: str, rig_options: RigOptions | dict | None, rng: 
         Camera height / tilt overrides.
     rng : numpy.random.Generator
     room : Room, optional
-        The room to place into (from :func:`~stereohead.scenes.room.sample_room`
-        for the same scenario); default :func:`~stereohead.scenes.room.nominal_room`.
+        The room to place into (from :func:`~stereohead.scenes.room_sampling.sample_room`
+        for the same scenario); default :func:`~stereohead.scenes.room_sampling.nominal_room`.
     rig : StereoRig, optional
         Intrinsics that decide what is "in the image"; default ``StereoRig.from_fov()``.
     max_tries : int
