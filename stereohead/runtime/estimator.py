@@ -25,6 +25,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -215,8 +216,8 @@ class Estimator:
         Camera-to-head band (m) to work in: the matcher searches as near as its faces
         (:func:`~stereohead.frontend.stereo.nearest_depth`). Default: the band the model
         was trained for (:class:`~stereohead.runtime.coverage.TrainedCamera`), else
-        heads 1.4 m or farther.
-
+        heads 1.4 m or farther. A search range recorded with the model that falls short of
+        that on this rig is widened.
     report : callable, optional
         Receives each message of the coverage check, once each: the rig is not the one the
         model was trained for, heads turn up outside its band, none is found at all in the
@@ -225,7 +226,8 @@ class Estimator:
 
     def __init__(self, rig, model=None, *, method: str = "network", filter: bool | FilterSettings = True,
                  stereo: StereoSettings | None = None, detector: str = DEFAULT_DETECTOR, backend: str = "auto",
-                 threads: int = 1, distance: tuple[float, float] | None = None, report=None):
+                 threads: int = 1, distance: tuple[float, float] | None = None,
+                 report: Callable[[str], None] | None = None):
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
         if backend not in BACKENDS:
@@ -243,9 +245,9 @@ class Estimator:
             # the matcher the model's training patterns were made with, searching as near as this
             # rig's heads in the band come
             stereo = model_stereo_settings(self.model.metadata)
-            if stereo is not None:
-                reach = StereoSettings.for_rig(self.rig, nearest_depth(band)).max_disparity
-                stereo = StereoSettings.from_dict({**stereo.to_dict(), "max_disparity": reach})
+            needed = StereoSettings.for_rig(self.rig, nearest_depth(band)).max_disparity
+            if stereo is not None and stereo.max_disparity < needed:  # recorded for another rig or band
+                stereo = StereoSettings.from_dict({**stereo.to_dict(), "max_disparity": needed})
         if self.model is not None:
             anchor = model_pattern_anchor(self.model.metadata) or DEFAULT_ANCHOR
         kind = self.model.inputs if self.model is not None else "gray"
