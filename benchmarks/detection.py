@@ -43,8 +43,7 @@ import numpy as np
 from stereohead.data.renders import CLASS_BACKGROUND, CLASS_BODY, CLASS_HEAD, CLASS_UNLABELLED, open_dataset
 from stereohead.frontend.detect import DETECTORS, make_detector
 from stereohead.frontend.detect.base import box_iou
-from stereohead.frontend.pipeline import FrontEnd
-from stereohead.frontend.stereo import StereoSettings, compute_disparity, search_range
+from stereohead.frontend.stereo import StereoSettings, compute_disparity, nearest_depth, search_range
 from stereohead.patterns.build import source_distance_band
 
 IOU_HIT = 0.5
@@ -61,14 +60,15 @@ def score_dataset(path: str, methods: list[str], n: int | None, stereo: dict | N
     """
     ds = open_dataset(path)
     fields = dict(stereo or {})
-    options = {}
-    if band:
-        distance = source_distance_band(ds)
-        frontend = FrontEnd(ds.rig, distance=distance)
-        fields.setdefault("max_disparity", frontend.stereo.max_disparity)
-        options = {"max_depth": frontend.detector.max_depth,
-                   "confidence_threshold": frontend.detector.confidence_threshold}
-    detectors = {m: make_detector(m, ds.rig, **(options if m == "disparity" else {})) for m in methods}
+    distance = source_distance_band(ds) if band else None
+    if distance is not None:
+        fields.setdefault("max_disparity", StereoSettings.for_rig(ds.rig, nearest_depth(distance)).max_disparity)
+
+    def options(method: str) -> dict:  # the band's options of a method tuned to the working distance
+        band_options = getattr(DETECTORS[method], "band_options", None)
+        return band_options(distance) if distance is not None and band_options is not None else {}
+
+    detectors = {m: make_detector(m, ds.rig, **options(m)) for m in methods}
     if min_depth is not None:
         fields["max_disparity"] = search_range(ds.rig, min_depth)
     settings = StereoSettings(**fields)

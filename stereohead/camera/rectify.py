@@ -9,7 +9,44 @@ import cv2
 from stereohead.camera.calibrate import pair_images
 from stereohead.camera.rigfile import load_calibration, load_rig, save_rig
 
-__all__ = ["rectify_folder"]
+__all__ = ["rectify_folder", "map_pair_folder"]
+
+
+def map_pair_folder(transform, left, right, out_dir: str | Path, rig, desc: str, progress: bool = False) -> dict:
+    """Write ``transform(left_image, right_image)`` of every pair matching ``left`` / ``right`` into ``out_dir``.
+
+    ``out_dir/left/STEM.png`` and ``out_dir/right/STEM.png`` (lossless; the stems of the source
+    files) and ``out_dir/rig.json`` (``rig``, the rig of the written images, without a
+    calibration). A ``ValueError`` of ``transform`` is reported with the pair's files.
+
+    Returns
+    -------
+    dict
+        ``{"written": pairs written, "unpaired": images without a partner}``.
+    """
+    from tqdm import tqdm
+
+    pairs, unpaired = pair_images(left, right)
+    out = Path(out_dir)
+    for side in ("left", "right"):
+        (out / side).mkdir(parents=True, exist_ok=True)
+    written = 0
+    for lp, rp in tqdm(pairs, desc=desc, unit="pair", disable=not progress):
+        images = [cv2.imread(str(p), cv2.IMREAD_UNCHANGED) for p in (lp, rp)]
+        for p, image in zip((lp, rp), images):
+            if image is None:
+                raise ValueError(f"cannot read image {p}")
+        try:
+            a, b = transform(*images)
+        except ValueError as exc:
+            raise ValueError(f"{lp} / {rp}: {exc}") from None
+        for side, p, image in (("left", lp, a), ("right", rp, b)):
+            target = out / side / f"{p.stem}.png"
+            if not cv2.imwrite(str(target), image):
+                raise ValueError(f"cannot write {target}")
+        written += 1
+    save_rig(out / "rig.json", rig)
+    return {"written": written, "unpaired": unpaired}
 
 
 def rectify_folder(rig_path: str | Path, left, right, out_dir: str | Path, progress: bool = False) -> dict:
@@ -30,30 +67,9 @@ def rectify_folder(rig_path: str | Path, left, right, out_dir: str | Path, progr
         The rig file has no calibration (its images come rectified), an image cannot be read or
         has another size than the calibration's.
     """
-    from tqdm import tqdm
-
     cal = load_calibration(rig_path)
     if cal is None:
         raise ValueError(f"rig file {rig_path} has no calibration: its images are rectified already")
     rig = load_rig(rig_path)
-    pairs, unpaired = pair_images(left, right)
-    out = Path(out_dir)
-    for side in ("left", "right"):
-        (out / side).mkdir(parents=True, exist_ok=True)
-    written = 0
-    for lp, rp in tqdm(pairs, desc="rectify", unit="pair", disable=not progress):
-        images = [cv2.imread(str(p), cv2.IMREAD_UNCHANGED) for p in (lp, rp)]
-        for p, image in zip((lp, rp), images):
-            if image is None:
-                raise ValueError(f"cannot read image {p}")
-        try:
-            a, b = cal.rectify(*images)
-        except ValueError as exc:
-            raise ValueError(f"{lp} / {rp}: {exc}") from None
-        for side, p, image in (("left", lp, a), ("right", rp, b)):
-            target = out / side / f"{p.stem}.png"
-            if not cv2.imwrite(str(target), image):
-                raise ValueError(f"cannot write {target}")
-        written += 1
-    save_rig(out / "rig.json", rig)
-    return {"written": written, "unpaired": unpaired, "rig": rig}
+    stats = map_pair_folder(cal.rectify, left, right, out_dir, rig, "rectify", progress)
+    return {**stats, "rig": rig}

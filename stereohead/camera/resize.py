@@ -154,28 +154,7 @@ def resize_folder(resize: PairResize, rig: StereoRig, left, right, out_dir: str 
     dict
         ``{"written": pairs, "unpaired": images without a partner}``.
     """
-    from tqdm import tqdm
+    from stereohead.camera.rectify import map_pair_folder
 
-    from stereohead.camera.calibrate import pair_images
-    from stereohead.camera.rigfile import save_rig
-
-    pairs, unpaired = pair_images(left, right)
-    out = Path(out_dir)
-    for side in ("left", "right"):
-        (out / side).mkdir(parents=True, exist_ok=True)
-    written = 0
-    for lp, rp in tqdm(pairs, desc="resize", unit="pair", disable=not progress):
-        for side, p in (("left", lp), ("right", rp)):
-            image = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-            if image is None:
-                raise ValueError(f"cannot read image {p}")
-            try:
-                small = resize.apply(image)
-            except ValueError as exc:
-                raise ValueError(f"{p}: {exc}") from None
-            target = out / side / f"{p.stem}.png"
-            if not cv2.imwrite(str(target), small):
-                raise ValueError(f"cannot write {target}")
-        written += 1
-    save_rig(out / "rig.json", rig)
-    return {"written": written, "unpaired": unpaired}
+    return map_pair_folder(lambda a, b: (resize.apply(a), resize.apply(b)), left, right, out_dir, rig, "resize",
+                           progress)

@@ -13,9 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stereohead.frontend.detect import DEFAULT_DETECTOR, make_detector
+from stereohead.frontend.detect import DEFAULT_DETECTOR, DETECTORS, make_detector
 from stereohead.frontend.detect.base import HeadDetection
-from stereohead.frontend.detect.disparity import DEFAULT_MAX_DEPTH_M, NEAR_BAND_M, NEAR_CONFIDENCE_THRESHOLD
 from stereohead.frontend.fusion import PatternFusion
 from stereohead.frontend.pattern import DEFAULT_ANCHOR, check_anchor, check_kind, extract_pattern
 from stereohead.frontend.refine import refine_disparity
@@ -79,8 +78,9 @@ class FrontEnd:
     distance : (lo, hi), optional
         Camera-to-head band the front end must work in, metres: the default search range
         reaches its nearest face (:func:`~stereohead.frontend.stereo.nearest_depth`), and the
-        detector looks beyond its far end; a band nearer than ``NEAR_BAND_M`` lowers its
-        texture threshold (``NEAR_CONFIDENCE_THRESHOLD``). None: heads 1.4 m or farther, up to 5 m.
+        detector takes the band's options (``band_options``, for the disparity method: it
+        looks beyond the far end, and a near band lowers its texture threshold). None: heads
+        1.4 m or farther, up to 5 m.
     **detector_options
         Passed to the detector's constructor.
 
@@ -99,10 +99,9 @@ class FrontEnd:
         self.rig = rig
         self.distance = None if distance is None else tuple(float(d) for d in distance)
         self.stereo = stereo if stereo is not None else StereoSettings.for_rig(rig, nearest_depth(distance))
-        if distance is not None and detector == "disparity":
-            detector_options.setdefault("max_depth", max(DEFAULT_MAX_DEPTH_M, self.distance[1] + 1.0))
-            if self.distance[0] < NEAR_BAND_M:
-                detector_options.setdefault("confidence_threshold", NEAR_CONFIDENCE_THRESHOLD)
+        band_options = getattr(DETECTORS.get(detector), "band_options", None)
+        if distance is not None and band_options is not None:  # a method tuned to the working distance
+            detector_options = {**band_options(self.distance), **detector_options}
         self.kind = kind
         self.anchor = check_anchor(anchor)
         # Only the depth channel is fused; a gray-only pattern has none.

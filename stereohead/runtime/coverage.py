@@ -147,7 +147,8 @@ class CoverageMonitor:
         self.said: set[str] = set()
         self.frames = 0
         self.found = 0
-        self.outside: list[float] = []
+        # heads found outside the trained band: how many, and the nearest and farthest of them
+        self.outside, self.near, self.far = 0, math.inf, -math.inf
 
     def _say(self, kind: str, message: str) -> None:
         if kind not in self.said:
@@ -178,22 +179,24 @@ class CoverageMonitor:
         band = self.trained.distance
         if found:
             self.found += 1
-            if band is not None and math.isfinite(depth):
-                lo, hi = band[0] * (1 - BAND_SLACK) - 0.1, band[1] * (1 + BAND_SLACK) + 0.1
-                if not lo <= depth <= hi:
-                    self.outside.append(depth)
-                if len(self.outside) >= OUTSIDE_FRAMES and len(self.outside) >= OUTSIDE_SHARE * self.found:
-                    near, far = min(self.outside), max(self.outside)
-                    # heads that agree on a distance suggest its band; scattered ones are likelier
-                    # boxes on the room behind a person nearer than the search reaches
-                    suggested = (round(max(0.3, near - 0.15), 2), round(far + 0.25, 2)) if far <= 1.5 * near else None
-                    self._say("distance", f"{len(self.outside)} of {self.found} heads were found outside the "
-                                          f"band this model was trained for ({band[0]:g}-{band[1]:g} m from the "
-                                          f"camera), at {near:.2f}-{far:.2f} m, so its poses there are not "
-                                          f"validated. The matcher searches depths from {self.nearest_m:.2f} m: "
-                                          "a person nearer is not seen, and boxes then lie on the room behind "
-                                          "(give `--distance LO:HI`). For this camera and distance, "
-                                          + self._advice(suggested))
+            if band is None or "distance" in self.said or not math.isfinite(depth):
+                return
+            lo, hi = band[0] * (1 - BAND_SLACK) - 0.1, band[1] * (1 + BAND_SLACK) + 0.1
+            if not lo <= depth <= hi:
+                self.outside += 1
+                self.near, self.far = min(self.near, depth), max(self.far, depth)
+            if self.outside >= OUTSIDE_FRAMES and self.outside >= OUTSIDE_SHARE * self.found:
+                near, far = self.near, self.far
+                # heads that agree on a distance suggest its band; scattered ones are likelier
+                # boxes on the room behind a person nearer than the search reaches
+                suggested = (round(max(0.3, near - 0.15), 2), round(far + 0.25, 2)) if far <= 1.5 * near else None
+                self._say("distance", f"{self.outside} of {self.found} heads were found outside the "
+                                      f"band this model was trained for ({band[0]:g}-{band[1]:g} m from the "
+                                      f"camera), at {near:.2f}-{far:.2f} m, so its poses there are not "
+                                      f"validated. The matcher searches depths from {self.nearest_m:.2f} m: "
+                                      "a person nearer is not seen, and boxes then lie on the room behind "
+                                      "(give `--distance LO:HI`). For this camera and distance, "
+                                      + self._advice(suggested))
         elif self.found == 0 and self.frames == FRAMES_WITHOUT_HEAD:
             trained = f"this model was trained for {self.trained.describe()}; " if band is not None else ""
             self._say("none", f"no head found in the first {self.frames} pairs. {trained}the matcher searches "

@@ -274,6 +274,19 @@ class DisparityHeadDetector:
         w_far, h_far = size_model.expected_pixels(max_depth, rig)
         self.min_mass = max(8, int(w_far * h_far * min_fill / 3))
 
+    @staticmethod
+    def band_options(distance: tuple[float, float]) -> dict:
+        """Constructor options for heads ``distance = (lo, hi)`` m from the camera.
+
+        The working space reaches 1 m beyond ``hi`` (at least :data:`DEFAULT_MAX_DEPTH_M`); a band
+        whose near end is under :data:`NEAR_BAND_M` takes :data:`NEAR_CONFIDENCE_THRESHOLD`.
+        """
+        lo, hi = (float(d) for d in distance)
+        options = {"max_depth": max(DEFAULT_MAX_DEPTH_M, hi + 1.0)}
+        if lo < NEAR_BAND_M:
+            options["confidence_threshold"] = NEAR_CONFIDENCE_THRESHOLD
+        return options
+
     def reset(self) -> None:
         """Nothing to forget: the method keeps no state between frames."""
 
