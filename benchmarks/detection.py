@@ -59,6 +59,7 @@ def score_dataset(path: str, methods: list[str], n: int | None, stereo: dict | N
     of a model trained on such renders does (:class:`~stereohead.frontend.pipeline.FrontEnd`).
     """
     ds = open_dataset(path)
+    ds.require_full_frames("the detection benchmark")
     fields = dict(stereo or {})
     distance = source_distance_band(ds) if band else None
     if distance is not None:

@@ -3,8 +3,9 @@
 Runs the estimator once per sequence frame (front end and network), keeping each
 frame's own angles, then replays them through :class:`stereohead.runtime.tracking.PoseFilter`
 for every (acceleration, measurement) pair of the grid: MAE per angle and the
-frame-to-frame pan jitter, with and without the filter. The best pair by pan MAE
-becomes :class:`~stereohead.runtime.tracking.FilterSettings`' default. Never run it on
+frame-to-frame pan jitter, with and without the filter. The angles are filtered
+independently, so each angle's best pair is chosen on its own MAE; the three pairs
+become :class:`~stereohead.runtime.tracking.FilterSettings`' default. Never run it on
 test people.
 
     python benchmarks/kalman_tuning.py TSEQ --model M
@@ -67,13 +68,20 @@ def main() -> None:
     print(f"{len(raw)} frames, {len(set(seqs))} sequences; no filter: {n} answered, MAE pan / tilt / roll "
           f"{mae[0]:.2f} / {mae[1]:.2f} / {mae[2]:.2f}, pan jitter {jitter:.2f} deg/frame")
     print(f"{'accel':>7} {'meas':>5} {'answered':>9} {'pan':>6} {'tilt':>6} {'roll':>6} {'jitter':>7}")
-    best = None
+    best: list = [None, None, None]  # per angle: (MAE, acceleration, measurement)
     for a, m in itertools.product(map(float, args.accelerations.split(",")), map(float, args.measurements.split(","))):
         mae, jitter, n = _figures(_replay(raw, seq, FilterSettings(a, m, args.fps)), truth, seq)
         print(f"{a:>7g} {m:>5g} {n:>9} {mae[0]:>6.2f} {mae[1]:>6.2f} {mae[2]:>6.2f} {jitter:>7.2f}")
-        if best is None or mae[0] < best[0]:
-            best = (mae[0], a, m)
-    print(f"best by pan MAE: acceleration {best[1]:g} deg/s^2, measurement {best[2]:g} deg ({best[0]:.2f} deg)")
+        for k in range(3):
+            if best[k] is None or mae[k] < best[k][0]:
+                best[k] = (mae[k], a, m)
+    # The filter treats the angles independently, so each angle's best pair is the best for that angle.
+    for name, (err, a, m) in zip(("pan", "tilt", "roll"), best):
+        print(f"best for {name}: acceleration {a:g} deg/s^2, measurement {m:g} deg ({err:.2f} deg)")
+    chosen = FilterSettings(tuple(b[1] for b in best), tuple(b[2] for b in best), args.fps)
+    mae, jitter, n = _figures(_replay(raw, seq, chosen), truth, seq)
+    print(f"per angle {chosen.acceleration} / {chosen.measurement}: MAE pan / tilt / roll {mae[0]:.2f} / "
+          f"{mae[1]:.2f} / {mae[2]:.2f}, pan jitter {jitter:.2f} deg/frame")
 
 
 if __name__ == "__main__":

@@ -95,6 +95,8 @@ def run_estimator_on(estimator_for, datasets: Sequence, progress: bool = True) -
                                               "sequence", "is_sequence")}
     timings: dict[str, list] = {}
     labels: dict[str, list] = {g: [] for g in GROUPS}
+    for ds in datasets:
+        ds.require_full_frames("the full estimator")
     total = sum(len(ds) for ds in datasets)
     bar = tqdm(total=total, desc="validate", unit="frame", disable=not progress, dynamic_ncols=True)
     names = []

@@ -211,6 +211,20 @@ def write_report(rec: FrameRecords, metrics: dict, out_dir: str | os.PathLike, m
     return out
 
 
+def record_folder(model_folder: Path, report_dir: Path) -> Path:
+    """Where a pass's record goes: the model's folder, unless it lies inside the installed package.
+
+    The shipped model's record is the one its model card's reproduce commands made; a user's
+    run (with other datasets or looser thresholds) must not overwrite it, so it goes next to
+    that run's report.
+    """
+    import stereohead
+
+    package = Path(stereohead.__file__).resolve().parent
+    inside = Path(model_folder).resolve()
+    return Path(report_dir) if inside == package or package in inside.parents else Path(model_folder)
+
+
 def validate_model(model_dir: str | os.PathLike | None, datasets: Sequence[str | os.PathLike],
                    report_dir: str | os.PathLike, thresholds: Thresholds = Thresholds(), *,
                    method: str = "network", backend: str = "auto", write_record: bool = True,
@@ -229,7 +243,8 @@ def validate_model(model_dir: str | os.PathLike | None, datasets: Sequence[str |
     thresholds : Thresholds
     write_record : bool
         On a pass, write ``MODEL/validation.json`` (weights' and datasets'
-        SHA-256, thresholds, results).
+        SHA-256, thresholds, results); for a model inside the installed package (the
+        shipped one), ``report_dir/validation.json`` instead (:func:`record_folder`).
     """
     from stereohead.data.renders import open_dataset
     from stereohead.model.loading import load_model
@@ -244,6 +259,7 @@ def validate_model(model_dir: str | os.PathLike | None, datasets: Sequence[str |
         if not Path(path).exists():
             raise FileNotFoundError(f"no dataset folder {path}")
         ds = open_dataset(path)
+        ds.require_full_frames("validation through the full estimator")
         if len(ds) == 0:
             raise ValueError(f"{path} holds no complete shard yet")
         opened.append(ds)
@@ -267,7 +283,7 @@ def validate_model(model_dir: str | os.PathLike | None, datasets: Sequence[str |
                   "sequences": metrics.get("sequences"), "speed": metrics["speed"],
                   "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                   "versions": storage.package_versions("stereohead", "opencv-python-headless", "onnxruntime", "torch")}
-        record_path = folder / VALIDATION_NAME
+        record_path = record_folder(folder, out) / VALIDATION_NAME
         storage.atomic_write(record_path, (json.dumps(record, indent=1, default=storage.json_default) + "\n").encode(),
                              prefix=".validation.")
     return ValidationResult(not failures, failures, metrics, rec, out, record_path)

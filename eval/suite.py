@@ -1,14 +1,15 @@
 """The default validation suite: rendered once, cached, of people no default training run sees.
 
 ``stereohead validate MODEL`` without ``--data`` renders these datasets into a
-cache folder (``--suite-dir``, default ``$STEREOHEAD_CACHE/validation-suite-v2``
-or ``~/.cache/stereohead/validation-suite-v2``) and reuses them afterwards: the
+cache folder (``--suite-dir``, default ``$STEREOHEAD_CACHE/validation-suite-v3``
+or ``~/.cache/stereohead/validation-suite-v3``) and reuses them afterwards: the
 renders are deterministic and resumable, so an interrupted first run resumes.
 
 The suite: identities 1000-1019 (training defaults to 0:80; earlier test sets
 used 80:100 and 700:720), all three lighting presets at 230, 110 and 35 lux, the
-``portrait`` scenario at 320x240 and the ``robot`` scenario (2.5-4.5 m) at
-640x480, each with random poses and with 25 fps sequences.
+``portrait`` scenario at 320x240 and at 640x480 (the paper's resolution) and the
+``robot`` scenario (2.5-4.5 m) at 640x480, each with random poses and with 25 fps
+sequences.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from pathlib import Path
 
 __all__ = ["SUITE", "SUITE_VERSION", "default_suite_dir", "render_suite"]
 
-SUITE_VERSION = 2  # 2: whole people (1: busts)
+SUITE_VERSION = 3  # 3: portrait at 640x480 too; 2: whole people (1: busts)
 # Small shards, so that a suite still being rendered can already be scored on its complete shards.
 _COMMON = {"identities": "1000:1020", "lighting": "daylight,neon,side-lamp", "lux": "230,110,35", "shard_size": 25}
 #: name -> render settings (the keys of ``stereohead render``'s config).
@@ -26,6 +27,9 @@ SUITE = {
     "portrait-random": {**_COMMON, "n": 150, "seed": 101, "scenario": "portrait", "resolution": "320x240"},
     "portrait-sequence": {**_COMMON, "n": 100, "seed": 102, "scenario": "portrait", "resolution": "320x240",
                           "sampler": "sequence", "sequence_length": 50},
+    "portrait640-random": {**_COMMON, "n": 100, "seed": 105, "scenario": "portrait", "resolution": "640x480"},
+    "portrait640-sequence": {**_COMMON, "n": 100, "seed": 106, "scenario": "portrait", "resolution": "640x480",
+                             "sampler": "sequence", "sequence_length": 50},
     "robot-random": {**_COMMON, "n": 60, "seed": 103, "scenario": "robot", "resolution": "640x480"},
     "robot-sequence": {**_COMMON, "n": 50, "seed": 104, "scenario": "robot", "resolution": "640x480",
                        "sampler": "sequence", "sequence_length": 50},

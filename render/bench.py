@@ -12,7 +12,8 @@ Figures per configuration (one dict each, also the ``--json`` objects):
 
 ``backend``, ``workers``, ``threads``
     ``local`` with W worker processes of T Dr.Jit threads, or ``ray`` with shard
-    tasks of T threads on a local Ray instance of all cores.
+    tasks of T threads on a local Ray instance of all cores; a name ending in
+    ``+head`` renders head windows (``--window head``) instead of full frames.
 ``pairs_per_s``
     Pairs over the wall time of the whole ``render_dataset`` call (start-up,
     rendering, shard writing; for Ray also starting the instance).
@@ -67,11 +68,13 @@ class BenchCase:
     backend: str
     workers: int
     threads: int
+    window: str | None = None  # RenderConfig.window: None full frames, "head" head windows
 
     @property
     def name(self) -> str:
-        """Label of the case: ``local-WxT`` (W workers of T threads) or ``ray-Tt`` (T threads per task)."""
-        return f"{self.backend}-{self.workers}x{self.threads}" if self.backend == "local" else f"ray-{self.threads}t"
+        """Label: ``local-WxT`` (W workers of T threads) or ``ray-Tt`` (T threads per task), ``+head`` for windows."""
+        base = f"{self.backend}-{self.workers}x{self.threads}" if self.backend == "local" else f"ray-{self.threads}t"
+        return base if self.window is None else f"{base}+{self.window}"
 
 
 def default_cases(cores: int | None = None, ray: bool = True) -> list[BenchCase]:
@@ -282,7 +285,7 @@ def bench_render(config: RenderConfig, cases: list[BenchCase], scratch: str | os
         for r in range(repeat):
             for case in cases:
                 run = config.replace(out=str(folders[case.name, r]), backend=case.backend, workers=case.workers,
-                                     threads=case.threads, address=None)
+                                     threads=case.threads, address=None, window=case.window)
                 runs[case.name].append(_measure(case, run))
                 if progress is not None:
                     progress(runs[case.name][-1])

@@ -18,6 +18,7 @@ if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
+from stereohead.render.window import WINDOWS, WindowPlan
 from stereohead.scenes.lighting import load_presets
 from stereohead.scenes.poses import SAMPLERS, PoseRanges
 from stereohead.scenes.scenario import SCENARIOS, check_distance, distance_band
@@ -25,6 +26,8 @@ from stereohead.scenes.scenario import SCENARIOS, check_distance, distance_band
 #: What of a person is rendered: the whole figure, or the head-and-shoulders bust of earlier versions.
 BODIES = ("whole", "bust")
 DETAILS = ("full", "test")
+#: Denoisers of the rendered radiance (``denoise``).
+DENOISERS = ("oidn",)
 #: Fields a rig file sets (the camera geometry).
 RIG_FILE_FIELDS = ("resolution", "baseline", "rig_orientation", "focal_length_mm", "sensor_width_mm")
 BACKENDS = ("local", "ray")
@@ -83,6 +86,11 @@ class RenderConfig:
     # Degrees the rig is moved about the vertical through the head (person, room and light stay): the
     # same scenes as seen by a second rig of a camera set; None (or 0): the scenario's own rig.
     orbit: float | None = None
+    # "head": render only each sample's head window of both views (render/window.py); None: full frames.
+    window: str | None = None
+    # "oidn": Intel Open Image Denoise on each view's radiance (with albedo and normals) before the
+    # sensor model; None: the renderer's own noise stays in the images.
+    denoise: str | None = None
     head_detail: str = "full"
     body: str = "whole"
     hands_near_face: float = 0.15  # share of samples with one hand at the face (whole bodies only)
@@ -153,6 +161,11 @@ class RenderConfig:
             setattr(self, name, _range(getattr(self, name), name))
         if self.distance is not None:
             self.distance = check_distance(self.distance)
+        if self.denoise is not None and self.denoise not in DENOISERS:
+            raise ValueError(f"denoise must be one of {', '.join(DENOISERS)} (or unset), not {self.denoise!r}")
+        if self.window is not None and self.window not in WINDOWS:
+            raise ValueError(f"window must be one of {', '.join(WINDOWS)} (or unset for full frames), "
+                             f"not {self.window!r}")
         if self.orbit is not None and not -90.0 <= float(self.orbit) <= 90.0:
             raise ValueError(f"orbit must be in [-90, 90] degrees, got {self.orbit}")
         PoseRanges(pan=self.pan, tilt=self.tilt, roll=self.roll)  # the convention's domain, naming the angle
@@ -188,6 +201,10 @@ class RenderConfig:
         w, h = self.resolution
         return StereoRig.from_lens(w, h, self.focal_length_mm, self.sensor_width_mm, self.baseline,
                                    self.rig_orientation)
+
+    def window_plan(self) -> WindowPlan | None:
+        """How the samples' windows are cut (None for full frames)."""
+        return None if self.window is None else WindowPlan.for_band(self.rig(), self.distance_band())
 
     def distance_band(self) -> tuple[float, float]:
         """The camera-to-head band the data covers, m: ``distance``, else its scenarios' bands together."""

@@ -53,6 +53,7 @@ def render_dataset(config: RenderConfig, progress: bool = True) -> dict:
     writer = DatasetWriter(
         config.out, config.settings(), config.rig(), config.n, config.shard_size,
         extra_meta={"landmark_names": list(LANDMARK_NAMES), "sensor": SensorModel().to_dict()},
+        window=None if config.window is None else config.window_plan().to_dict(),
     )
     pending = writer.pending_shards()
     todo = sum(stop - start for _, start, stop in pending)

@@ -91,10 +91,13 @@ class StereoScene:
         None: the path tracer. A count: Mitsuba's ``direct`` integrator with that many light
         samples (and one BSDF sample, MIS-weighted) per camera sample; the same image in
         expectation as ``max_depth=2``, with less light-sampling noise per unit of time.
+    aux : bool
+        Also render each view's albedo and shading normal (:meth:`render` then keeps them in
+        :attr:`last_aux`), what a denoiser such as Intel Open Image Denoise takes beside the image.
     """
 
     def __init__(self, mi, rig: StereoRig, surfaces: list[Surface], n_lights: int, wavelengths: np.ndarray,
-                 max_depth: int = 2, emitter_samples: int | None = None):
+                 max_depth: int = 2, emitter_samples: int | None = None, aux: bool = False):
         if abs(rig.fx - rig.fy) > 1e-6 * rig.fx:
             raise ValueError(f"Mitsuba's perspective camera needs square pixels; rig has fx={rig.fx}, fy={rig.fy}")
         import drjit as dr
@@ -113,6 +116,9 @@ class StereoScene:
             integrator = {"type": "direct", "emitter_samples": int(emitter_samples), "bsdf_samples": 1}
         else:
             raise ValueError(f"emitter_samples renders direct light only and needs max_depth 2, got {max_depth}")
+        self.aux = bool(aux)
+        if self.aux:  # albedo and shading normal beside the radiance, for a denoiser
+            integrator = {"type": "aov", "aovs": "albedo:albedo,nn:sh_normal", "img": integrator}
         scene_dict: dict = {"type": "scene", "integrator": integrator}
         right0 = np.eye(4)
         right0[:3, 3] = rig.second_camera_offset
@@ -134,17 +140,19 @@ class StereoScene:
         self._emitter_order = order
         self._texture_on_surface: dict[str, object] = {}  # (texture key, tint) shown by each surface
         self._shape_index = self._shape_ids()
-        self._pixel_rays = None
+        self._pixel_rays: dict = {}
+        self.view = rig
 
     # -- construction ---------------------------------------------------------------------------
     def _sensor_dict(self, left_to_world: np.ndarray, right_to_world: np.ndarray) -> dict:
         mi, rig = self.mi, self.rig
-        fov = math.degrees(2.0 * math.atan(rig.width / (2.0 * rig.fx)))
+        fov = self._fov(rig)
+        pp_x, pp_y = self._pp_offsets(rig)
 
         def cam(to_world):
             return {
                 "type": "perspective", "fov": fov, "fov_axis": "x",
-                "principal_point_offset_x": self._pp_offset_x(), "principal_point_offset_y": self._pp_offset_y(),
+                "principal_point_offset_x": pp_x, "principal_point_offset_y": pp_y,
                 "near_clip": 0.05, "far_clip": 100.0,
                 "to_world": mi.ScalarTransform4f(to_world @ _OPENCV_TO_MITSUBA_CAMERA),
             }
@@ -156,13 +164,16 @@ class StereoScene:
             "sampler": {"type": "multijitter", "sample_count": 16},
         }
 
-    def _pp_offset_x(self) -> float:
+    @staticmethod
+    def _pp_offsets(view: StereoRig) -> tuple[float, float]:
         # OpenCV pixel centres sit at integers, Mitsuba's at +0.5; Mitsuba's offset is a fraction of the
         # film size, positive moving the principal point left/up (checked in tests/test_scene.py).
-        return (self.rig.width / 2.0 - self.rig.cx - 0.5) / self.rig.width
+        return ((view.width / 2.0 - view.cx - 0.5) / view.width,
+                (view.height / 2.0 - view.cy - 0.5) / view.height)
 
-    def _pp_offset_y(self) -> float:
-        return (self.rig.height / 2.0 - self.rig.cy - 0.5) / self.rig.height
+    @staticmethod
+    def _fov(view: StereoRig) -> float:
+        return math.degrees(2.0 * math.atan(view.width / (2.0 * view.fx)))
 
     def _texture_dict(self, albedo: np.ndarray) -> dict:
         return {"type": "bitmap", "bitmap": self.mi.Bitmap(np.ascontiguousarray(albedo, dtype=np.float32)),
@@ -292,19 +303,45 @@ class StereoScene:
         p["stereo.right.to_world"] = self._opaque_transform(np.asarray(right_to_world) @ _OPENCV_TO_MITSUBA_CAMERA)
         self._left_to_world = np.asarray(left_to_world, dtype=np.float64)
 
+    def set_view(self, view: StereoRig) -> None:
+        """Render and cast ``view`` of the cameras from now on: a window of the frame or a smaller frame.
+
+        ``view`` has the rig's cameras (square pixels, same baseline) with another image size and
+        principal point (:meth:`StereoRig.cropped <stereohead.rig.StereoRig.cropped>`): the film and
+        both cameras' fields of view and principal points change in place, applied at :meth:`commit`.
+        A film size met for the first time compiles its kernels once.
+        """
+        if abs(view.fx - view.fy) > 1e-6 * view.fx or view.baseline != self.rig.baseline \
+                or view.orientation != self.rig.orientation:
+            raise ValueError("a view must keep the rig's baseline, orientation and square pixels")
+        if view == self.view:
+            return
+        mi, p = self.mi, self.params
+        p["stereo.film.size"] = mi.ScalarVector2u(2 * view.width, view.height)
+        pp_x, pp_y = self._pp_offsets(view)
+        for camera in ("left", "right"):
+            p[f"stereo.{camera}.film.size"] = mi.ScalarVector2u(view.width, view.height)
+            p[f"stereo.{camera}.x_fov"] = self._fov(view)
+            p[f"stereo.{camera}.principal_point_offset_x"] = pp_x
+            p[f"stereo.{camera}.principal_point_offset_y"] = pp_y
+        self.view = view
+
     def commit(self) -> None:
         """Apply all pending updates (one ``params.update()`` per frame)."""
         self.params.update()
 
     # -- outputs ----------------------------------------------------------------------------------
     def render(self, seed: int, spp: int) -> tuple[np.ndarray, np.ndarray]:
-        """Render the pair; returns left and right (H, W, 3) float32 linear RGB radiance."""
+        """Render the pair of the current view; returns left and right (H, W, 3) float32 linear RGB radiance."""
         image = np.array(self.mi.render(self.scene, seed=int(seed), spp=int(spp)), dtype=np.float32)
-        w = self.rig.width
+        w = self.view.width
+        if self.aux:  # channels: RGB, albedo RGB, normal XYZ
+            self.last_aux = ((image[:, :w, 3:6], image[:, :w, 6:9]), (image[:, w:, 3:6], image[:, w:, 6:9]))
+            image = image[..., :3]
         return image[:, :w], image[:, w:]
 
     def cast_ground_truth(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One ray per left-camera pixel centre.
+        """One ray per left-camera pixel centre of the current view.
 
         Returns
         -------
@@ -315,13 +352,15 @@ class StereoScene:
         triangle : (H, W) int32
             Triangle index within that surface.
         """
-        mi, dr, rig = self.mi, self.dr, self.rig
-        if self._pixel_rays is None:
+        mi, dr, rig = self.mi, self.dr, self.view
+        if rig not in self._pixel_rays:
             u, v = np.meshgrid(np.arange(rig.width, dtype=np.float64), np.arange(rig.height, dtype=np.float64))
             d = np.stack([(u - rig.cx) / rig.fx, (v - rig.cy) / rig.fy, np.ones_like(u)], -1).reshape(-1, 3)
             d /= np.linalg.norm(d, axis=1, keepdims=True)
-            self._pixel_rays = (d[:, 2].copy(), mi.Vector3f(np.ascontiguousarray(d.T, dtype=np.float32)))
-        cos_forward, d_cam = self._pixel_rays
+            if len(self._pixel_rays) >= 4:  # windows move every frame: keep the full frame's and a few
+                self._pixel_rays.pop(next(k for k in self._pixel_rays if k != self.rig))
+            self._pixel_rays[rig] = (d[:, 2].copy(), mi.Vector3f(np.ascontiguousarray(d.T, dtype=np.float32)))
+        cos_forward, d_cam = self._pixel_rays[rig]
         to_world = mi.Transform4f(self._left_to_world)
         origin = to_world @ mi.Point3f(0.0, 0.0, 0.0)
         si = self.scene.ray_intersect(mi.Ray3f(origin, to_world @ d_cam))

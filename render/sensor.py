@@ -184,7 +184,12 @@ def capture(radiance: np.ndarray, exposure: Exposure, model: SensorModel, rng: n
     return _SRGB_LUT[noisy.astype(np.uint16)]
 
 
-def capture_pair(left: np.ndarray, right: np.ndarray, model: SensorModel, rng: np.random.Generator):
-    """Auto-expose on the left view and capture both views; returns (left_u8, right_u8, Exposure)."""
-    exposure = auto_expose(radiance_to_luminance_units(left), model)
+def capture_pair(left: np.ndarray, right: np.ndarray, model: SensorModel, rng: np.random.Generator,
+                 exposure: Exposure | None = None):
+    """Auto-expose on the left view and capture both views; returns (left_u8, right_u8, Exposure).
+
+    ``exposure``: the one to capture with instead (a window's, metered on its whole frame).
+    """
+    if exposure is None:
+        exposure = auto_expose(radiance_to_luminance_units(left), model)
     return capture(left, exposure, model, rng), capture(right, exposure, model, rng), exposure

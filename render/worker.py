@@ -24,7 +24,8 @@ from stereohead.pose import matrix_to_pose
 from stereohead.render.config import RenderConfig
 from stereohead.render.recipe import SampleSpec, rng_for
 from stereohead.render.scene import Emitter, StereoScene, Surface
-from stereohead.render.sensor import SensorModel, capture_pair
+from stereohead.render.sensor import SensorModel, auto_expose, capture_pair, radiance_to_luminance_units
+from stereohead.render.window import METER_SPP, metering_rig, projected_box
 from stereohead.rig import StereoRig
 from stereohead.scenes.frames import rot_z, second_camera_to_world
 from stereohead.scenes.lighting import WAVELENGTHS_NM, build_lights, face_point, load_presets, spectrum_samples
@@ -90,6 +91,30 @@ def emitters_for(lights, face: np.ndarray) -> list[Emitter]:
             u * LAMP_SIZE_M / 2, v * LAMP_SIZE_M / 2, normal, position)
         out.append(Emitter(to_world, light.spectrum, wavelengths, values, float(light.intensity) / LAMP_SIZE_M ** 2))
     return out
+
+
+def denoise_radiance(radiance: np.ndarray, albedo: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """One view's linear radiance denoised by Intel Open Image Denoise (CPU), guided by albedo and normals.
+
+    Chosen over a hand-written filter: OIDN is trained on path-traced images and keeps edges and
+    texture that stereo matches on, using the albedo and normal images the renderer gives for free.
+    """
+    import pyoidn
+
+    out = pyoidn.denoise(np.ascontiguousarray(radiance, np.float32), np.clip(albedo, 0, 1).astype(np.float32),
+                         np.clip(normal, -1, 1).astype(np.float32), hdr=True)
+    return np.maximum(np.asarray(out, np.float32), 0.0)
+
+
+def head_points(layout: "SampleLayout", world_to_cam: np.ndarray) -> np.ndarray:
+    """The vertices of a layout's head triangles in the left camera's frame (what the head mask can hold)."""
+    points = []
+    for surface, faces in zip(layout.surfaces[: layout.person_surfaces], layout.head_faces):
+        if faces.any():
+            used = np.unique(np.asarray(surface.faces)[faces])
+            points.append(np.asarray(surface.vertices, np.float64)[used])
+    p = np.concatenate(points) if points else np.zeros((0, 3))
+    return p @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
 
 
 class _LRU(OrderedDict):
@@ -179,6 +204,8 @@ class Worker:
         self._scenes: dict = {}
         self._heads = _LRU(256)
         self._textures = room_textures(config.seed)
+        self.window_plan = config.window_plan()
+        self.metering_rig = metering_rig(self.rig)
         self.timing = Timing()
 
     def prepare(self, identities: range | None = None) -> None:
@@ -273,7 +300,8 @@ class Worker:
                len(lights))
         if key not in self._scenes:
             self._scenes[key] = StereoScene(self.mi, self.rig, surfaces, len(lights), WAVELENGTHS_NM,
-                                            self.config.max_depth, self.config.emitter_samples)
+                                            self.config.max_depth, self.config.emitter_samples,
+                                            aux=self.config.denoise is not None)
         return self._scenes[key]
 
     # -- one sample -----------------------------------------------------------------------------
@@ -287,13 +315,29 @@ class Worker:
         t0 = time.perf_counter()
         layout = self.layout(spec, orbit_deg)
         head_faces, left_to_world, placement = layout.head_faces, layout.left_to_world, layout.placement
+        world_to_cam = np.linalg.inv(left_to_world)
         scene = self._scene_for(layout.surfaces, layout.emitters)
         scene.update_surfaces(layout.surfaces, layout.texture_keys)
         scene.update_lights(layout.emitters)
         scene.update_cameras(left_to_world, layout.right_to_world)
+        window, exposure = None, None
+        if self.window_plan is not None:
+            # Meter the whole frame, as the camera does, then render the head's window only.
+            scene.set_view(self.metering_rig)
+            scene.commit()
+            meter_left, _ = scene.render(spec.render_seed, METER_SPP)
+            exposure = auto_expose(radiance_to_luminance_units(meter_left), self.sensor)
+            window = self.window_plan.window(self.rig, projected_box(self.rig, head_points(layout, world_to_cam)))
+            scene.set_view(self.rig.cropped(window))
+        else:
+            scene.set_view(self.rig)
         scene.commit()
+        view = scene.view
         t1 = time.perf_counter()
         left_lin, right_lin = scene.render(spec.render_seed, self.config.spp)
+        if self.config.denoise == "oidn":
+            left_lin, right_lin = (denoise_radiance(image, *aux) for image, aux in zip((left_lin, right_lin),
+                                                                                      scene.last_aux))
         t2 = time.perf_counter()
         depth, surface, triangle = scene.cast_ground_truth()
         mask = np.zeros(depth.shape, bool)
@@ -303,8 +347,9 @@ class Worker:
                 mask[here] = faces[triangle[here]]
         classes = np.where(mask, CLASS_HEAD, np.where((surface >= 0) & (surface < layout.person_surfaces),
                                                       CLASS_BODY, CLASS_BACKGROUND)).astype(np.uint8)
-        left, right, exposure = capture_pair(left_lin, right_lin, self.sensor, np.random.default_rng(spec.noise_seed))
-        world_to_cam = np.linalg.inv(left_to_world)
+        left, right, exposure = capture_pair(left_lin, right_lin, self.sensor, np.random.default_rng(spec.noise_seed),
+                                             exposure)
+        self.last_radiance = (left_lin, right_lin, exposure)  # for noise measurements (benchmarks/render_noise.py)
         pose = spec.pose
         if orbit_deg:  # the head's rotation relative to the moved rig's left camera
             R_world_head = placement.camera_to_world[:3, :3] @ spec.pose.matrix()
@@ -314,7 +359,7 @@ class Worker:
             "left": left, "right": right, "depth": depth, "mask": mask, "classes": classes,
             "pose": pose.as_array().astype(np.float32),
             "landmarks_3d": lm_cam.astype(np.float32),
-            "landmarks_2d": self.rig.project(lm_cam).astype(np.float32),
+            "landmarks_2d": view.project(lm_cam).astype(np.float32),
             "identity": spec.identity, "lighting": spec.lighting, "lux": spec.lux, "scenario": spec.scenario,
             "sequence": spec.sequence, "frame": spec.frame,
             "meta": {
@@ -325,6 +370,8 @@ class Worker:
                 **({"orbit_deg": float(orbit_deg)} if orbit_deg else {}),
             },
         }
+        if window is not None:
+            sample["window"] = np.asarray(window, np.int32)
         t3 = time.perf_counter()
         self.timing.render += t2 - t1
         self.timing.total += t3 - t0

@@ -135,6 +135,19 @@ class StereoRig:
         uv = (self.K @ p.T).T
         return uv[:, :2] / uv[:, 2:3]
 
+    def cropped(self, box) -> "StereoRig":
+        """The rig of a window ``box = (x0, y0, x1, y1)`` (exclusive ends, pixels) of this rig's images.
+
+        The same cameras: only the principal point moves and the size shrinks, so a point
+        projects to the window at its full-frame pixel minus ``(x0, y0)``, and depth and
+        disparity are unchanged.
+        """
+        x0, y0, x1, y1 = (int(v) for v in box)
+        if not (0 <= x0 < x1 <= self.width and 0 <= y0 < y1 <= self.height):
+            raise ValueError(f"window {x0},{y0},{x1},{y1} is not inside the {self.width}x{self.height} image")
+        return StereoRig(x1 - x0, y1 - y0, self.fx, self.fy, self.cx - x0, self.cy - y0, self.baseline,
+                         self.orientation)
+
     def opencv_calibration(self) -> dict:
         """The calibration as OpenCV's ``stereoCalibrate`` reports it: K1, D1, K2, D2, R, T (metres)."""
         return {

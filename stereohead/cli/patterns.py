@@ -48,8 +48,13 @@ def _add_patterns(sub) -> None:
     p.add_argument("--out", default=None,
                    help="pattern dataset folder (default: DATASET-patterns-truth for --crop truth, "
                         "DATASET-patterns-DETECTOR for --crop detector, next to DATASET)")
-    p.add_argument("--crop", choices=("truth", "detector"), default="truth",
-                   help="head box from the rendered mask (truth) or from the head detector (default truth)")
+    p.add_argument("--crop", choices=("truth", "detector", "jitter"), default="truth",
+                   help="head box from the rendered mask (truth), from the head detector (full frames only), or "
+                        "the rendered box moved and scaled by the detector's measured error (jitter: for "
+                        "--window head renders); default truth")
+    p.add_argument("--box-errors", default=None, metavar="FILE",
+                   help="for --crop jitter: box errors measured by 'stereohead box-errors' (default: the shipped "
+                        "measurement of the disparity detector on renders of training people)")
     p.add_argument("--detector", default="disparity",
                    help="detection method for --crop detector: disparity or skin (default disparity)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
@@ -71,9 +76,10 @@ def _cmd_patterns(args) -> int:
 
     given = {name: getattr(args, f"stereo_{name}") for name, _k, _h in STEREO_FLAGS.values()
              if hasattr(args, f"stereo_{name}")}
-    out = args.out or f"{args.dataset.rstrip('/')}-patterns-{'truth' if args.crop == 'truth' else args.detector}"
-    stats = build_patterns(args.dataset, out, crop=args.crop, stereo=given,
-                           detector=args.detector, workers=args.workers, progress=not args.quiet)
+    suffix = {"truth": "truth", "jitter": "jitter"}.get(args.crop, args.detector)
+    out = args.out or f"{args.dataset.rstrip('/')}-patterns-{suffix}"
+    stats = build_patterns(args.dataset, out, crop=args.crop, stereo=given, detector=args.detector,
+                           box_errors=args.box_errors, workers=args.workers, progress=not args.quiet)
     print(f"{out}: {stats['patterns']} patterns ({stats['skipped']} already there, {stats['written']} built "
           f"in {stats['seconds']:.1f} s); detected {stats['detected']} ({stats['detected_share']:.1%})")
     if stats["written"]:
@@ -83,6 +89,40 @@ def _cmd_patterns(args) -> int:
     return 0
 
 
+def _add_box_errors(sub) -> None:
+    p = sub.add_parser(
+        "box-errors", help="measure the head detector's box error on full-frame renders",
+        description="Run the front end's detector on full-frame rendered datasets (of training people) and "
+                    "write its box errors against the rendered boxes, for 'stereohead patterns --crop jitter'.")
+    p.add_argument("datasets", nargs="+", help="full-frame rendered dataset folders")
+    p.add_argument("--out", required=True, help="JSON file to write")
+    p.add_argument("--detector", default="disparity", help="detection method: disparity or skin (default disparity)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_box_errors)
+
+
+def _cmd_box_errors(args) -> int:
+    import shlex
+    import sys
+
+    from stereohead.frontend.detect import DETECTORS
+    from stereohead.patterns.box_errors import measure_box_errors
+
+    if args.detector not in DETECTORS:
+        raise ValueError(f"unknown detector {args.detector!r}; choose one of {', '.join(DETECTORS)}")
+    errors = measure_box_errors(args.datasets, args.detector, progress=not args.quiet)
+    errors = type(errors)(errors.errors, errors.found, errors.heads, errors.detector, errors.source,
+                          "stereohead " + " ".join(shlex.quote(a) for a in sys.argv[1:]))
+    errors.save(args.out)
+    summary = errors.summary()
+    print(f"{args.out}: {errors.found} boxes of {errors.heads} heads ({summary['found_share']:.1%} found on their "
+          f"head); centre error median {summary['centre_x_median']:.3f} / {summary['centre_y_median']:.3f} of the "
+          f"width / height, size log ratio median {summary['log_width_median']:.3f} / "
+          f"{summary['log_height_median']:.3f}")
+    return 0
+
+
 def add_commands(sub) -> None:
-    """``patterns`` on the subparsers ``sub``."""
+    """``patterns`` and ``box-errors`` on the subparsers ``sub``."""
     _add_patterns(sub)
+    _add_box_errors(sub)

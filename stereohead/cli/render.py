@@ -38,6 +38,11 @@ RENDER_FLAGS = {
     "--camera-tilt": ("camera_tilt", "camera tilt in degrees, > 0 looks down (default: the scenario's)"),
     "--orbit": ("orbit", "degrees by which the rig is moved about the vertical through the head, person, room and "
                          "light staying: the same scenes seen by a second rig of a camera set (default 0)"),
+    "--window": ("window", "head: render only each sample's head window of both views (the head, the matcher's "
+                           "search range and margin; same camera, labels and depth), for training sets; "
+                           "default: full frames"),
+    "--denoise": ("denoise", "oidn: Intel Open Image Denoise on each view's rendered radiance (with the albedo and "
+                             "normals) before the sensor model; default: none"),
     "--head-detail": ("head_detail", "head model detail: full or test (small, fast)"),
     "--body": ("body", "whole: the whole person, seated or standing (default); bust: head and shoulders only"),
     "--hands-near-face": ("hands_near_face", "share of samples with one hand at the face (chin, ear, cheek, "
@@ -111,6 +116,9 @@ def _add_bench(sub) -> None:
     p.add_argument("--cases", default=None, metavar="LIST",
                    help="configurations, e.g. 1x2,2x1,ray1 (WORKERSxTHREADS local, rayT: Ray tasks of T threads); "
                         "default: every local split of the cores, and ray1 where Ray is installed")
+    p.add_argument("--frames", default="full,head", metavar="LIST",
+                   help="full (whole frames) and/or head (--window head): each configuration is measured for each "
+                        "(default full,head)")
     p.add_argument("--out", default=None, metavar="DIR", help="keep the datasets in DIR (default: a temporary folder)")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the results as a JSON list to FILE")
     p.add_argument("--repeat", type=int, default=1, metavar="R",
@@ -125,6 +133,7 @@ def _add_bench(sub) -> None:
 
 
 def _cmd_bench_render(args) -> int:
+    import dataclasses
     import importlib.util
     import json
 
@@ -134,6 +143,12 @@ def _cmd_bench_render(args) -> int:
     overrides = {name: getattr(args, name) for flag, (name, _h) in RENDER_FLAGS.items() if flag not in _RUN_FLAGS}
     config = load_config(args.config, n=args.n, **overrides)
     cases = parse_cases(args.cases) if args.cases else default_cases(ray=importlib.util.find_spec("ray") is not None)
+    frames = [f.strip() for f in args.frames.split(",") if f.strip()]
+    if not frames or any(f not in ("full", "head") for f in frames):
+        raise ValueError(f"--frames takes full and/or head, not {args.frames!r}")
+    if overrides.get("window") is not None:
+        raise ValueError("bench render measures windows with --frames head, not --window")
+    cases = [dataclasses.replace(c, window=None if f == "full" else f) for f in frames for c in cases]
     print(f"{config.n} pairs per configuration, {config.resolution[0]}x{config.resolution[1]}, {config.spp} spp, "
           f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the start", flush=True)
     results = bench_render(config, cases, scratch=args.out, repeat=args.repeat,

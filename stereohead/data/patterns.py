@@ -58,7 +58,7 @@ __all__ = [
 FORMAT = "stereohead-patterns"
 FORMAT_VERSION = 1
 #: Where the head box of a pattern comes from.
-CROPS = ("truth", "detector")
+CROPS = ("truth", "detector", "jitter")
 
 #: The pattern layout every pattern dataset stores (checked on resume and by readers).
 PATTERN_SPEC = {"height": PATTERN_HEIGHT, "width": PATTERN_WIDTH, "channels": list(CHANNELS),

@@ -80,7 +80,7 @@ from stereohead.rig import StereoRig
 __all__ = [
     "FORMAT", "FORMAT_VERSION", "SAMPLE_FIELDS", "ENCODINGS",
     "head_box_from_mask", "classes_from_mask", "CLASS_BACKGROUND", "CLASS_HEAD", "CLASS_BODY",
-    "CLASS_UNLABELLED", "write_shard", "read_shard",
+    "CLASS_UNLABELLED", "write_shard", "read_shard", "stored_image_size",
     "DatasetWriter", "open_dataset", "RenderDataset", "Sample",
 ]
 
@@ -121,6 +121,10 @@ SAMPLE_FIELDS: dict[str, dict[str, Any]] = {
     "head_box": {"dtype": "int32", "shape": [4], "stored": "<i4", "optional": True,
                  "doc": "x0, y0, x1, y1 (x1, y1 exclusive) of the mask, -1s if the mask is "
                         "empty; computed by the writer from the mask (if given it must match)"},
+    "window": {"dtype": "int32", "shape": [4], "stored": "<i4", "optional": True,
+               "doc": "windowed datasets only (manifest 'window'): x0, y0, x1, y1 (exclusive ends) of the "
+                      "frame that this sample's images, depth, mask, classes, head_box and landmarks_2d "
+                      "cover, in their pixels; stored top-left in arrays of the window capacity"},
     "meta": {"dtype": "dict", "shape": [], "stored": "<U", "optional": True,
              "doc": "JSON-able per-sample extras (exposure, gain, person position, room id...), "
                     "stored as JSON text with sorted keys; default {}"},
@@ -190,15 +194,45 @@ def _read_manifest(path: Path) -> dict[str, Any]:
 # --------------------------------------------------------------------------- shard encoding
 
 
-def _sample_columns(samples: list[dict], height: int, width: int, n_landmarks: int) -> dict[str, list]:
-    """Validate the sample dicts and gather each field into a list (one entry per sample)."""
+def _pad(image: np.ndarray, height: int, width: int, fill) -> np.ndarray:
+    """``image`` in the top-left corner of an array of ``height`` x ``width`` pixels filled with ``fill``."""
+    if image.shape[:2] == (height, width):
+        return image
+    out = np.full((height, width, *image.shape[2:]), fill, dtype=image.dtype)
+    out[: image.shape[0], : image.shape[1]] = image
+    return out
+
+
+def _sample_window(sample: dict, pos: int, height: int, width: int, windowed: bool) -> tuple[int, int]:
+    """Height and width of a sample's images: its window's in a windowed dataset, else the frame's."""
+    window = sample.get("window")
+    if not windowed:
+        if window is not None:
+            raise ValueError(f"sample {pos} has a window, but the dataset holds full frames")
+        return height, width
+    if window is None:
+        raise ValueError(f"sample {pos} has no window; a windowed dataset needs one per sample")
+    x0, y0, x1, y1 = (int(v) for v in window)
+    if not (0 < x1 - x0 <= width and 0 < y1 - y0 <= height):
+        raise ValueError(f"sample {pos}: window {x0},{y0},{x1},{y1} does not fit the dataset's "
+                         f"{width}x{height} window capacity")
+    return y1 - y0, x1 - x0
+
+
+def _sample_columns(samples: list[dict], height: int, width: int, n_landmarks: int,
+                    windowed: bool = False) -> dict[str, list]:
+    """Validate the sample dicts and gather each field into a list (one entry per sample).
+
+    ``height, width``: the stored image size (a windowed dataset's window capacity).
+    """
     cols: dict[str, list] = {k: [] for k in SAMPLE_FIELDS}
     for pos, sample in enumerate(samples):
         missing = [k for k in REQUIRED_FIELDS if k not in sample]
         unknown = [k for k in sample if k not in SAMPLE_FIELDS]
         if missing or unknown:
             raise ValueError(f"sample {pos} of the shard: missing fields {missing}, unknown fields {unknown}")
-        mask = _as_array(sample["mask"], "mask", (height, width), "bool")
+        h, w = _sample_window(sample, pos, height, width, windowed)
+        mask = _as_array(sample["mask"], "mask", (h, w), "bool")
         box = head_box_from_mask(mask)
         if sample.get("head_box") is not None and not np.array_equal(np.asarray(sample["head_box"]), box):
             raise ValueError(f"sample {pos}: head_box {np.asarray(sample['head_box']).tolist()} does not "
@@ -206,11 +240,13 @@ def _sample_columns(samples: list[dict], height: int, width: int, n_landmarks: i
         meta = sample.get("meta") or {}
         if not isinstance(meta, dict):
             raise TypeError(f"sample {pos}: meta must be a dict, got {type(meta).__name__}")
-        cols["left"].append(_as_array(sample["left"], "left", (height, width, 3), "u8"))
-        cols["right"].append(_as_array(sample["right"], "right", (height, width, 3), "u8"))
-        cols["depth"].append(_as_array(sample["depth"], "depth", (height, width), "float"))
-        cols["mask"].append(mask)
-        cols["classes"].append(_classes(sample.get("classes"), mask, pos))
+        cols["left"].append(_pad(_as_array(sample["left"], "left", (h, w, 3), "u8"), height, width, 0))
+        cols["right"].append(_pad(_as_array(sample["right"], "right", (h, w, 3), "u8"), height, width, 0))
+        cols["depth"].append(_pad(_as_array(sample["depth"], "depth", (h, w), "float"), height, width, np.nan))
+        cols["mask"].append(_pad(mask, height, width, False))
+        cols["classes"].append(_pad(_classes(sample.get("classes"), mask, pos), height, width, CLASS_UNLABELLED))
+        if windowed:
+            cols["window"].append(np.asarray(sample["window"], np.int32))
         cols["pose"].append(_as_array(sample["pose"], "pose", (3,), "float"))
         cols["landmarks_3d"].append(_as_array(sample["landmarks_3d"], "landmarks_3d", (n_landmarks, 3), "float"))
         cols["landmarks_2d"].append(_as_array(sample["landmarks_2d"], "landmarks_2d", (n_landmarks, 2), "float"))
@@ -227,8 +263,9 @@ def _sample_columns(samples: list[dict], height: int, width: int, n_landmarks: i
 
 
 def _stack(cols: dict[str, list]) -> dict[str, np.ndarray]:
-    """Stack the per-sample columns into little-endian arrays (decoded form)."""
-    return storage.stack_columns(cols, SAMPLE_FIELDS)
+    """Stack the per-sample columns into little-endian arrays (decoded form); no window column for full frames."""
+    fields = {k: v for k, v in SAMPLE_FIELDS.items() if k != "window" or cols.get("window")}
+    return storage.stack_columns(cols, fields)
 
 
 def encode_shard(index: int, start: int, stop: int, arrays: dict[str, np.ndarray]) -> bytes:
@@ -277,9 +314,18 @@ def write_shard(path: str | os.PathLike, shard_index: int, start: int, stop: int
     manifest = _read_manifest(root)
     shard_index, start, stop = int(shard_index), int(start), int(stop)
     storage.check_shard_range(shard_index, start, stop, int(manifest["shard_size"]), len(samples))
-    rig = manifest["rig"]
-    cols = _sample_columns(samples, int(rig["height"]), int(rig["width"]), len(manifest["landmark_names"]))
+    width, height = stored_image_size(manifest)
+    cols = _sample_columns(samples, height, width, len(manifest["landmark_names"]),
+                           windowed=manifest.get("window") is not None)
     return storage.store_shard(root, shard_index, start, stop, encode_shard(shard_index, start, stop, _stack(cols)))
+
+
+def stored_image_size(manifest: dict) -> tuple[int, int]:
+    """Width and height of a dataset's stored images: its window capacity, else the rig's frame."""
+    window = manifest.get("window")
+    if window is not None:
+        return int(window["capacity"][0]), int(window["capacity"][1])
+    return int(manifest["rig"]["width"]), int(manifest["rig"]["height"])
 
 
 def read_shard(file: str | os.PathLike, sha256: str | None = None) -> dict[str, np.ndarray]:
@@ -308,7 +354,7 @@ class DatasetWriter(ShardedWriter):
         the worker count. Must contain an integer ``'seed'``. May contain
         ``'landmark_names'`` (used if ``extra_meta`` has none).
     rig : StereoRig
-        Camera rig; fixes the image size.
+        Camera rig; fixes the image size of full frames.
     n : int
         Number of samples this run should make sure exist.
     shard_size : int
@@ -317,6 +363,10 @@ class DatasetWriter(ShardedWriter):
         JSON-able metadata stored in the manifest and checked like the settings on
         resume (so it must not contain run-specific values such as times).
         ``extra_meta['landmark_names']`` names the landmark rows.
+    window : dict, optional
+        A windowed dataset's window plan (:meth:`stereohead.render.window.WindowPlan.to_dict`):
+        each sample then covers a window of the frame (its ``window`` field), stored in
+        arrays of the plan's ``capacity``. None: full frames.
     verify : bool
         When resuming, hash every already recorded shard file of the requested range
         (default); ``False`` only checks that the files exist with the recorded size.
@@ -335,14 +385,17 @@ class DatasetWriter(ShardedWriter):
     FORMAT = FORMAT
     FORMAT_VERSION = FORMAT_VERSION
     IDENTITY_KEYS = ("shard_size", "seed", "settings", "rig", "landmark_names", "storage", "versions",
-                     "extra_meta")
+                     "extra_meta", "window")
 
     write_shard = staticmethod(write_shard)
 
     def __init__(self, path: str | os.PathLike, settings: dict, rig: StereoRig, n: int,
-                 shard_size: int, extra_meta: dict | None = None, *, verify: bool = True):
+                 shard_size: int, extra_meta: dict | None = None, *, window: dict | None = None,
+                 verify: bool = True):
         super().__init__(path, n, shard_size)
-        self._open(self._identity(settings, rig, extra_meta), verify)
+        identity = self._identity(settings, rig, extra_meta)
+        identity["window"] = None if window is None else _canonical(window)
+        self._open(identity, verify)
 
     # ---- setup
 
@@ -379,7 +432,8 @@ class DatasetWriter(ShardedWriter):
             "settings": wanted["settings"], "rig": wanted["rig"],
             "landmark_names": wanted["landmark_names"],
             "fields": _canonical(SAMPLE_FIELDS), "storage": wanted["storage"],
-            "versions": wanted["versions"], "extra_meta": wanted["extra_meta"], "shards": {},
+            "versions": wanted["versions"], "extra_meta": wanted["extra_meta"],
+            **({"window": wanted["window"]} if wanted.get("window") is not None else {}), "shards": {},
         }
 
     # ---- public API
@@ -425,6 +479,10 @@ class Sample(PoseAngles):
         ``x0, y0, x1, y1`` (exclusive end) of the mask, -1s if empty.
     meta : dict
         Per-sample extras.
+    window : (4,) int32 or None
+        In a windowed dataset, ``x0, y0, x1, y1`` of the frame this sample covers: its images
+        and every pixel coordinate above (``head_box``, ``landmarks_2d``) are the window's,
+        seen by ``dataset.rig.cropped(window)``. None: a full frame.
     """
 
     index: int
@@ -446,6 +504,7 @@ class Sample(PoseAngles):
     frame: int
     head_box: np.ndarray
     meta: dict = field(default_factory=dict)
+    window: np.ndarray | None = None
 
     @property
     def landmarks(self) -> dict[str, dict[str, np.ndarray]]:
@@ -481,22 +540,40 @@ class RenderDataset(ShardedReader):
         state = "complete" if self.complete else f"partial, n={self.manifest['n']}"
         return f"RenderDataset({str(self.path)!r}, {self._len} samples, {state})"
 
+    @property
+    def windowed(self) -> bool:
+        """Whether each sample covers a window of the frame (``stereohead render --window``)."""
+        return self.manifest.get("window") is not None
+
+    def sample_rig(self, sample: Sample) -> StereoRig:
+        """The rig a sample's images are seen by: the window's (:meth:`StereoRig.cropped`), else the frame's."""
+        return self.rig if sample.window is None else self.rig.cropped(sample.window)
+
+    def require_full_frames(self, purpose: str) -> None:
+        """ValueError naming ``purpose`` when this dataset holds windows instead of full frames."""
+        if self.windowed:
+            raise ValueError(f"{self.path} holds head windows (rendered with --window), not full frames; "
+                             f"{purpose} needs full frames: render the set without --window")
+
     # ---- access
 
     def _item(self, i: int) -> Sample:
         a, j = self._locate(i)
-        depth = a["depth"][j].copy()
+        window = a["window"][j].copy() if "window" in a else None
+        h, w = (self.rig.height, self.rig.width) if window is None else (window[3] - window[1], window[2] - window[0])
+        depth = a["depth"][j][:h, :w].copy()
         disparity = self.rig.depth_to_disparity(depth).astype(np.float32)
         return Sample(
-            index=i, left=a["left"][j].copy(), right=a["right"][j].copy(), depth=depth,
-            disparity=disparity, mask=a["mask"][j].copy(),
-            classes=a["classes"][j].copy() if "classes" in a else classes_from_mask(a["mask"][j]),
+            index=i, left=a["left"][j][:h, :w].copy(), right=a["right"][j][:h, :w].copy(), depth=depth,
+            disparity=disparity, mask=a["mask"][j][:h, :w].copy(),
+            classes=(a["classes"][j][:h, :w].copy() if "classes" in a
+                     else classes_from_mask(a["mask"][j][:h, :w])),
             pose=a["pose"][j].copy(),
             landmarks_3d=a["landmarks_3d"][j].copy(), landmarks_2d=a["landmarks_2d"][j].copy(),
             landmark_names=self.landmark_names, identity=int(a["identity"][j]),
             lighting=str(a["lighting"][j]), lux=float(a["lux"][j]), scenario=str(a["scenario"][j]),
             sequence=int(a["sequence"][j]), frame=int(a["frame"][j]),
-            head_box=a["head_box"][j].copy(), meta=json.loads(str(a["meta"][j])),
+            head_box=a["head_box"][j].copy(), meta=json.loads(str(a["meta"][j])), window=window,
         )
 
 

@@ -88,6 +88,7 @@ class DatasetFrames(FrameSource):
             raise FileNotFoundError(f"no dataset folder {path}")
         self.path = path
         self.dataset = open_dataset(path)
+        self.dataset.require_full_frames("the estimator")
         self.rig = self.dataset.rig
 
     def __len__(self) -> int:

@@ -38,7 +38,9 @@ from stereohead.scenes.scenario import distance_band
 __all__ = ["build_patterns", "source_entry"]
 
 #: Source fields the builder decodes: the images and the labels, never depth or disparity.
-_SOURCE_FIELDS = ("left", "right", "head_box", *LABELS)
+_SOURCE_FIELDS = ("left", "right", "head_box", "window", *LABELS)
+#: Stream of the generator that draws each sample's box error for ``crop="jitter"``.
+_JITTER_STREAM = 0xB0C5
 
 
 def source_entry(source) -> dict[str, Any]:
@@ -77,22 +79,38 @@ def source_distance_band(source) -> tuple[float, float] | None:
 class _ShardBuilder:
     """Turns source shards into pattern shards; one per process (a worker's state)."""
 
-    def __init__(self, source: str, out: str, crop: str, stereo: dict, detector: str | None):
+    def __init__(self, source: str, out: str, crop: str, stereo: dict, detector: str | None,
+                 box_errors: dict | None = None):
         from stereohead.frontend.detect import DEFAULT_DETECTOR
         from stereohead.frontend.pipeline import FrontEnd
         from stereohead.frontend.stereo import StereoSettings
+        from stereohead.patterns.box_errors import BoxErrors
 
         self.source = _quietly_open(source)
         self.out = Path(out)
         self.crop = crop
         self.stereo = StereoSettings.from_dict(stereo)
+        self.box_errors = None if box_errors is None else BoxErrors.from_dict(box_errors)
         self.frontend = FrontEnd(self.source.rig, self.stereo, detector=detector or DEFAULT_DETECTOR,
                                  distance=source_distance_band(self.source))
 
-    def _truth_pattern(self, left: np.ndarray, right: np.ndarray, box: np.ndarray):
+    def _match(self, left: np.ndarray, right: np.ndarray, windowed: bool):
+        from stereohead.frontend.stereo import compute_disparity
+
+        if not windowed:
+            return self.frontend.disparity(left, right)
+        # a window is a crop of both views: the same rows and columns, so the same disparities
+        return compute_disparity(left, right, settings=self.stereo, orientation=self.source.rig.orientation)
+
+    def _truth_pattern(self, left: np.ndarray, right: np.ndarray, box: np.ndarray, index: int, windowed: bool):
+        from stereohead.patterns.box_errors import jittered_box
+
         if not (box[0] >= 0 and box[2] > box[0] and box[3] > box[1]):
             return None, box
-        _, pattern = self.frontend.pattern_at(left, right, self.frontend.disparity(left, right), box)
+        if self.crop == "jitter":
+            rng = np.random.default_rng([_JITTER_STREAM, int(index)])
+            box = jittered_box(box, self.box_errors, rng, (left.shape[1], left.shape[0]))
+        _, pattern = self.frontend.pattern_at(left, right, self._match(left, right, windowed), box)
         return pattern, box
 
     def _detector_pattern(self, left: np.ndarray, right: np.ndarray):
@@ -120,7 +138,12 @@ class _ShardBuilder:
                 sequence = a["sequence"][j]
                 pattern, box = self._detector_pattern(a["left"][j], a["right"][j])
             else:
-                pattern, box = self._truth_pattern(a["left"][j], a["right"][j], a["head_box"][j])
+                left, right = a["left"][j], a["right"][j]
+                windowed = "window" in a
+                if windowed:  # the window's own pixels, stored top-left in arrays of the window capacity
+                    x0, y0, x1, y1 = a["window"][j]
+                    left, right = left[: y1 - y0, : x1 - x0], right[: y1 - y0, : x1 - x0]
+                pattern, box = self._truth_pattern(left, right, a["head_box"][j], int(a["index"][j]), windowed)
             if pattern is not None:
                 patterns[j], boxes[j], detected[j] = pattern, box, True
             if on_sample is not None:
@@ -163,6 +186,22 @@ def _build_in_pool(tasks: list[tuple[int, int, int, str]], args: tuple, workers:
         pool.shutdown(wait=False, cancel_futures=True)
 
 
+def _check_windows(src, crop: str, stereo) -> None:
+    """ValueError when a windowed dataset cannot give these patterns."""
+    from stereohead.render.window import WindowPlan
+
+    if not src.windowed:
+        return
+    if crop == "detector":
+        raise ValueError(f"{src.path} holds head windows, and the detector needs full frames; use --crop jitter "
+                         "(ground-truth boxes with the detector's measured box error) or --crop truth")
+    plan = WindowPlan.from_dict(src.manifest["window"])
+    if stereo.num_disparities > plan.search_px:
+        raise ValueError(f"{src.path}'s windows hold a search range of {plan.search_px} px beside the head; "
+                         f"the matcher's {stereo.num_disparities} px do not fit: lower --max-disparity or "
+                         "render windows for a nearer band")
+
+
 def _check_build_arguments(crop: str, detector: str, workers: int) -> None:
     from stereohead.frontend.detect import DETECTORS
 
@@ -192,8 +231,8 @@ def _open_source(source: str | os.PathLike):
 
 
 def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: str = "truth",
-                   stereo=None, detector: str = "disparity", workers: int = 1, progress: bool = True,
-                   preview: bool = True) -> dict[str, Any]:
+                   stereo=None, detector: str = "disparity", box_errors=None, workers: int = 1,
+                   progress: bool = True, preview: bool = True) -> dict[str, Any]:
     """Build (or resume building) the pattern dataset of a rendered dataset.
 
     Parameters
@@ -204,9 +243,11 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
     out : path-like
         Pattern dataset folder; rerunning with the same arguments builds only the
         missing shards, other settings raise ``DatasetMismatchError``.
-    crop : {"truth", "detector"}
-        Head box from the rendered mask, or from the front end's detector (patterns of
-        frames without a detection are stored as zeros with ``detected=False``).
+    crop : {"truth", "detector", "jitter"}
+        Head box from the rendered mask, from the front end's detector (patterns of
+        frames without a detection are stored as zeros with ``detected=False``; full
+        frames only), or the rendered box moved and scaled by the detector's measured
+        error (``box_errors``; for head windows, which hold no full frame to detect in).
     stereo : StereoSettings or dict, optional
         Matcher settings, or a dict of fields on top of the estimator's default for the
         source's rig (:meth:`StereoSettings.for_rig <stereohead.frontend.stereo.StereoSettings.for_rig>`,
@@ -214,6 +255,10 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
     detector : str
         Detection method for ``crop="detector"`` (a key of ``stereohead.frontend.detect.DETECTORS``);
         not recorded for ``crop="truth"``.
+    box_errors : BoxErrors or path-like, optional
+        For ``crop="jitter"``: the detector's box errors
+        (:mod:`stereohead.patterns.box_errors`; default: the shipped measurement of the
+        default detector); recorded in the pattern set's settings.
     workers : int
         Processes building shards in parallel; the shards are the same for any number.
         More than one starts processes with ``spawn``: a calling script needs the
@@ -245,7 +290,15 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
     out = Path(out)
     if out.resolve() == src.path.resolve():
         raise ValueError(f"the pattern folder {out} is the source dataset itself; choose another --out")
+    _check_windows(src, crop, stereo)
     settings = {"crop": crop, "detector": detector if crop == "detector" else None, "stereo": stereo.to_dict()}
+    if crop == "jitter":
+        from stereohead.patterns.box_errors import BoxErrors, load_box_errors
+
+        errors = box_errors if isinstance(box_errors, BoxErrors) else load_box_errors(box_errors)
+        settings["box_errors"] = errors.to_dict()
+    elif box_errors is not None:
+        raise ValueError("box errors are for --crop jitter")
     source_shards = {k: rec["sha256"] for k, rec in enumerate(src.shard_records)}
     writer = PatternWriter(out, settings, src.rig, n=len(src), shard_size=int(src.manifest["shard_size"]),
                            source=source_entry(src), source_shards=source_shards)
@@ -254,7 +307,7 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
     stats: dict[str, Any] = {"path": str(out), "written": 0, "skipped": len(src) - todo, "seconds": 0.0}
     bar = tqdm(total=len(src), initial=len(src) - todo, unit="pair", desc="patterns", disable=not progress,
                dynamic_ncols=True, file=sys.stderr)
-    args = (str(src.path), str(out), crop, stereo.to_dict(), settings["detector"])
+    args = (str(src.path), str(out), crop, stereo.to_dict(), settings["detector"], settings.get("box_errors"))
     t0 = time.perf_counter()
 
     def record(info: dict, counted: bool) -> None:

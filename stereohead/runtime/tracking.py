@@ -31,12 +31,13 @@ class FilterSettings:
 
     Attributes
     ----------
-    acceleration : float
+    acceleration : float or (pan, tilt, roll)
         Standard deviation of the head's angular acceleration, deg/s^2 (white-noise
-        acceleration model: larger follows fast turns sooner, smooths less).
-    measurement : float
+        acceleration model: larger follows fast turns sooner, smooths less); one value
+        for every angle, or one per angle (a pan-only filter takes the first).
+    measurement : float or (pan, tilt, roll)
         Standard deviation of one frame's angle measurement, degrees (the
-        network's error on a frame).
+        network's error on a frame); one value, or one per angle.
     fps : float
         Frame rate of the sequence: the time step is ``1 / fps``.
     max_predicted : int
@@ -53,12 +54,27 @@ class FilterSettings:
     initial_velocity: float = 60.0
 
     def __post_init__(self) -> None:
-        for name in ("acceleration", "measurement", "fps", "initial_velocity"):
+        for name in ("acceleration", "measurement"):
+            value = getattr(self, name)
+            values = np.atleast_1d(np.asarray(value, dtype=np.float64)) if not isinstance(value, str) else None
+            if values is None or values.ndim != 1 or len(values) not in (1, 3) \
+                    or not (np.all(np.isfinite(values)) and np.all(values > 0)):
+                raise ValueError(f"filter {name} must be a positive number or three (pan, tilt, roll), "
+                                 f"got {value!r}")
+            if len(values) == 3:
+                object.__setattr__(self, name, tuple(float(v) for v in values))
+        for name in ("fps", "initial_velocity"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"filter {name} must be a positive number, got {value!r}")
         if isinstance(self.max_predicted, bool) or not isinstance(self.max_predicted, int) or self.max_predicted < 0:
             raise ValueError(f"filter max_predicted must be a whole number >= 0, got {self.max_predicted!r}")
+
+    def per_angle(self, name: str, n: int) -> np.ndarray:
+        """``acceleration`` or ``measurement`` for each of ``n`` filtered angles (pan first)."""
+        values = np.atleast_1d(np.asarray(getattr(self, name), dtype=np.float64))
+        return np.full(n, values[0]) if len(values) == 1 else values[:n] if n <= len(values) else \
+            np.concatenate([values, np.full(n - len(values), values[-1])])
 
 
 @dataclass(frozen=True)
@@ -107,10 +123,11 @@ class PoseFilter:
         kf.transitionMatrix = transition
         kf.measurementMatrix = np.hstack([np.eye(n), np.zeros((n, n))])
         # Discrete white-noise acceleration: Q = q * [[dt^4/4, dt^3/2], [dt^3/2, dt^2]] per angle.
-        q = settings.acceleration ** 2
-        block = q * np.array([[dt ** 4 / 4, dt ** 3 / 2], [dt ** 3 / 2, dt ** 2]])
-        kf.processNoiseCov = np.kron(block, np.eye(n))
-        kf.measurementNoiseCov = settings.measurement ** 2 * np.eye(n)
+        q = settings.per_angle("acceleration", n) ** 2
+        block = np.array([[dt ** 4 / 4, dt ** 3 / 2], [dt ** 3 / 2, dt ** 2]])
+        kf.processNoiseCov = np.kron(block, np.diag(q))
+        self._measurement = settings.per_angle("measurement", n)
+        kf.measurementNoiseCov = np.diag(self._measurement ** 2)
         self._kf = kf
         self._tracking = False
         self._missed = 0
@@ -128,7 +145,7 @@ class PoseFilter:
     def _start(self, z: np.ndarray) -> None:
         n, s = self.n, self.settings
         self._kf.statePost = np.concatenate([z, np.zeros(n)]).reshape(-1, 1)
-        self._kf.errorCovPost = np.diag([s.measurement ** 2] * n + [s.initial_velocity ** 2] * n)
+        self._kf.errorCovPost = np.diag(list(self._measurement ** 2) + [s.initial_velocity ** 2] * n)
         self._tracking = True
         self._missed = 0
 

@@ -53,3 +53,15 @@ def test_lighting_transfer_splits_training_and_changed_lights():
     assert "side-lamp" in format_lighting_transfer(rows)
     with pytest.raises(ValueError, match="every test frame"):
         lighting_transfer({"depth": result}, ["daylight", "neon", "side-lamp"])
+
+
+def test_a_pass_never_writes_into_the_installed_package(tmp_path):
+    from pathlib import Path
+
+    import stereohead
+    from stereohead.eval.gate import record_folder
+
+    shipped = Path(stereohead.__file__).resolve().parent / "pretrained" / "recommended"
+    assert record_folder(shipped, tmp_path / "report") == tmp_path / "report"
+    mine = tmp_path / "my-model"
+    assert record_folder(mine, tmp_path / "report") == mine

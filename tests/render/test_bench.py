@@ -25,8 +25,8 @@ def test_cases_cover_the_splits_of_the_cores():
 def test_bench_render_measures_each_configuration(tmp_path, capsys, mi):
     out = tmp_path / "bench.json"
     code = main(["bench", "render", "--n", "4", "--resolution", "64x48", "--spp", "4", "--head-detail", "test",
-                 "--shard-size", "2", "--identities", "0:2", "--cases", "1x2,2x1", "--json", str(out),
-                 "--out", str(tmp_path / "scratch")])
+                 "--shard-size", "2", "--identities", "0:2", "--cases", "1x2,2x1", "--frames", "full",
+                 "--json", str(out), "--out", str(tmp_path / "scratch")])
     assert code == 0
     rows = json.loads(out.read_text())
     assert [r["name"] for r in rows] == ["local-1x2", "local-2x1"]
@@ -46,6 +46,19 @@ def test_bench_render_measures_each_configuration(tmp_path, capsys, mi):
     assert "local-1x2" in table and "pairs/s" in table and "50k pairs h" in table
     assert main(["bench", "render", "--n", "4", "--cases", "1x2", "--out", str(tmp_path / "scratch")]) == 2
     assert main(["bench", "render", "--n", "4", "--cases", "1x2", "--repeat", "0", "--out", str(tmp_path / "s2")]) == 2
+
+
+def test_bench_render_reports_head_windows_beside_full_frames(tmp_path, mi):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "render", "--n", "2", "--resolution", "160x120", "--spp", "2", "--head-detail", "test",
+                 "--shard-size", "2", "--identities", "0:2", "--cases", "1x2", "--json", str(out),
+                 "--out", str(tmp_path / "scratch")]) == 0
+    full, window = json.loads(out.read_text())
+    assert (full["name"], window["name"]) == ("local-1x2", "local-1x2+head")
+    assert window["pairs"] == full["pairs"] == 2
+    assert window["bytes_per_pair"] < full["bytes_per_pair"], "a window stores fewer pixels"
+    assert json.loads((tmp_path / "scratch" / "local-1x2+head" / "manifest.json").read_text())["window"]
+    assert main(["bench", "render", "--n", "2", "--frames", "half", "--out", str(tmp_path / "s3")]) == 2
 
 
 @pytest.mark.skipif(importlib.util.find_spec("ray") is not None, reason="Ray is installed")

@@ -101,3 +101,19 @@ def test_cog_yaw_ignores_pixels_off_the_head_and_needs_enough_of_them():
     assert math.isnan(cog_yaw(sparse, box))
     with pytest.raises(ValueError, match="outside"):
         cog_yaw(feature, (100, 20, 90, 80))
+
+
+def test_per_angle_tuning_smooths_each_angle_by_its_own_noise():
+    rng = np.random.default_rng(3)
+    truth = np.zeros((200, 3))
+    noisy = truth + rng.normal(0, [2.0, 8.0, 2.0], size=(200, 3))
+    # a large tilt measurement noise smooths tilt more than the pan and roll of the same filter
+    f = PoseFilter(FilterSettings(acceleration=(200.0, 200.0, 200.0), measurement=(2.0, 30.0, 2.0)))
+    out = np.array([f.update(z).angles for z in noisy])
+    same = PoseFilter(FilterSettings(acceleration=200.0, measurement=2.0))
+    plain = np.array([same.update(z).angles for z in noisy])
+    np.testing.assert_allclose(out[:, [0, 2]], plain[:, [0, 2]])
+    assert np.abs(out[50:, 1]).mean() < 0.7 * np.abs(plain[50:, 1]).mean()
+    assert FilterSettings(measurement=(1, 2, 3)).per_angle("measurement", 1).tolist() == [1.0]
+    with pytest.raises(ValueError, match="three"):
+        FilterSettings(measurement=(1.0, 2.0))
