@@ -332,8 +332,14 @@ class StereoScene:
 
     # -- outputs ----------------------------------------------------------------------------------
     def render(self, seed: int, spp: int) -> tuple[np.ndarray, np.ndarray]:
-        """Render the pair of the current view; returns left and right (H, W, 3) float32 linear RGB radiance."""
+        """Render the pair of the current view; returns left and right (H, W, 3) float32 linear RGB radiance.
+
+        Raises KeyboardInterrupt when the render was interrupted: Mitsuba catches Ctrl-C itself
+        and returns the part it had rendered, which must never be stored as a sample.
+        """
         image = np.array(self.mi.render(self.scene, seed=int(seed), spp=int(spp)), dtype=np.float32)
+        if self.scene.integrator().should_stop():
+            raise KeyboardInterrupt("the render was interrupted")
         w = self.view.width
         if self.aux:  # channels: RGB, albedo RGB, normal XYZ
             self.last_aux = ((image[:, :w, 3:6], image[:, :w, 6:9]), (image[:, w:, 3:6], image[:, w:, 6:9]))

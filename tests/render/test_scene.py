@@ -221,3 +221,41 @@ def test_emitter_samples_need_direct_light_only():
         RenderConfig(emitter_samples=4, max_depth=3)
     with pytest.raises(ValueError, match="emitter_samples"):
         RenderConfig(emitter_samples=0)
+
+
+def test_a_view_is_the_crop_of_the_frame(mi):
+    rig = StereoRig.from_fov(96, 72)
+    sc, _ = _scene(mi, rig, [0.05, -0.02, 1.5])
+    full, full_right = sc.render(seed=1, spp=64)
+    depth, surface, _ = sc.cast_ground_truth()
+    window = (30, 20, 78, 56)
+    sc.set_view(rig.cropped(window))
+    sc.commit()
+    left, right = sc.render(seed=1, spp=64)
+    window_depth, window_surface, _ = sc.cast_ground_truth()
+    crop = (slice(20, 56), slice(30, 78))
+    assert left.shape == (36, 48, 3)
+    np.testing.assert_array_equal(window_surface, surface[crop])
+    np.testing.assert_allclose(window_depth, depth[crop], rtol=1e-6)
+    # the same pixels up to sampling noise, not a shifted copy
+    for a, b in ((left, full[crop]), (right, full_right[crop])):
+        assert np.abs(a - b).mean() < 0.25 * np.abs(np.roll(b, 1, axis=1) - b).mean() + 1e-4
+    sc.set_view(rig)
+    sc.commit()
+    again, _ = sc.render(seed=1, spp=64)
+    np.testing.assert_array_equal(again, full)  # back to the frame: the same bits
+
+
+def test_an_interrupted_render_is_no_image(mi):
+    import threading
+
+    rig = StereoRig.from_fov(320, 240)
+    sc, _ = _scene(mi, rig, [0.0, 0.0, 1.5])
+    sc.render(seed=0, spp=1)  # compiled
+    timer = threading.Timer(0.05, sc.scene.integrator().cancel)
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        sc.render(seed=0, spp=128)  # about a second; cancelled (what Mitsuba's Ctrl-C handler does) early on
+    timer.cancel()
+    left, _ = sc.render(seed=0, spp=1)  # the next render is a whole one
+    assert left.shape == (240, 320, 3)
