@@ -48,7 +48,8 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     # the data side: rendering, patterns, training, evaluation
     "stereohead.render.config": ("RenderConfig", "load_config"),
     "stereohead.render.runner": ("render_dataset",),
-    "stereohead.patterns.build": ("build_patterns",),
+    "stereohead.patterns.build": ("build_patterns", "measure_box_errors"),
+    "stereohead.patterns.box_errors": ("BoxErrors", "load_box_errors"),
     "stereohead.train.config": ("TrainConfig",),
     "stereohead.train.core": ("train_pose_model",),
     "stereohead.train.io": ("save_model",),

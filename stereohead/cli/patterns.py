@@ -106,7 +106,7 @@ def _cmd_box_errors(args) -> int:
     import sys
 
     from stereohead.frontend.detect import DETECTORS
-    from stereohead.patterns.box_errors import measure_box_errors
+    from stereohead.patterns.build import measure_box_errors
 
     if args.detector not in DETECTORS:
         raise ValueError(f"unknown detector {args.detector!r}; choose one of {', '.join(DETECTORS)}")

@@ -3,7 +3,8 @@
 Nets trained on the estimator's own boxes as well as on ground-truth boxes are
 better on the estimator's crops, but head windows (``stereohead render --window
 head``) hold no full frame to run the detector on. Instead the detector's error is
-measured once on full-frame renders of training people (:func:`measure_box_errors`):
+measured once on full-frame renders of training people
+(:func:`stereohead.patterns.build.measure_box_errors`):
 for every head it finds, the offset of its box's centre from the ground-truth box's,
 as a share of the true width and height, and the log ratios of the sizes. A
 pattern set with ``crop="jitter"`` then crops each window's ground-truth box moved
@@ -17,13 +18,12 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["BoxErrors", "measure_box_errors", "jittered_box", "load_box_errors", "DEFAULT_BOX_ERRORS"]
+__all__ = ["BoxErrors", "box_error", "jittered_box", "load_box_errors", "DEFAULT_BOX_ERRORS"]
 
 #: The errors of the default detector measured on full-frame renders of training people, shipped
 #: with the package (the command that made it is in the file).
@@ -136,45 +136,3 @@ def jittered_box(truth, errors: BoxErrors, rng: np.random.Generator, limits: tup
     if box[2] - box[0] < 2 or box[3] - box[1] < 2:
         return np.asarray(truth, np.int32)
     return box.astype(np.int32)
-
-
-def measure_box_errors(datasets, detector: str = "disparity", progress: bool = True) -> BoxErrors:
-    """Run the front end (its detector on full frames) over rendered datasets and gather its box errors.
-
-    Parameters
-    ----------
-    datasets : list of path-like
-        Full-frame rendered datasets of training people (a windowed one is refused).
-    detector : str
-        Detection method (a key of ``stereohead.frontend.detect.DETECTORS``).
-    """
-    from tqdm import tqdm
-
-    from stereohead.data.renders import open_dataset
-    from stereohead.frontend.pipeline import FrontEnd
-    from stereohead.patterns.build import source_distance_band
-
-    errors, heads, sources = [], 0, []
-    for path in datasets:
-        ds = open_dataset(path)
-        ds.require_full_frames("measuring the detector's box errors")
-        frontend = FrontEnd(ds.rig, detector=detector, distance=source_distance_band(ds))
-        sources.append(str(Path(path).resolve()))
-        sequence = None
-        for sample in tqdm(ds, desc=f"box errors {Path(path).name}", unit="pair", disable=not progress,
-                           file=sys.stderr):
-            if sample.sequence != sequence:
-                frontend.reset()
-            sequence = sample.sequence
-            result = frontend.process(sample.left, sample.right)
-            if sample.head_box[0] < 0:
-                continue
-            heads += 1
-            if result.detection.found:
-                error = box_error(result.detection.box, sample.head_box)
-                # a box on something else (a false detection) is no error of a head's box
-                if np.all(np.abs(error[:2]) <= FALSE_CENTRE) and np.all(np.abs(error[2:]) <= FALSE_LOG_SIZE):
-                    errors.append(error)
-    if not errors:
-        raise ValueError("the detector found no head in these datasets; there is no box error to measure")
-    return BoxErrors(np.array(errors), len(errors), heads, detector, sources)

@@ -24,7 +24,7 @@ import warnings
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -35,7 +35,10 @@ from stereohead.frontend.pattern import CHANNELS, PATTERN_HEIGHT, PATTERN_WIDTH
 from stereohead.frontend.stereo import nearest_depth
 from stereohead.scenes.scenario import distance_band
 
-__all__ = ["build_patterns", "source_entry"]
+if TYPE_CHECKING:
+    from stereohead.patterns.box_errors import BoxErrors
+
+__all__ = ["build_patterns", "measure_box_errors", "source_entry"]
 
 #: Source fields the builder decodes: the images and the labels, never depth or disparity.
 _SOURCE_FIELDS = ("left", "right", "head_box", "window", *LABELS)
@@ -347,3 +350,45 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
     if png.is_file():
         stats["preview"] = str(png)
     return stats
+
+
+def measure_box_errors(datasets, detector: str = "disparity", progress: bool = True) -> "BoxErrors":
+    """Run the front end (its detector on full frames) over rendered datasets and gather its box errors.
+
+    Parameters
+    ----------
+    datasets : list of path-like
+        Full-frame rendered datasets of training people (a windowed one is refused).
+    detector : str
+        Detection method (a key of ``stereohead.frontend.detect.DETECTORS``).
+    """
+    from tqdm import tqdm
+
+    from stereohead.data.renders import open_dataset
+    from stereohead.frontend.pipeline import FrontEnd
+    from stereohead.patterns.box_errors import FALSE_CENTRE, FALSE_LOG_SIZE, BoxErrors, box_error
+
+    errors, heads, sources = [], 0, []
+    for path in datasets:
+        ds = open_dataset(path)
+        ds.require_full_frames("measuring the detector's box errors")
+        frontend = FrontEnd(ds.rig, detector=detector, distance=source_distance_band(ds))
+        sources.append(str(Path(path).resolve()))
+        sequence = None
+        for sample in tqdm(ds, desc=f"box errors {Path(path).name}", unit="pair", disable=not progress,
+                           file=sys.stderr):
+            if sample.sequence != sequence:
+                frontend.reset()
+            sequence = sample.sequence
+            result = frontend.process(sample.left, sample.right)
+            if sample.head_box[0] < 0:
+                continue
+            heads += 1
+            if result.detection.found:
+                error = box_error(result.detection.box, sample.head_box)
+                # a box on something else (a false detection) is no error of a head's box
+                if np.all(np.abs(error[:2]) <= FALSE_CENTRE) and np.all(np.abs(error[2:]) <= FALSE_LOG_SIZE):
+                    errors.append(error)
+    if not errors:
+        raise ValueError("the detector found no head in these datasets; there is no box error to measure")
+    return BoxErrors(np.array(errors), len(errors), heads, detector, sources)

@@ -47,8 +47,10 @@ class FilterSettings:
         Standard deviation of the unknown velocity when a track starts, deg/s.
     """
 
-    acceleration: float = 200.0
-    measurement: float = 8.0
+    # per angle (pan, tilt, roll), chosen on sequences of training people (benchmarks/kalman_tuning.py):
+    # tilt, which the nets measure well and heads change fast, is barely smoothed
+    acceleration: float | tuple[float, float, float] = (800.0, 1600.0, 1600.0)
+    measurement: float | tuple[float, float, float] = (30.0, 2.0, 30.0)
     fps: float = 25.0
     max_predicted: int = 5
     initial_velocity: float = 60.0

@@ -145,3 +145,31 @@ def test_denoised_radiance_is_smoother_and_keeps_its_level(mi):
         return np.abs(image - np.roll(image, 1, axis=1))[face].mean() / image[face].mean()
 
     assert roughness(clean) < 0.8 * roughness(noisy)
+
+
+def test_box_errors_round_trip_and_draws_stay_inside(tmp_path):
+    from stereohead.patterns.box_errors import BoxErrors, box_error, jittered_box, load_box_errors
+
+    errors = BoxErrors(np.array([[0.1, -0.2, np.log(1.2), np.log(0.8)]]), 1, 2, source=["a"], command="c")
+    path = errors.save(tmp_path / "e.json")
+    again = load_box_errors(path)
+    np.testing.assert_allclose(again.errors, errors.errors, atol=1e-4)
+    assert (again.found, again.heads, again.source, again.command) == (1, 2, ["a"], "c")
+    truth = np.array([100, 50, 150, 130])
+    box = jittered_box(truth, again, np.random.default_rng(0), (640, 480))
+    np.testing.assert_allclose(box_error(box, truth), errors.errors[0], atol=0.03)  # the error drawn is the one applied
+    edge = jittered_box(np.array([620, 400, 640, 480]), again, np.random.default_rng(0), (640, 480))
+    assert edge[2] <= 640 and edge[3] <= 480
+    shipped = load_box_errors()
+    assert shipped.found <= shipped.heads and shipped.summary()["centre_y_p90"] < 0.3
+    (tmp_path / "bad.json").write_text("{}")
+    with pytest.raises(ValueError, match="not a box error file"):
+        load_box_errors(tmp_path / "bad.json")
+
+
+def test_box_errors_need_full_frames(mi, tmp_path, capsys):
+    out = tmp_path / "win"
+    render_dataset(load_config(n=1, window="head", out=str(out), **{**SMALL, "shard_size": 1}), progress=False)
+    assert main(["box-errors", str(out), "--out", str(tmp_path / "e.json"), "--quiet"]) == 2
+    assert "needs full frames" in capsys.readouterr().err
+    assert not (tmp_path / "e.json").exists()

@@ -99,9 +99,9 @@ def test_render_command_picks_the_close_range_scenario():
 def test_the_recommended_model_states_its_camera_and_the_estimator_warns_on_another():
     model = load_model(RECOMMENDED_MODEL)
     trained = TrainedCamera.from_metadata(model.metadata)
-    assert trained.distance == (1.7, 2.3) and trained.rig.width == 320 and trained.rig.baseline == 0.09
+    assert trained.distance == (1.5, 4.5) and trained.rig.width == 640 and trained.rig.baseline == 0.09
     card = (RECOMMENDED_MODEL / "README.md").read_text()
-    assert "1.7-2.3 m" in card and "0.090 m" in card
+    assert "1.5-4.5 m" in card and "0.090 m" in card and "640x480" in card
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         Estimator(trained.rig, model, backend="torch")  # its own camera: no warning
