@@ -190,6 +190,14 @@ class Worker:
     config : RenderConfig
     mi : module
         mitsuba with its variant set.
+
+    Attributes
+    ----------
+    window_plan : WindowPlan or None
+        How head windows are cut (``config.window``); None renders full frames.
+    last_radiance : (left, right, Exposure)
+        The last sample's linear radiance (after any denoising) and the exposure it was
+        captured with, for noise measurements (``benchmarks/render_noise.py``).
     """
 
     def __init__(self, config: RenderConfig, mi):
