@@ -173,3 +173,14 @@ def test_box_errors_need_full_frames(mi, tmp_path, capsys):
     assert main(["box-errors", str(out), "--out", str(tmp_path / "e.json"), "--quiet"]) == 2
     assert "needs full frames" in capsys.readouterr().err
     assert not (tmp_path / "e.json").exists()
+
+
+def test_bad_window_or_denoiser_is_a_one_line_error(tmp_path, capsys):
+    with pytest.raises(ValueError, match="window must be one of head"):
+        load_config(window="face")
+    with pytest.raises(ValueError, match="denoise must be one of oidn"):
+        load_config(denoise="median")
+    assert main(["render", "--n", "1", "--window", "face", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "window must be one of head" in err and "Traceback" not in err
+    assert not (tmp_path / "x").exists()
