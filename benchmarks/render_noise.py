@@ -29,17 +29,15 @@ from stereohead.render.config import RenderConfig, parse_resolution
 from stereohead.render.mitsuba_env import load_mitsuba
 from stereohead.render.recipe import sample_spec
 from stereohead.render.runner import resolved_config
-from stereohead.render.sensor import _SRGB_LUT, CIE_Y_NORMALIZATION, LUMA, SensorModel, capture
+from stereohead.render.sensor import LUMA, SensorModel, capture
 from stereohead.render.worker import Worker
 
 LUX = (230.0, 110.0, 35.0)
 
 
-def clean_capture(radiance: np.ndarray, exposure, model: SensorModel) -> np.ndarray:
-    """``capture`` without the sensor's noise: exposure, white balance, gain, tone curve, 8 bits (float DN)."""
-    scale = 683.0 / CIE_Y_NORMALIZATION * model.electrons_per_nit_second * exposure.exposure_s
-    level = np.maximum(radiance * scale, 0) * np.asarray(exposure.wb_gains) * (exposure.gain / model.full_well * 65535)
-    return _SRGB_LUT[np.clip(level, 0, 65535).astype(np.uint16)].astype(np.float64) @ LUMA
+def gray(radiance: np.ndarray, exposure, model: SensorModel, rng=None) -> np.ndarray:
+    """The gray levels (DN) the sensor makes of ``radiance``; ``rng=None``: without its noise."""
+    return capture(radiance, exposure, model, rng).astype(np.float64) @ LUMA
 
 
 def parse_case(text: str) -> dict:
@@ -64,7 +62,6 @@ def main() -> None:
     model = SensorModel()
     rows = []
     camera: dict[float, list] = defaultdict(list)
-    reference_worker = None
     mi = None
     references = {}
     for lux in LUX:
@@ -75,9 +72,9 @@ def main() -> None:
             spec = sample_spec(config, i)
             sample = reference_worker.render_sample(spec)
             left, _, exposure = reference_worker.last_radiance
-            references[(lux, i)] = (spec, sample["mask"], clean_capture(left, exposure, model), exposure)
-            a = capture(left, exposure, model, np.random.default_rng(1)).astype(np.float64) @ LUMA
-            b = capture(left, exposure, model, np.random.default_rng(2)).astype(np.float64) @ LUMA
+            references[(lux, i)] = (spec, sample["mask"], gray(left, exposure, model), exposure)
+            a = gray(left, exposure, model, np.random.default_rng(1))
+            b = gray(left, exposure, model, np.random.default_rng(2))
             camera[lux].append(float(np.std((a - b)[sample["mask"]]) / np.sqrt(2)))
     for case in cases:
         per_lux, seconds = defaultdict(list), 0.0
@@ -90,7 +87,7 @@ def main() -> None:
                 worker.render_sample(spec)
                 seconds += time.perf_counter() - t
                 left, _, _ = worker.last_radiance
-                per_lux[lux].append(float(np.std((clean_capture(left, exposure, model) - reference)[mask])))
+                per_lux[lux].append(float(np.std((gray(left, exposure, model) - reference)[mask])))
         rows.append((case, {lux: float(np.mean(v)) for lux, v in per_lux.items()}, seconds / (args.n * len(LUX))))
     print(f"{args.n} samples per lux, {'full frames' if args.full else 'head windows'} at {args.resolution}; "
           f"gray std on the head, DN (8-bit)")

@@ -140,7 +140,7 @@ class StereoScene:
         self._emitter_order = order
         self._texture_on_surface: dict[str, object] = {}  # (texture key, tint) shown by each surface
         self._shape_index = self._shape_ids()
-        self._pixel_rays: dict = {}
+        self._frame_rays = None
         self.view = rig
 
     # -- construction ---------------------------------------------------------------------------
@@ -346,6 +346,13 @@ class StereoScene:
             image = image[..., :3]
         return image[:, :w], image[:, w:]
 
+    def _pixel_rays(self, rig: StereoRig):
+        """Unit ray directions through ``rig``'s pixel centres (camera frame) and their forward components."""
+        u, v = np.meshgrid(np.arange(rig.width, dtype=np.float64), np.arange(rig.height, dtype=np.float64))
+        d = np.stack([(u - rig.cx) / rig.fx, (v - rig.cy) / rig.fy, np.ones_like(u)], -1).reshape(-1, 3)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        return d[:, 2].copy(), self.mi.Vector3f(np.ascontiguousarray(d.T, dtype=np.float32))
+
     def cast_ground_truth(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One ray per left-camera pixel centre of the current view.
 
@@ -359,14 +366,12 @@ class StereoScene:
             Triangle index within that surface.
         """
         mi, dr, rig = self.mi, self.dr, self.view
-        if rig not in self._pixel_rays:
-            u, v = np.meshgrid(np.arange(rig.width, dtype=np.float64), np.arange(rig.height, dtype=np.float64))
-            d = np.stack([(u - rig.cx) / rig.fx, (v - rig.cy) / rig.fy, np.ones_like(u)], -1).reshape(-1, 3)
-            d /= np.linalg.norm(d, axis=1, keepdims=True)
-            if len(self._pixel_rays) >= 4:  # windows move every frame: keep the full frame's and a few
-                self._pixel_rays.pop(next(k for k in self._pixel_rays if k != self.rig))
-            self._pixel_rays[rig] = (d[:, 2].copy(), mi.Vector3f(np.ascontiguousarray(d.T, dtype=np.float32)))
-        cos_forward, d_cam = self._pixel_rays[rig]
+        if rig != self.rig:  # a window moves every frame: its rays are made anew (a few per cent of a frame's)
+            cos_forward, d_cam = self._pixel_rays(rig)
+        else:
+            if self._frame_rays is None:
+                self._frame_rays = self._pixel_rays(rig)
+            cos_forward, d_cam = self._frame_rays
         to_world = mi.Transform4f(self._left_to_world)
         origin = to_world @ mi.Point3f(0.0, 0.0, 0.0)
         si = self.scene.ray_intersect(mi.Ray3f(origin, to_world @ d_cam))

@@ -159,7 +159,8 @@ _LUT_MAX = 65535
 _SRGB_LUT = np.round(srgb_encode((np.arange(_LUT_MAX + 1) + 0.5) / _LUT_MAX) * 255.0).astype(np.uint8)
 
 
-def capture(radiance: np.ndarray, exposure: Exposure, model: SensorModel, rng: np.random.Generator) -> np.ndarray:
+def capture(radiance: np.ndarray, exposure: Exposure, model: SensorModel,
+            rng: np.random.Generator | None) -> np.ndarray:
     """One camera's 8-bit RGB image from its linear radiance image.
 
     Parameters
@@ -169,16 +170,18 @@ def capture(radiance: np.ndarray, exposure: Exposure, model: SensorModel, rng: n
     exposure : Exposure
         From :func:`auto_expose` (shared by both cameras of a pair).
     model : SensorModel
-    rng : numpy Generator
-        Source of the noise; seed it from the sample index for determinism.
+    rng : numpy Generator or None
+        Source of the noise; seed it from the sample index for determinism. None: no shot or
+        read noise (what the renderer alone gives, for noise measurements).
     """
     scale = np.float32(683.0 / CIE_Y_NORMALIZATION * model.electrons_per_nit_second * exposure.exposure_s)
     electrons = np.maximum(radiance.astype(np.float32) * scale, 0.0)
     # Shot noise (Poisson, Gaussian approximation: electrons are plentiful except in black areas) and read noise.
-    noise = gaussian_noise(electrons.shape, rng)
-    noise *= np.sqrt(electrons + np.float32(model.read_noise ** 2))
     noisy = electrons
-    noisy += noise
+    if rng is not None:
+        noise = gaussian_noise(electrons.shape, rng)
+        noise *= np.sqrt(electrons + np.float32(model.read_noise ** 2))
+        noisy += noise
     noisy *= np.asarray(exposure.wb_gains, dtype=np.float32) * np.float32(exposure.gain / model.full_well * _LUT_MAX)
     np.clip(noisy, 0, _LUT_MAX, out=noisy)
     return _SRGB_LUT[noisy.astype(np.uint16)]

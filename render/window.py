@@ -24,7 +24,7 @@ balance with which the window is captured.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -86,9 +86,9 @@ class WindowPlan:
         search = StereoSettings.for_rig(rig, nearest_depth(band)).num_disparities
         near = max(float(band[0]) - PIVOT_TO_CENTRE_M, HEAD_EXTENT_M)
         extent = HEAD_EXTENT_M * max(rig.fx, rig.fy) / near
-        margins = tuple(float(m) for m in box_margin)
-        w, h = cls(search, (rig.width, rig.height), int(margin_px), margins)._size(extent, extent, rig.orientation)
-        return cls(search, (min(w, rig.width), min(h, rig.height)), int(margin_px), margins)
+        plan = cls(search, (rig.width, rig.height), int(margin_px), tuple(float(m) for m in box_margin))
+        w, h = plan._size(extent, extent, rig.orientation)
+        return replace(plan, capacity=(min(w, rig.width), min(h, rig.height)))
 
     def _size(self, box_w: float, box_h: float, orientation: str = "horizontal") -> tuple[int, int]:
         w = box_w * (1 + 2 * self.box_margin[0]) + 2 * self.margin_px

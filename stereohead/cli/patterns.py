@@ -102,6 +102,7 @@ def _add_box_errors(sub) -> None:
 
 
 def _cmd_box_errors(args) -> int:
+    import dataclasses
     import shlex
     import sys
 
@@ -111,8 +112,7 @@ def _cmd_box_errors(args) -> int:
     if args.detector not in DETECTORS:
         raise ValueError(f"unknown detector {args.detector!r}; choose one of {', '.join(DETECTORS)}")
     errors = measure_box_errors(args.datasets, args.detector, progress=not args.quiet)
-    errors = type(errors)(errors.errors, errors.found, errors.heads, errors.detector, errors.source,
-                          "stereohead " + " ".join(shlex.quote(a) for a in sys.argv[1:]))
+    errors = dataclasses.replace(errors, command="stereohead " + " ".join(shlex.quote(a) for a in sys.argv[1:]))
     errors.save(args.out)
     summary = errors.summary()
     print(f"{args.out}: {errors.found} boxes of {errors.heads} heads ({summary['found_share']:.1%} found on their "

@@ -80,7 +80,7 @@ from stereohead.rig import StereoRig
 __all__ = [
     "FORMAT", "FORMAT_VERSION", "SAMPLE_FIELDS", "ENCODINGS",
     "head_box_from_mask", "classes_from_mask", "CLASS_BACKGROUND", "CLASS_HEAD", "CLASS_BODY",
-    "CLASS_UNLABELLED", "write_shard", "read_shard", "stored_image_size",
+    "CLASS_UNLABELLED", "write_shard", "read_shard", "stored_image_size", "window_pixels",
     "DatasetWriter", "open_dataset", "RenderDataset", "Sample",
 ]
 
@@ -318,6 +318,14 @@ def write_shard(path: str | os.PathLike, shard_index: int, start: int, stop: int
     cols = _sample_columns(samples, height, width, len(manifest["landmark_names"]),
                            windowed=manifest.get("window") is not None)
     return storage.store_shard(root, shard_index, start, stop, encode_shard(shard_index, start, stop, _stack(cols)))
+
+
+def window_pixels(stored: np.ndarray, window) -> np.ndarray:
+    """A sample's own pixels of an image stored in the window capacity (a view; all of it for a full frame)."""
+    if window is None:
+        return stored
+    x0, y0, x1, y1 = (int(v) for v in window)
+    return stored[: y1 - y0, : x1 - x0]
 
 
 def stored_image_size(manifest: dict) -> tuple[int, int]:
@@ -560,14 +568,16 @@ class RenderDataset(ShardedReader):
     def _item(self, i: int) -> Sample:
         a, j = self._locate(i)
         window = a["window"][j].copy() if "window" in a else None
-        h, w = (self.rig.height, self.rig.width) if window is None else (window[3] - window[1], window[2] - window[0])
-        depth = a["depth"][j][:h, :w].copy()
+
+        def own(name: str) -> np.ndarray:
+            return window_pixels(a[name][j], window).copy()
+
+        depth = own("depth")
         disparity = self.rig.depth_to_disparity(depth).astype(np.float32)
+        mask = own("mask")
         return Sample(
-            index=i, left=a["left"][j][:h, :w].copy(), right=a["right"][j][:h, :w].copy(), depth=depth,
-            disparity=disparity, mask=a["mask"][j][:h, :w].copy(),
-            classes=(a["classes"][j][:h, :w].copy() if "classes" in a
-                     else classes_from_mask(a["mask"][j][:h, :w])),
+            index=i, left=own("left"), right=own("right"), depth=depth, disparity=disparity, mask=mask,
+            classes=own("classes") if "classes" in a else classes_from_mask(mask),
             pose=a["pose"][j].copy(),
             landmarks_3d=a["landmarks_3d"][j].copy(), landmarks_2d=a["landmarks_2d"][j].copy(),
             landmark_names=self.landmark_names, identity=int(a["identity"][j]),

@@ -30,7 +30,7 @@ import numpy as np
 
 from stereohead.data import storage
 from stereohead.data.patterns import CROPS, LABELS, PatternWriter, write_pattern_shard
-from stereohead.data.renders import open_dataset
+from stereohead.data.renders import open_dataset, window_pixels
 from stereohead.frontend.pattern import CHANNELS, PATTERN_HEIGHT, PATTERN_WIDTH
 from stereohead.frontend.stereo import nearest_depth
 from stereohead.scenes.scenario import distance_band
@@ -97,15 +97,8 @@ class _ShardBuilder:
         self.frontend = FrontEnd(self.source.rig, self.stereo, detector=detector or DEFAULT_DETECTOR,
                                  distance=source_distance_band(self.source))
 
-    def _match(self, left: np.ndarray, right: np.ndarray, windowed: bool):
+    def _truth_pattern(self, left: np.ndarray, right: np.ndarray, box: np.ndarray, index: int):
         from stereohead.frontend.stereo import compute_disparity
-
-        if not windowed:
-            return self.frontend.disparity(left, right)
-        # a window is a crop of both views: the same rows and columns, so the same disparities
-        return compute_disparity(left, right, settings=self.stereo, orientation=self.source.rig.orientation)
-
-    def _truth_pattern(self, left: np.ndarray, right: np.ndarray, box: np.ndarray, index: int, windowed: bool):
         from stereohead.patterns.box_errors import jittered_box
 
         if not (box[0] >= 0 and box[2] > box[0] and box[3] > box[1]):
@@ -113,7 +106,10 @@ class _ShardBuilder:
         if self.crop == "jitter":
             rng = np.random.default_rng([_JITTER_STREAM, int(index)])
             box = jittered_box(box, self.box_errors, rng, (left.shape[1], left.shape[0]))
-        _, pattern = self.frontend.pattern_at(left, right, self._match(left, right, windowed), box)
+        # A head window is a crop of both views (the same rows and columns), so it has the frame's
+        # disparities: match it as it is, whatever its size.
+        dmap = compute_disparity(left, right, settings=self.stereo, orientation=self.source.rig.orientation)
+        _, pattern = self.frontend.pattern_at(left, right, dmap, box)
         return pattern, box
 
     def _detector_pattern(self, left: np.ndarray, right: np.ndarray):
@@ -141,12 +137,9 @@ class _ShardBuilder:
                 sequence = a["sequence"][j]
                 pattern, box = self._detector_pattern(a["left"][j], a["right"][j])
             else:
-                left, right = a["left"][j], a["right"][j]
-                windowed = "window" in a
-                if windowed:  # the window's own pixels, stored top-left in arrays of the window capacity
-                    x0, y0, x1, y1 = a["window"][j]
-                    left, right = left[: y1 - y0, : x1 - x0], right[: y1 - y0, : x1 - x0]
-                pattern, box = self._truth_pattern(left, right, a["head_box"][j], int(a["index"][j]), windowed)
+                window = a["window"][j] if "window" in a else None
+                left, right = (window_pixels(a[k][j], window) for k in ("left", "right"))
+                pattern, box = self._truth_pattern(left, right, a["head_box"][j], int(a["index"][j]))
             if pattern is not None:
                 patterns[j], boxes[j], detected[j] = pattern, box, True
             if on_sample is not None:
@@ -191,16 +184,14 @@ def _build_in_pool(tasks: list[tuple[int, int, int, str]], args: tuple, workers:
 
 def _check_windows(src, crop: str, stereo) -> None:
     """ValueError when a windowed dataset cannot give these patterns."""
-    from stereohead.render.window import WindowPlan
-
     if not src.windowed:
         return
     if crop == "detector":
         raise ValueError(f"{src.path} holds head windows, and the detector needs full frames; use --crop jitter "
                          "(ground-truth boxes with the detector's measured box error) or --crop truth")
-    plan = WindowPlan.from_dict(src.manifest["window"])
-    if stereo.num_disparities > plan.search_px:
-        raise ValueError(f"{src.path}'s windows hold a search range of {plan.search_px} px beside the head; "
+    search_px = int(src.manifest["window"]["search_px"])
+    if stereo.num_disparities > search_px:
+        raise ValueError(f"{src.path}'s windows hold a search range of {search_px} px beside the head; "
                          f"the matcher's {stereo.num_disparities} px do not fit: lower --max-disparity or "
                          "render windows for a nearer band")
 
@@ -364,7 +355,6 @@ def measure_box_errors(datasets, detector: str = "disparity", progress: bool = T
     """
     from tqdm import tqdm
 
-    from stereohead.data.renders import open_dataset
     from stereohead.frontend.pipeline import FrontEnd
     from stereohead.patterns.box_errors import FALSE_CENTRE, FALSE_LOG_SIZE, BoxErrors, box_error
 

@@ -75,8 +75,7 @@ class FilterSettings:
     def per_angle(self, name: str, n: int) -> np.ndarray:
         """``acceleration`` or ``measurement`` for each of ``n`` filtered angles (pan first)."""
         values = np.atleast_1d(np.asarray(getattr(self, name), dtype=np.float64))
-        return np.full(n, values[0]) if len(values) == 1 else values[:n] if n <= len(values) else \
-            np.concatenate([values, np.full(n - len(values), values[-1])])
+        return values[np.minimum(np.arange(n), len(values) - 1)]  # one value: every angle; beyond roll: roll's
 
 
 @dataclass(frozen=True)
