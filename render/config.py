@@ -305,4 +305,10 @@ def load_config(path: str | Path | None = None, **overrides) -> RenderConfig:
                              f"{', '.join(clash)} setting(s)")
     base = RenderConfig()
     coerced = {k: _coerce(k, v, getattr(base, k)) for k, v in values.items()}
+    for k, v in coerced.items():  # a value of the wrong kind (spp = "many") is named, not a TypeError
+        default = getattr(base, k)
+        number = (int, float) if isinstance(default, float) else type(default)
+        if isinstance(default, (int, float, str)) and not isinstance(default, bool) and (
+                not isinstance(v, number) or isinstance(v, bool)):
+            raise ValueError(f"render setting {k} must be {type(default).__name__}, got {v!r}")
     return RenderConfig(**{**dataclasses.asdict(base), **coerced})

@@ -54,4 +54,6 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "stereohead.train.core": ("train_pose_model",),
     "stereohead.train.io": ("save_model",),
     "stereohead.eval.gate": ("Thresholds", "validate_model"),
+    "stereohead.eval.sweep": ("SweepConfig", "load_sweep", "run_sweep", "list_presets"),
+    "stereohead.eval.store": ("Store",),
 })

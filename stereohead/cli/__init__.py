@@ -2,7 +2,8 @@
 
 One module per command group (:mod:`~stereohead.cli.render`,
 :mod:`~stereohead.cli.patterns`, :mod:`~stereohead.cli.train`,
-:mod:`~stereohead.cli.estimate`, :mod:`~stereohead.cli.camera`); :func:`main`
+:mod:`~stereohead.cli.estimate`, :mod:`~stereohead.cli.camera`,
+:mod:`~stereohead.cli.sweep`); :func:`main`
 imports only the group of the command it runs.
 """
 
@@ -20,6 +21,7 @@ COMMANDS = {
     "train": "train", "export": "train", "ensemble": "train", "evaluate": "train",
     "estimate": "estimate", "validate": "estimate",
     "calibrate": "camera", "rectify": "camera", "rig": "camera", "resize": "camera",
+    "sweep": "sweep",
 }
 _GROUPS = tuple(dict.fromkeys(COMMANDS.values()))
 

@@ -189,7 +189,7 @@ def test_user_presets_merge_and_errors(tmp_path):
 
 # ----------------------------------------------------------------------------- build_lights
 
-@pytest.mark.parametrize("preset", ["daylight", "neon", "side-lamp", "studio"])
+@pytest.mark.parametrize("preset", ["daylight", "neon", "side-lamp", "studio", "bare-lamp", "night-mixed"])
 def test_build_lights_hits_target_lux(preset):
     names = S.load_presets()[preset].light_names()
     for scenario in S.SCENARIOS:

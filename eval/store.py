@@ -1,0 +1,261 @@
+"""A content-keyed store of the datasets, pattern sets, models and scores that experiments build.
+
+Sweeps and protocols ask the store for what they need by its settings; the store
+hands back what it already holds, resumes what an interrupted run left half
+done, and builds the rest. Each artefact's *key* is a hash of the settings that
+define it (a rendered dataset's is its manifest's settings and size), not of a
+folder name, so a dataset rendered by hand with the same settings into any
+folder under ``STORE/renders`` is found and used too.
+
+::
+
+    STORE/renders/KEY/     rendered datasets (stereohead render)
+    STORE/patterns/KEY/    pattern datasets (stereohead patterns)
+    STORE/models/KEY/      model folders (stereohead train)
+    STORE/scores/KEY.json  the full estimator's figures on one dataset
+    STORE/costs/KEY.json   what building each artefact took (seconds, renders)
+
+Every artefact is written so that a crash leaves either nothing, a finished
+artefact, or a resumable one (renders and patterns resume shard by shard; a model
+or a score is written whole, atomically, when it is done).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+from stereohead.data import storage
+
+__all__ = ["content_key", "Step", "Store", "SCORE_VERSION"]
+
+#: Bumped when what a score holds or how it is computed changes (old scores are then rebuilt).
+SCORE_VERSION = 1
+
+
+def content_key(settings) -> str:
+    """A 16-hex-digit hash of JSON-able ``settings`` (key order and tuples against lists do not matter)."""
+    text = json.dumps(settings, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _dataset_key(settings: dict, n: int) -> str:
+    return content_key({"settings": storage.canonical(settings), "n": int(n)})
+
+
+def _write_json(path: Path, data) -> None:
+    storage.atomic_write(path, (json.dumps(data, indent=1) + "\n").encode(), prefix=".store-")
+
+
+@dataclass
+class Step:
+    """One artefact a run asked for: what it is, where, and what getting it cost this run.
+
+    ``reused`` is True when the store already held it whole; ``seconds`` and
+    ``renders`` are this run's work on it (0 when reused).
+    """
+
+    kind: str          # "render", "patterns", "train" or "score"
+    key: str
+    path: str
+    reused: bool
+    seconds: float = 0.0
+    renders: int = 0
+
+
+@dataclass
+class Store:
+    """The artefacts under ``root`` (see the module docstring for the layout).
+
+    Parameters
+    ----------
+    root : path-like
+        Created when missing. Several sweeps may share one store.
+    progress : bool
+        Progress bars of the renders, pattern builds, trainings and scoring.
+    workers : int
+        Processes of the pattern builds.
+    """
+
+    root: Path
+    progress: bool = True
+    workers: int = 1
+    steps: list[Step] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.root = Path(self.root)
+        for sub in ("renders", "patterns", "models", "scores", "costs"):
+            (self.root / sub).mkdir(parents=True, exist_ok=True)
+
+    # ------------------------------------------------------------------ bookkeeping
+
+    def _record(self, step: Step) -> Step:
+        self.steps.append(step)
+        if not step.reused:
+            cost_file = self.root / "costs" / f"{step.key}.json"
+            before = self.build_cost(step.key)
+            total = {"kind": step.kind, "seconds": before["seconds"] + step.seconds,
+                     "renders": before["renders"] + step.renders}
+            _write_json(cost_file, total)
+        return step
+
+    def build_cost(self, key: str) -> dict:
+        """What building the artefact ``key`` took over all runs: ``seconds`` and ``renders`` (0 if unknown)."""
+        path = self.root / "costs" / f"{key}.json"
+        if path.is_file():
+            data = json.loads(path.read_text())
+            return {"seconds": float(data.get("seconds", 0.0)), "renders": int(data.get("renders", 0))}
+        return {"seconds": 0.0, "renders": 0}
+
+    # ------------------------------------------------------------------ renders
+
+    def find_dataset(self, key: str) -> Path | None:
+        """The folder under ``renders/`` whose manifest has the settings and size of ``key`` (None: none)."""
+        direct = self.root / "renders" / key
+        candidates = [direct] + sorted(p for p in (self.root / "renders").iterdir() if p != direct and p.is_dir())
+        for folder in candidates:
+            manifest = folder / "manifest.json"
+            if not manifest.is_file():
+                continue
+            try:
+                m = json.loads(manifest.read_text())
+            except (OSError, ValueError):
+                continue
+            if _dataset_key(m.get("settings", {}), m.get("n", -1)) == key:
+                return folder
+        return None
+
+    def dataset(self, config) -> Path:
+        """The rendered dataset of a :class:`~stereohead.render.config.RenderConfig` (``out`` is ignored).
+
+        Found by its settings, resumed when incomplete, rendered when missing.
+        """
+        from stereohead.data.renders import open_dataset
+        from stereohead.render.runner import render_dataset, resolved_config
+
+        config = resolved_config(config)
+        key = _dataset_key(config.settings(), config.n)
+        folder = self.find_dataset(key) or self.root / "renders" / key
+        if (folder / "manifest.json").is_file() and open_dataset(folder).manifest.get("complete"):
+            self._record(Step("render", key, str(folder), True))
+            return folder
+        start = time.perf_counter()
+        stats = render_dataset(config.replace(out=str(folder)), progress=self.progress)
+        self._record(Step("render", key, str(folder), False, time.perf_counter() - start, stats["rendered"]))
+        return folder
+
+    def dataset_key(self, folder: str | os.PathLike) -> str:
+        """The key of a rendered dataset folder, from its manifest."""
+        m = json.loads((Path(folder) / "manifest.json").read_text())
+        return _dataset_key(m["settings"], m["n"])
+
+    # ------------------------------------------------------------------ patterns
+
+    def patterns(self, dataset: str | os.PathLike, crop: str = "truth", stereo: dict | None = None,
+                 box_errors: str | None = None) -> Path:
+        """The pattern set of a rendered dataset (see :func:`stereohead.patterns.build.build_patterns`)."""
+        from stereohead.patterns.build import build_patterns
+
+        request = {"source": self.dataset_key(dataset), "crop": crop, "stereo": stereo or {},
+                   "box_errors": None if box_errors is None else Path(box_errors).read_text()}
+        key = content_key(request)
+        folder = self.root / "patterns" / key
+        manifest = folder / "manifest.json"
+        if manifest.is_file() and json.loads(manifest.read_text()).get("complete"):
+            self._record(Step("patterns", key, str(folder), True))
+            return folder
+        start = time.perf_counter()
+        build_patterns(dataset, folder, crop=crop, stereo=stereo or None, box_errors=box_errors,
+                       workers=self.workers, progress=self.progress)
+        self._record(Step("patterns", key, str(folder), False, time.perf_counter() - start))
+        return folder
+
+    # ------------------------------------------------------------------ models
+
+    def model(self, pattern_dirs: Sequence[str | os.PathLike], config) -> Path:
+        """The model a :class:`~stereohead.train.config.TrainConfig` trains on ``pattern_dirs``."""
+        from stereohead.model.folder import METADATA_NAME
+
+        key = content_key({"patterns": [Path(p).name for p in pattern_dirs], "train": config.to_dict()})
+        folder = self.root / "models" / key
+        if (folder / METADATA_NAME).is_file():
+            self._record(Step("train", key, str(folder), True))
+            return folder
+        from stereohead.train.core import train_pose_model
+        from stereohead.train.data import load_pattern_sets
+        from stereohead.train.io import save_model
+
+        start = time.perf_counter()
+        arrays, sources = load_pattern_sets(pattern_dirs, config.inputs)
+        model = train_pose_model(arrays["patterns"], arrays["pose"], arrays["identity"], config, sources=sources,
+                                 progress=self.progress)
+        save_model(model, folder, overwrite=True)
+        self._record(Step("train", key, str(folder), False, time.perf_counter() - start))
+        return folder
+
+    # ------------------------------------------------------------------ scores
+
+    def score(self, dataset: str | os.PathLike, model_dir: str | os.PathLike | None = None, *,
+              method: str = "network", filter: bool = False) -> dict:
+        """The full estimator's figures on a rendered dataset (:func:`stereohead.eval.frames.summarize_frames`).
+
+        ``model_dir`` is a model folder (``method="network"``); ``method="cog"``
+        needs none. The estimator runs with its own detection and crops, the Kalman
+        filter on or off.
+        """
+        from stereohead.data.renders import open_dataset
+        from stereohead.eval.frames import run_estimator_on, summarize_frames
+        from stereohead.runtime.estimator import Estimator
+
+        model_key = None if model_dir is None else content_key(
+            {"model": Path(model_dir).name, "metadata": (Path(model_dir) / "model.json").read_text()})
+        key = content_key({"dataset": self.dataset_key(dataset), "model": model_key, "method": method,
+                           "filter": bool(filter), "version": SCORE_VERSION})
+        path = self.root / "scores" / f"{key}.json"
+        if path.is_file():
+            self._record(Step("score", key, str(path), True))
+            return json.loads(path.read_text())
+        start = time.perf_counter()
+        messages: list[str] = []
+        ds = open_dataset(dataset)
+        records = run_estimator_on(
+            lambda rig: Estimator.load(model_dir, rig, method=method, filter=filter, report=messages.append),
+            [ds], progress=self.progress)
+        result = summarize_frames(records)
+        result["messages"] = sorted(set(messages))
+        _write_json(path, _finite(storage.canonical(result)))
+        self._record(Step("score", key, str(path), False, time.perf_counter() - start))
+        return json.loads(path.read_text())
+
+    # ------------------------------------------------------------------ summaries
+
+    def run_cost(self) -> dict:
+        """Work of this run per kind of step: distinct artefacts ``built``, ``reused``; ``seconds``, ``renders``."""
+        out: dict[str, dict] = {}
+        built = {s.key for s in self.steps if not s.reused}
+        seen: set[str] = set()
+        for s in self.steps:
+            row = out.setdefault(s.kind, {"built": 0, "reused": 0, "seconds": 0.0, "renders": 0})
+            if s.key not in seen:
+                row["built" if s.key in built else "reused"] += 1
+                seen.add(s.key)
+            row["seconds"] += s.seconds
+            row["renders"] += s.renders
+        return out
+
+
+def _finite(value):
+    """``value`` with NaN and infinities as None (strict JSON)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
