@@ -40,6 +40,8 @@ STEREO_FLAGS = {
 
 
 def _add_patterns(sub) -> None:
+    from stereohead.frontend.pattern import ANCHORS, DEFAULT_ANCHOR
+
     p = sub.add_parser(
         "patterns", help="build the pose networks' pattern dataset from a rendered dataset",
         description="Run the estimator's stereo on every rendered pair, crop the head (ground-truth box or "
@@ -57,6 +59,11 @@ def _add_patterns(sub) -> None:
                         "measurement of the disparity detector on renders of training people)")
     p.add_argument("--detector", default="disparity",
                    help="detection method for --crop detector: disparity or skin (default disparity)")
+    p.add_argument("--anchor", default=DEFAULT_ANCHOR, choices=ANCHORS,
+                   help="where the depth channel is 1: median (0.10 m in front of the head's median depth; the "
+                        "default, least moved by stereo noise), percentile (the nose tip, the paper's), "
+                        "nearest-cell or fit (the nearest cell of the pattern, smoothed or fitted); a model "
+                        "trained on the patterns makes its estimator use the same")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                    help="worker processes (default: the number of CPU cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -79,7 +86,8 @@ def _cmd_patterns(args) -> int:
     suffix = {"truth": "truth", "jitter": "jitter"}.get(args.crop, args.detector)
     out = args.out or f"{args.dataset.rstrip('/')}-patterns-{suffix}"
     stats = build_patterns(args.dataset, out, crop=args.crop, stereo=given, detector=args.detector,
-                           box_errors=args.box_errors, workers=args.workers, progress=not args.quiet)
+                           box_errors=args.box_errors, anchor=args.anchor, workers=args.workers,
+                           progress=not args.quiet)
     print(f"{out}: {stats['patterns']} patterns ({stats['skipped']} already there, {stats['written']} built "
           f"in {stats['seconds']:.1f} s); detected {stats['detected']} ({stats['detected_share']:.1%})")
     if stats["written"]:

@@ -39,19 +39,21 @@ import numpy as np
 from stereohead.data import shards, storage
 from stereohead.data.renders import SAMPLE_FIELDS
 from stereohead.frontend.pattern import (
+    ANCHORS,
     CHANNELS,
     DEFAULT_ANCHOR,
     HEAD_DEPTH_RANGE_M,
     PATTERN_HEIGHT,
     PATTERN_SCALING,
     PATTERN_WIDTH,
+    check_anchor,
     check_kind,
     select_channels,
 )
 from stereohead.rig import StereoRig
 
 __all__ = [
-    "FORMAT", "FORMAT_VERSION", "CROPS", "PATTERN_FIELDS", "PATTERN_SPEC", "ENCODINGS", "LABELS",
+    "FORMAT", "FORMAT_VERSION", "CROPS", "PATTERN_FIELDS", "PATTERN_SPEC", "pattern_layout", "ENCODINGS", "LABELS",
     "write_pattern_shard", "PatternWriter", "PatternDataset", "PatternSample", "open_patterns",
 ]
 
@@ -60,9 +62,16 @@ FORMAT_VERSION = 1
 #: Where the head box of a pattern comes from.
 CROPS = ("truth", "detector", "jitter")
 
-#: The pattern layout every pattern dataset stores (checked on resume and by readers).
-PATTERN_SPEC = {"height": PATTERN_HEIGHT, "width": PATTERN_WIDTH, "channels": list(CHANNELS),
-                "head_depth_range_m": HEAD_DEPTH_RANGE_M, "scaling": PATTERN_SCALING, "anchor": DEFAULT_ANCHOR}
+
+
+def pattern_layout(anchor: str = DEFAULT_ANCHOR) -> dict:
+    """The layout a pattern dataset stores, for depth ``anchor`` (:data:`~stereohead.frontend.pattern.ANCHORS`)."""
+    return {"height": PATTERN_HEIGHT, "width": PATTERN_WIDTH, "channels": list(CHANNELS),
+            "head_depth_range_m": HEAD_DEPTH_RANGE_M, "scaling": PATTERN_SCALING, "anchor": check_anchor(anchor)}
+
+
+#: The pattern layout of the default anchor (checked on resume and by readers).
+PATTERN_SPEC = pattern_layout()
 
 #: Labels carried over from the source samples.
 LABELS = ("pose", "identity", "lighting", "lux", "scenario", "sequence", "frame")
@@ -163,8 +172,8 @@ class PatternWriter(storage.ShardedWriter):
         or a pattern dataset made with the same settings, rig and source identity.
     settings : dict
         JSON-able settings that define the patterns (:func:`build_patterns` stores
-        ``crop``, ``detector`` and ``stereo``); ``settings['pattern']`` is set to
-        :data:`PATTERN_SPEC`.
+        ``crop``, ``detector`` and ``stereo``); ``settings['pattern']`` is a
+        :func:`pattern_layout` (default :data:`PATTERN_SPEC`, the default anchor's).
     rig : StereoRig
         The rig of the source images.
     n : int
@@ -220,11 +229,16 @@ class PatternWriter(storage.ShardedWriter):
             raise TypeError(f"settings must be a dict, got {type(settings).__name__}")
         if not isinstance(rig, StereoRig):
             raise TypeError(f"rig must be a StereoRig, got {type(rig).__name__}")
-        if "pattern" in settings and storage.canonical(settings["pattern"]) != storage.canonical(PATTERN_SPEC):
-            raise ValueError(f"settings['pattern'] {settings['pattern']} is not this stereohead's pattern "
-                             f"layout {PATTERN_SPEC}")
+        layout = PATTERN_SPEC
+        if "pattern" in settings:
+            given = settings["pattern"]
+            anchor = given.get("anchor") if isinstance(given, dict) else None
+            layout = pattern_layout(anchor) if anchor in ANCHORS else None
+            if layout is None or storage.canonical(given) != storage.canonical(layout):
+                raise ValueError(f"settings['pattern'] {given} is not a pattern layout of this stereohead "
+                                 f"(e.g. {PATTERN_SPEC})")
         return {
-            "shard_size": self.shard_size, "settings": storage.canonical({**settings, "pattern": PATTERN_SPEC}),
+            "shard_size": self.shard_size, "settings": storage.canonical({**settings, "pattern": layout}),
             "source_identity": (self.source or {}).get("identity_sha256"), "rig": storage.rig_entry(rig),
             "fields": storage.canonical(PATTERN_FIELDS),
             "storage": {"container": "zip", "compression": "deflate", "level": shards.COMPRESSION_LEVEL,

@@ -29,9 +29,9 @@ from typing import TYPE_CHECKING, Any, Callable
 import numpy as np
 
 from stereohead.data import storage
-from stereohead.data.patterns import CROPS, LABELS, PatternWriter, write_pattern_shard
+from stereohead.data.patterns import CROPS, LABELS, PatternWriter, pattern_layout, write_pattern_shard
 from stereohead.data.renders import open_dataset, window_pixels
-from stereohead.frontend.pattern import CHANNELS, PATTERN_HEIGHT, PATTERN_WIDTH
+from stereohead.frontend.pattern import CHANNELS, DEFAULT_ANCHOR, PATTERN_HEIGHT, PATTERN_WIDTH
 from stereohead.frontend.stereo import nearest_depth
 from stereohead.scenes.scenario import distance_band
 
@@ -83,7 +83,7 @@ class _ShardBuilder:
     """Turns source shards into pattern shards; one per process (a worker's state)."""
 
     def __init__(self, source: str, out: str, crop: str, stereo: dict, detector: str | None,
-                 box_errors: dict | None = None):
+                 box_errors: dict | None = None, anchor: str = DEFAULT_ANCHOR):
         from stereohead.frontend.detect import DEFAULT_DETECTOR
         from stereohead.frontend.pipeline import FrontEnd
         from stereohead.frontend.stereo import StereoSettings
@@ -95,7 +95,7 @@ class _ShardBuilder:
         self.stereo = StereoSettings.from_dict(stereo)
         self.box_errors = None if box_errors is None else BoxErrors.from_dict(box_errors)
         self.frontend = FrontEnd(self.source.rig, self.stereo, detector=detector or DEFAULT_DETECTOR,
-                                 distance=source_distance_band(self.source))
+                                 distance=source_distance_band(self.source), anchor=anchor)
 
     def _truth_pattern(self, left: np.ndarray, right: np.ndarray, box: np.ndarray, index: int):
         from stereohead.frontend.stereo import compute_disparity
@@ -225,8 +225,8 @@ def _open_source(source: str | os.PathLike):
 
 
 def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: str = "truth",
-                   stereo=None, detector: str = "disparity", box_errors=None, workers: int = 1,
-                   progress: bool = True, preview: bool = True) -> dict[str, Any]:
+                   stereo=None, detector: str = "disparity", box_errors=None, anchor: str = DEFAULT_ANCHOR,
+                   workers: int = 1, progress: bool = True, preview: bool = True) -> dict[str, Any]:
     """Build (or resume building) the pattern dataset of a rendered dataset.
 
     Parameters
@@ -253,6 +253,11 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
         For ``crop="jitter"``: the detector's box errors
         (:mod:`stereohead.patterns.box_errors`; default: the shipped measurement of the
         default detector); recorded in the pattern set's settings.
+    anchor : str
+        Where the depth channel is 1 (:data:`~stereohead.frontend.pattern.ANCHORS`): ``median``
+        (the default, 0.10 m in front of the head's median depth) or ``percentile`` (the nose
+        tip, as the paper has it), among others; recorded in the pattern layout, so that a
+        model trained on the patterns makes its estimator use the same.
     workers : int
         Processes building shards in parallel; the shards are the same for any number.
         More than one starts processes with ``spawn``: a calling script needs the
@@ -285,7 +290,8 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
     if out.resolve() == src.path.resolve():
         raise ValueError(f"the pattern folder {out} is the source dataset itself; choose another --out")
     _check_windows(src, crop, stereo)
-    settings = {"crop": crop, "detector": detector if crop == "detector" else None, "stereo": stereo.to_dict()}
+    settings = {"crop": crop, "detector": detector if crop == "detector" else None, "stereo": stereo.to_dict(),
+                "pattern": pattern_layout(anchor)}
     if crop == "jitter":
         from stereohead.patterns.box_errors import BoxErrors, load_box_errors
 
@@ -301,7 +307,7 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
     stats: dict[str, Any] = {"path": str(out), "written": 0, "skipped": len(src) - todo, "seconds": 0.0}
     bar = tqdm(total=len(src), initial=len(src) - todo, unit="pair", desc="patterns", disable=not progress,
                dynamic_ncols=True, file=sys.stderr)
-    args = (str(src.path), str(out), crop, stereo.to_dict(), settings["detector"], settings.get("box_errors"))
+    args = (str(src.path), str(out), crop, stereo.to_dict(), settings["detector"], settings.get("box_errors"), anchor)
     t0 = time.perf_counter()
 
     def record(info: dict, counted: bool) -> None:

@@ -316,6 +316,38 @@ def test_patterns_of_another_depth_anchor_are_refused(source, reference, tmp_pat
     assert snapshot(out) == before
 
 
+def test_the_papers_nose_tip_anchor_is_chosen_recorded_and_followed(source, reference, tmp_path):
+    from stereohead.runtime.estimator import model_pattern_anchor
+    from stereohead.train.config import TrainConfig
+    from stereohead.train.core import train_pose_model
+    from stereohead.train.data import load_pattern_sets
+
+    out = tmp_path / "nose"
+    build(source, out, anchor="percentile")
+    nose, median = open_patterns(out), open_patterns(reference)
+    assert nose.manifest["settings"]["pattern"]["anchor"] == "percentile"
+    for i in range(N):
+        a, b = nose[i], median[i]
+        if not a.detected:
+            continue
+        np.testing.assert_array_equal(a.pattern[1], b.pattern[1])  # gray does not depend on the anchor
+        head = (a.pattern[0] > 0) & (b.pattern[0] > 0)
+        # the nose tip is the nearest point, so it is at 1; the median anchor puts it near 0.75
+        assert a.pattern[0][head].max() > 0.97 > b.pattern[0][head].max()
+        assert np.all(a.pattern[0][head] >= b.pattern[0][head] - 1e-6)  # depth 1 moved back: every cell brighter
+    # the anchor is part of the layout: a folder of the other anchor is not extended
+    with pytest.raises(DatasetMismatchError, match="anchor"):
+        build(source, reference, anchor="percentile")
+    with pytest.raises(ValueError, match="median"):
+        build(source, tmp_path / "bad", anchor="nose")
+    assert not (tmp_path / "bad").exists()
+    # a model trained on them makes its estimator use the same anchor
+    arrays, sources = load_pattern_sets([out], "depth+gray")
+    model = train_pose_model(arrays["patterns"], arrays["pose"], arrays["identity"],
+                             TrainConfig(inputs="depth+gray", hidden=4, epochs=1, val_identities=0), sources=sources)
+    assert model_pattern_anchor(model.metadata) == "percentile"
+
+
 def test_bad_arguments_are_named(source, reference, tmp_path):
     with pytest.raises(FileNotFoundError, match="missing"):
         build(tmp_path / "missing", tmp_path / "out")
