@@ -31,9 +31,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
+import numpy as np
+
 from stereohead.data import storage
 
-__all__ = ["content_key", "Step", "Store", "SCORE_VERSION"]
+__all__ = ["content_key", "Step", "Store", "FrameSplit", "SCORE_VERSION"]
 
 #: Bumped when what a score holds or how it is computed changes (old scores are then rebuilt).
 SCORE_VERSION = 1
@@ -51,6 +53,52 @@ def _dataset_key(settings: dict, n: int) -> str:
 
 def _write_json(path: Path, data) -> None:
     storage.atomic_write(path, (json.dumps(data, indent=1) + "\n").encode(), prefix=".store-")
+
+
+@dataclass(frozen=True)
+class FrameSplit:
+    """Every dataset's frames in two disjoint parts: ``test_share`` of them (a seeded draw) and the rest.
+
+    The draw depends only on the number of frames and the seed, so datasets of one size
+    hold out the same frame numbers.
+    """
+
+    test_share: float = 0.2
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.test_share < 1:
+            raise ValueError(f"test_share must be in (0, 1), got {self.test_share}")
+
+    def indices(self, n: int, part: str) -> np.ndarray:
+        """The sorted frame numbers of ``part`` (``"train"`` or ``"test"``) among ``n`` frames."""
+        if part not in ("train", "test"):
+            raise ValueError(f"part must be train or test, got {part!r}")
+        order = np.random.default_rng([self.seed, n]).permutation(n)
+        test = np.zeros(n, bool)
+        test[order[:max(1, round(n * self.test_share))]] = True
+        return np.flatnonzero(test if part == "test" else ~test)
+
+    def to_dict(self) -> dict:
+        """JSON-able form (part of the keys of what is trained and scored on a split)."""
+        return {"test_share": self.test_share, "seed": self.seed}
+
+
+class _Frames:
+    """Some frames of a rendered dataset, read as a dataset (what the estimator scoring needs)."""
+
+    def __init__(self, ds, indices: np.ndarray):
+        self._ds, self._indices = ds, [int(i) for i in indices]
+        self.path, self.rig, self.manifest = ds.path, ds.rig, ds.manifest
+
+    def require_full_frames(self, purpose: str) -> None:
+        self._ds.require_full_frames(purpose)
+
+    def __len__(self) -> int:
+        return len(self._indices)
+
+    def __getitem__(self, i: int):
+        return self._ds[self._indices[i]]
 
 
 @dataclass
@@ -158,12 +206,18 @@ class Store:
     # ------------------------------------------------------------------ patterns
 
     def patterns(self, dataset: str | os.PathLike, crop: str = "truth", stereo: dict | None = None,
-                 box_errors: str | None = None) -> Path:
-        """The pattern set of a rendered dataset (see :func:`stereohead.patterns.build.build_patterns`)."""
+                 box_errors: str | None = None, anchor: str | None = None) -> Path:
+        """The pattern set of a rendered dataset (see :func:`stereohead.patterns.build.build_patterns`).
+
+        ``anchor`` None is the default depth anchor.
+        """
+        from stereohead.frontend.pattern import DEFAULT_ANCHOR
         from stereohead.patterns.build import build_patterns
 
         request = {"source": self.dataset_key(dataset), "crop": crop, "stereo": stereo or {},
                    "box_errors": None if box_errors is None else Path(box_errors).read_text()}
+        if anchor not in (None, DEFAULT_ANCHOR):  # the default's key is that of sets made before the choice
+            request["anchor"] = anchor
         key = content_key(request)
         folder = self.root / "patterns" / key
         manifest = folder / "manifest.json"
@@ -172,17 +226,23 @@ class Store:
             return folder
         start = time.perf_counter()
         build_patterns(dataset, folder, crop=crop, stereo=stereo or None, box_errors=box_errors,
-                       workers=self.workers, progress=self.progress)
+                       anchor=anchor or DEFAULT_ANCHOR, workers=self.workers, progress=self.progress)
         self._record(Step("patterns", key, str(folder), False, time.perf_counter() - start))
         return folder
 
     # ------------------------------------------------------------------ models
 
-    def model(self, pattern_dirs: Sequence[str | os.PathLike], config) -> Path:
-        """The model a :class:`~stereohead.train.config.TrainConfig` trains on ``pattern_dirs``."""
+    def model(self, pattern_dirs: Sequence[str | os.PathLike], config, split: FrameSplit | None = None) -> Path:
+        """The model a :class:`~stereohead.train.config.TrainConfig` trains on ``pattern_dirs``.
+
+        With ``split`` it trains on the ``"train"`` part of each set's frames only.
+        """
         from stereohead.model.folder import METADATA_NAME
 
-        key = content_key({"patterns": [Path(p).name for p in pattern_dirs], "train": config.to_dict()})
+        request = {"patterns": [Path(p).name for p in pattern_dirs], "train": config.to_dict()}
+        if split is not None:
+            request["split"] = split.to_dict()
+        key = content_key(request)
         folder = self.root / "models" / key
         if (folder / METADATA_NAME).is_file():
             self._record(Step("train", key, str(folder), True))
@@ -192,7 +252,10 @@ class Store:
         from stereohead.train.io import save_model
 
         start = time.perf_counter()
-        arrays, sources = load_pattern_sets(pattern_dirs, config.inputs)
+        if split is None:
+            arrays, sources = load_pattern_sets(pattern_dirs, config.inputs)
+        else:
+            arrays, sources = _split_pattern_sets(pattern_dirs, config.inputs, split)
         model = train_pose_model(arrays["patterns"], arrays["pose"], arrays["identity"], config, sources=sources,
                                  progress=self.progress)
         save_model(model, folder, overwrite=True)
@@ -202,12 +265,12 @@ class Store:
     # ------------------------------------------------------------------ scores
 
     def score(self, dataset: str | os.PathLike, model_dir: str | os.PathLike | None = None, *,
-              method: str = "network", filter: bool = False) -> dict:
+              method: str = "network", filter: bool = False, split: FrameSplit | None = None) -> dict:
         """The full estimator's figures on a rendered dataset (:func:`stereohead.eval.frames.summarize_frames`).
 
         ``model_dir`` is a model folder (``method="network"``); ``method="cog"``
         needs none. The estimator runs with its own detection and crops, the Kalman
-        filter on or off.
+        filter on or off; with ``split``, on the ``"test"`` part of the frames only.
         """
         from stereohead.data.renders import open_dataset
         from stereohead.eval.frames import run_estimator_on, summarize_frames
@@ -215,8 +278,11 @@ class Store:
 
         model_key = None if model_dir is None else content_key(
             {"model": Path(model_dir).name, "metadata": (Path(model_dir) / "model.json").read_text()})
-        key = content_key({"dataset": self.dataset_key(dataset), "model": model_key, "method": method,
-                           "filter": bool(filter), "version": SCORE_VERSION})
+        request = {"dataset": self.dataset_key(dataset), "model": model_key, "method": method,
+                   "filter": bool(filter), "version": SCORE_VERSION}
+        if split is not None:
+            request["split"] = split.to_dict()
+        key = content_key(request)
         path = self.root / "scores" / f"{key}.json"
         if path.is_file():
             self._record(Step("score", key, str(path), True))
@@ -224,6 +290,8 @@ class Store:
         start = time.perf_counter()
         messages: list[str] = []
         ds = open_dataset(dataset)
+        if split is not None:
+            ds = _Frames(ds, split.indices(len(ds), "test"))
         records = run_estimator_on(
             lambda rig: Estimator.load(model_dir, rig, method=method, filter=filter, report=messages.append),
             [ds], progress=self.progress)
@@ -248,6 +316,20 @@ class Store:
             row["seconds"] += s.seconds
             row["renders"] += s.renders
         return out
+
+
+def _split_pattern_sets(pattern_dirs, kind: str, split: FrameSplit) -> tuple[dict, list[dict]]:
+    """:func:`~stereohead.train.data.load_pattern_sets` of the ``"train"`` frames of each set."""
+    from stereohead.data.patterns import open_patterns
+    from stereohead.train.data import load_pattern_sets
+
+    parts, sources = [], []
+    for path in pattern_dirs:
+        a, (source,) = load_pattern_sets([path], kind, fields=("patterns", "pose", "identity", "source_index"))
+        keep = np.isin(a["source_index"], split.indices(len(open_patterns(path)), "train"))
+        parts.append({k: a[k][keep] for k in ("patterns", "pose", "identity")})
+        sources.append({**source, "n_used": int(keep.sum()), "split": {**split.to_dict(), "part": "train"}})
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}, sources
 
 
 def _finite(value):

@@ -52,6 +52,7 @@ else:  # pragma: no cover
 
 from stereohead.data import storage
 from stereohead.eval.sweep_results import COG, METRIC_COLUMNS, RESULT_COLUMNS, changed_lighting, write_results
+from stereohead.train.config import train_config_from
 
 __all__ = ["SweepConfig", "SweepCell", "load_sweep", "list_presets", "plan_sweep", "run_sweep", "RESULT_COLUMNS",
            "METRIC_COLUMNS", "PRESET_DIR", "COG", "changed_lighting"]
@@ -267,32 +268,6 @@ def _recipes(table) -> dict[str, dict]:
     common = {k: v for k, v in table.items() if not isinstance(v, dict)}
     named = {k: {**common, **v} for k, v in table.items() if isinstance(v, dict)}
     return named or {"default": common}
-
-
-def train_config_from(options: dict, inputs: str):
-    """A :class:`~stereohead.train.config.TrainConfig` from ``stereohead train`` settings (dashes or underscores).
-
-    ``pan``, ``tilt`` and ``roll`` take ``"LO:HI"`` or ``[lo, hi]``; everything else is a
-    TrainConfig field of the same name.
-    """
-    from stereohead.scenes.poses import PoseRanges
-    from stereohead.train.config import TrainConfig
-
-    known = {f.name for f in fields(TrainConfig)} - {"inputs", "ranges"}
-    values, ranges = {}, {}
-    for key, value in options.items():
-        name = key.replace("-", "_")
-        if name in ("pan", "tilt", "roll"):
-            ranges[name] = tuple(float(v) for v in (value.split(":") if isinstance(value, str) else value))
-        elif name in known:
-            values[name] = tuple(value) if isinstance(value, list) else value
-        else:
-            raise ValueError(f"unknown [train] setting {key!r}; known: {', '.join(sorted(known | set(ranges)))}, "
-                             "pan, tilt, roll")
-    try:
-        return TrainConfig(inputs=inputs, ranges=PoseRanges(**ranges), **values)
-    except TypeError as exc:
-        raise ValueError(f"[train]: {exc}") from None
 
 
 @dataclass(frozen=True)

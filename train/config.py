@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 from stereohead.frontend.pattern import check_kind
 from stereohead.model.folder import CNN_WIDTHS, MAX_SHIFT, NETWORKS, check_shift
 from stereohead.pose import ANGLES
 from stereohead.scenes.poses import PoseRanges
 
-__all__ = ["TrainConfig", "DEVICES", "OPTIMIZERS", "SCHEDULES", "NETWORKS", "LOSSES", "LOSS_UNITS", "CNN_WIDTHS",
+__all__ = ["TrainConfig", "RECIPES", "train_config_from",
+           "DEVICES", "OPTIMIZERS", "SCHEDULES", "NETWORKS", "LOSSES", "LOSS_UNITS", "CNN_WIDTHS",
            "MAX_SHIFT", "MIN_INPUT_STD", "check_shift"]
 
 OPTIMIZERS = ("sgd", "adam")
@@ -24,6 +25,17 @@ LOSS_UNITS = ("normalised", "degrees")
 #: Floor of the input standard deviations: pixels that are (nearly) always background
 #: are not blown up into noise.
 MIN_INPUT_STD = 0.05
+
+
+#: Named training recipes, as TrainConfig fields on top of its defaults. ``paper``: the first
+#: paper's perceptrons (one per angle, 80 hidden units, plain back-propagation; the defaults).
+#: ``recommended``: the CNN recipe the recommended model was trained with (docs/training.md).
+RECIPES = {
+    "paper": {"network": "mlp", "hidden": 80},
+    "recommended": {"network": "cnn", "hidden": 256, "optimizer": "adam", "lr": 0.002, "epochs": 60,
+                    "schedule": "cosine", "loss": "l1", "loss_units": "degrees", "shift": 2, "mirror": True,
+                    "mirror_average": True, "shift_average": 1},
+}
 
 
 @dataclass(frozen=True)
@@ -190,3 +202,33 @@ class TrainConfig:
         out["val_identities"] = (list(self.val_identities) if isinstance(self.val_identities, tuple)
                                  else self.val_identities)
         return out
+
+
+def train_config_from(options: dict, inputs: str) -> TrainConfig:
+    """A :class:`~stereohead.train.config.TrainConfig` from ``stereohead train`` settings (dashes or underscores).
+
+    ``recipe`` names a :data:`~stereohead.train.config.RECIPES` entry that the other settings
+    change; ``pan``, ``tilt`` and ``roll`` take ``"LO:HI"`` or ``[lo, hi]``; everything else
+    is a TrainConfig field of the same name.
+    """
+    known = {f.name for f in fields(TrainConfig)} - {"inputs", "ranges"}
+    values, ranges = {}, {}
+    options = dict(options)
+    if "recipe" in options:
+        name = options.pop("recipe")
+        if name not in RECIPES:
+            raise ValueError(f"unknown recipe {name!r}; choose one of {', '.join(RECIPES)}")
+        options = {**RECIPES[name], **options}
+    for key, value in options.items():
+        name = key.replace("-", "_")
+        if name in ("pan", "tilt", "roll"):
+            ranges[name] = tuple(float(v) for v in (value.split(":") if isinstance(value, str) else value))
+        elif name in known:
+            values[name] = tuple(value) if isinstance(value, list) else value
+        else:
+            raise ValueError(f"unknown training setting {key!r}; known: {', '.join(sorted(known | set(ranges)))}, "
+                             "pan, tilt, roll")
+    try:
+        return TrainConfig(inputs=inputs, ranges=PoseRanges(**ranges), **values)
+    except TypeError as exc:
+        raise ValueError(f"training settings: {exc}") from None

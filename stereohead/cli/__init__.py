@@ -3,7 +3,7 @@
 One module per command group (:mod:`~stereohead.cli.render`,
 :mod:`~stereohead.cli.patterns`, :mod:`~stereohead.cli.train`,
 :mod:`~stereohead.cli.estimate`, :mod:`~stereohead.cli.camera`,
-:mod:`~stereohead.cli.sweep`); :func:`main`
+:mod:`~stereohead.cli.experiments`); :func:`main`
 imports only the group of the command it runs.
 """
 
@@ -21,7 +21,7 @@ COMMANDS = {
     "train": "train", "export": "train", "ensemble": "train", "evaluate": "train",
     "estimate": "estimate", "validate": "estimate",
     "calibrate": "camera", "rectify": "camera", "rig": "camera", "resize": "camera",
-    "sweep": "sweep",
+    "sweep": "experiments", "protocol": "experiments",
 }
 _GROUPS = tuple(dict.fromkeys(COMMANDS.values()))
 

@@ -1,0 +1,96 @@
+"""The paper's protocols: who is trained and tested on what, the tables beside the paper's, and reuse."""
+
+import json
+
+import numpy as np
+import pytest
+
+from stereohead.eval.protocol import COLLECTIONS, PAPER, PROTOCOLS, run_protocol
+from stereohead.eval.store import FrameSplit
+
+TINY = {"resolution": "160x120", "spp": 4, "head_detail": "test"}
+
+
+def test_frame_split_parts_are_disjoint_cover_the_frames_and_repeat():
+    split = FrameSplit(0.2, seed=3)
+    train, test = split.indices(50, "train"), split.indices(50, "test")
+    assert len(test) == 10 and len(train) == 40
+    assert not set(train) & set(test) and sorted({*train, *test}) == list(range(50))
+    np.testing.assert_array_equal(test, FrameSplit(0.2, seed=3).indices(50, "test"))
+    assert not np.array_equal(test, FrameSplit(0.2, seed=4).indices(50, "test"))
+    with pytest.raises(ValueError, match="test_share"):
+        FrameSplit(1.0)
+
+
+def test_collections_follow_the_paper():
+    portrait, robot = COLLECTIONS["portrait"], COLLECTIONS["robot"]
+    assert (portrait.people, portrait.frames, portrait.scenario) == (10, 500, "portrait")
+    assert len(portrait.lighting) == 2 and portrait.lighting[0] == "daylight"
+    assert (robot.people, robot.frames, robot.scenario) == (6, 1000, "robot")
+    assert set(PROTOCOLS) == {"multi-user", "new-user", "changed-lighting", "robot"}
+    c = portrait.render_config(portrait.identities()[0], "side-lamp", 0.1)
+    assert c.n == c.sequence_length == 50 and c.sampler == "sequence" and c.resolution == (640, 480)
+    assert c.identities == (300, 301) and c.lighting == ["side-lamp"]
+    # a person's two recordings are two motions, not one relit
+    assert portrait.render_config(300, "daylight", 0.1).seed != c.seed
+    with pytest.raises(ValueError, match="identities"):
+        portrait.render_config(300, "daylight", 0.1, {"identities": "0:2"})
+
+
+def test_robot_protocol_holds_out_people_and_frames_and_reuses_its_work(tmp_path, mi):
+    from stereohead import load_model
+
+    lines = []
+    doc = run_protocol("robot", tmp_path, fraction=0.01, inputs=("gray",), render=TINY, progress=False,
+                       say=lines.append)
+    people = COLLECTIONS["robot"].identities()
+    new = doc["results"]["new-user"]["paper"]["gray"]
+    assert [f["identity"] for f in new["folds"]] == people  # each person left out once
+    assert new["pan_mae"] == pytest.approx(np.mean([f["pan_mae"] for f in new["folds"]]))  # mean over the folds
+    multi = doc["results"]["multi-user"]["paper"]["gray"]
+    assert multi["n"] == 6 * 2  # a fifth of each person's 10 frames
+    for f in (multi, new):
+        assert 0 <= f["drr10"] <= f["drr20"] <= 1 and 0 <= f["detection_rate"] <= 1
+    # the new-user models never saw the person they are tested on
+    models = sorted((tmp_path / "store" / "models").iterdir())
+    assert len(models) == 6 + 1
+    trained_on = [set(load_model(m).metadata["training"]["train_identities"])
+                  | set((load_model(m).metadata["training"]["validation"] or {}).get("identities", []))
+                  for m in models]
+    assert sum(ids == set(people) for ids in trained_on) == 1  # the multi-user model: everyone
+    left_out = [set(people) - ids for ids in trained_on if ids != set(people)]
+    assert all(len(d) == 1 for d in left_out) and sorted(min(d) for d in left_out) == people
+    stats = doc["poses"]
+    assert stats["n"] == 60 and sum(stats["histogram"]["pan"]) == 60
+    tables = (tmp_path / "tables.md").read_text()
+    paper = PAPER[("robot", "new-user")]["gray"]
+    assert f"{paper[0]:.1f} / {paper[1]:.1f}" in tables and "Tables 3 and 4" in tables
+    assert json.loads((tmp_path / "tables.json").read_text())["robot"]["results"] == doc["results"]
+    # run again: nothing is rendered, built, trained or scored anew
+    again = run_protocol("robot", tmp_path, fraction=0.01, inputs=("gray",), render=TINY, progress=False,
+                         say=lambda line: None)
+    assert again["results"] == doc["results"]
+    assert all(s["built"] == 0 for s in again["cost"]["this_run"].values())
+
+
+def test_bad_protocol_arguments_are_one_line(tmp_path):
+    for kwargs, word in (({"fraction": 0}, "fraction"), ({"recipes": ("cnn",)}, "recipe"),
+                         ({"inputs": ("rgb",)}, "rgb"), ({"anchor": "nose"}, "anchor")):
+        with pytest.raises(ValueError, match=word):
+            run_protocol("new-user", tmp_path / "x", **kwargs)
+    with pytest.raises(ValueError, match="multi-user"):
+        run_protocol("portrait", tmp_path / "x")
+    assert not (tmp_path / "x").exists()
+
+
+def test_the_command_lists_protocols_and_names_bad_input(tmp_path, capsys):
+    from stereohead.cli import main
+
+    assert main(["protocol", "--list"]) == 0
+    assert "Tables 3 and 4" in capsys.readouterr().out
+    assert main(["protocol", "new-user", "--out", str(tmp_path / "o"), "--render", "spp"]) == 2
+    assert "KEY=VALUE" in capsys.readouterr().err
+    assert main(["protocol", "new-user", "--out", str(tmp_path / "o"), "--render", "spp=many"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "spp" in err and "\n" not in err
+    assert not (tmp_path / "o").exists()
