@@ -39,15 +39,17 @@ import numpy as np
 
 from stereohead.cli.train import add_train_config_flags, train_config_from_args
 from stereohead.eval.metrics import angle_errors
+from stereohead.eval.paper import PAPER
 from stereohead.train.config import TrainConfig
 from stereohead.train.core import train_pose_model
 from stereohead.train.data import load_pattern_sets
 
-PAPER_TABLE1 = {"gray": {"multi-user": (4.2, 2.9), "new user": (9.6, 8.8)},
-                "depth": {"multi-user": (5.1, 3.8), "new user": (11.0, 7.6)},
-                "depth+gray": {"multi-user": (3.2, 2.6), "new user": (7.5, 6.7)}}
+# the paper's figures, once, in stereohead.eval.paper
+PAPER_TABLE1 = {kind: {"multi-user": PAPER[("portrait", "multi-user")][kind],
+                       "new user": PAPER[("portrait", "new-user")][kind]} for kind in ("gray", "depth", "depth+gray")}
 #: Table 2: pan within 10 and 20 degrees (depth+gray).
-PAPER_TABLE2 = {"multi-user": (0.943, 0.997), "new user": (0.752, 0.951)}
+PAPER_TABLE2 = {"multi-user": PAPER[("portrait", "multi-user")]["drr"],
+                "new user": PAPER[("portrait", "new-user")]["drr"]}
 KINDS = ("gray", "depth", "depth+gray")
 
 

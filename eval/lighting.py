@@ -16,9 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from stereohead.eval.metrics import summarize_errors
-
-#: Pan mean deviation under changed lighting, Seemann et al. 2004, Figure 3 (degrees).
-PAPER_FIGURE_3_PAN = {"gray": 13.9, "depth": 9.6, "depth+gray": 10.6}
+from stereohead.eval.paper import PAPER_FIGURE_3_PAN
 
 
 def lighting_transfer(results: Mapping[str, dict], trained_on: Collection[str]) -> list[dict]:

@@ -7,12 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
+from stereohead.eval.paper import PAPER_FIGURE_3_DRR
 from stereohead.eval.sweep_results import COG, METRIC_COLUMNS, RESULT_COLUMNS, changed_lighting
 
 __all__ = ["write_plots", "plot_heatmap", "plot_figure3", "plot_lux"]
 
-#: The paper's best direction recognition rates under changed light (Seemann et al. 2004, section 3.2).
-PAPER_FIGURE_3_DRR = {"drr10": 0.60, "drr20": 0.876}
 
 
 def _pyplot():
@@ -101,9 +100,10 @@ def plot_figure3(entries: list[dict], out_png: Path, title: str = "") -> Path:
         right.axhline(100 * PAPER_FIGURE_3_DRR[key], color="0.5", ls=style, lw=1,
                       label=f"paper's best, < {key[3:]} deg")
     right.set_xticks(x, kinds)
-    right.set_ylim(0, 100)
+    right.set_ylim(0, 130)  # room above 100 % for the legend
+    right.set_yticks(range(0, 101, 20))
     right.set_ylabel("direction recognition rate under changed light (%)")
-    right.legend(fontsize=7, loc="lower right")
+    right.legend(fontsize=7, loc="upper left", ncols=2)
     return _save(fig, out_png, title)
 
 
@@ -158,9 +158,9 @@ def write_plots(rows: list[dict], out_dir: Path, name: str = "sweep") -> list[Pa
                 "inputs", "trained_on", "trained", "changed", "changed_lights", "paper_pan"))
             groups.setdefault(label, []).append(e)
     for label, group in groups.items():
-        name = "figure3.png" if len(groups) == 1 else f"figure3-{_slug(label)}.png"
+        file = "figure3.png" if len(groups) == 1 else f"figure3-{_slug(label)}.png"
         title = " ".join(filter(None, [name, label]))
-        written.append(plot_figure3(group + cog, out_dir / name,
+        written.append(plot_figure3(group + cog, out_dir / file,
                                     title=f"{title}: trained under daylight, full estimator on unseen people"))
     if len({r["test_lux"] for r in rows}) > 1:
         written.append(plot_lux(rows, out_dir / "lux.png", title=f"{name}: unseen people, full estimator"))

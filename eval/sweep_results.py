@@ -67,7 +67,7 @@ def changed_lighting(rows: list[dict], trained: str = "daylight") -> list[dict]:
     over the test lux. ``cog`` rows (no training light) come out beside them, split
     by the same test lights. Empty when no cell was tested under another light.
     """
-    from stereohead.eval.lighting import PAPER_FIGURE_3_PAN
+    from stereohead.eval.paper import PAPER_FIGURE_3_PAN
 
     groups: dict[tuple, list[dict]] = {}
     for r in rows:

@@ -5,7 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from stereohead.eval.protocol import COLLECTIONS, PAPER, PROTOCOLS, run_protocol
+from stereohead.eval.paper import PAPER
+from stereohead.eval.protocol import COLLECTIONS, PROTOCOLS, run_protocol
 from stereohead.eval.store import FrameSplit
 
 TINY = {"resolution": "160x120", "spp": 4, "head_detail": "test"}
