@@ -171,8 +171,9 @@ def plot_poses(stats: dict, out_png: Path, title: str) -> Path:
 
 def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0,
                  recipes: tuple[str, ...] = ("paper",), inputs: tuple[str, ...] = ("gray", "depth", "depth+gray"),
-                 anchor: str | None = None, render: dict | None = None, store_dir: str | os.PathLike | None = None,
-                 progress: bool = True, workers: int = 1, say=print) -> dict:
+                 anchor: str | None = None, detector: str | None = None, render: dict | None = None,
+                 train: dict | None = None, store_dir: str | os.PathLike | None = None, progress: bool = True,
+                 workers: int = 1, say=print) -> dict:
     """Render, train and score one of :data:`PROTOCOLS`; writes ``DIR/results/NAME.json`` and the tables.
 
     Parameters
@@ -190,11 +191,17 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
         Pattern kinds.
     anchor : str, optional
         Depth anchor of the patterns (default: the package's; ``percentile`` is the paper's nose tip).
+    detector : str, optional
+        Head detector of the training crops and of the estimator (default: the estimator's;
+        ``skin`` finds the face's skin blob, as the paper's system did).
     render : dict, optional
         Render settings that differ from the protocol's (``resolution``, ``spp``, ...).
+    train : dict, optional
+        Training settings on top of each recipe's (TrainConfig fields, e.g. ``{"standardize": False}``).
     store_dir : path-like, optional
         The store (default ``out_dir/store``); share it with sweeps or other protocol folders.
     """
+    from stereohead.frontend.detect import DEFAULT_DETECTOR, DETECTORS
     from stereohead.frontend.pattern import DEFAULT_ANCHOR, KINDS, check_anchor
     from stereohead.train.config import RECIPES, train_config_from
 
@@ -209,6 +216,11 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
         if k not in KINDS:
             raise ValueError(f"unknown input kind {k!r}; choose one of {', '.join(KINDS)}")
     anchor = check_anchor(anchor or DEFAULT_ANCHOR)
+    detector = detector or DEFAULT_DETECTOR
+    if detector not in DETECTORS:
+        raise ValueError(f"unknown detector {detector!r}; choose one of {', '.join(DETECTORS)}")
+    for r in recipes:
+        train_config_from({"recipe": r, **(train or {})}, inputs[0] if inputs else "gray")  # bad settings: now
     collection_name, test, title = PROTOCOLS[name]
     collection = COLLECTIONS[collection_name]
     people = collection.identities()
@@ -219,17 +231,18 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
     store = Store(Path(store_dir) if store_dir is not None else out / "store", progress=progress, workers=workers)
     start = time.perf_counter()
     sets = {key: store.dataset(config) for key, config in configs.items()}
-    patterns = {key: store.patterns(path, crop="detector", anchor=anchor) for key, path in sets.items()}
+    patterns = {key: store.patterns(path, crop="detector", anchor=anchor, detector=detector)
+                for key, path in sets.items()}
     stats = pose_statistics(list(sets.values()))
     plot_poses(stats, out / f"poses-{collection.name}.png",
                f"{collection.name}: poses of the rendered sequences ({stats['n']} frames)")
 
     def model(keys, recipe, kind, split=None):
-        config = train_config_from({"recipe": recipe}, kind)
+        config = train_config_from({"recipe": recipe, **(train or {})}, kind)
         return store.model([patterns[k] for k in keys], config, split)
 
     def score(model_dir, keys, split=None):
-        return _pool([store.score(sets[k], model_dir, split=split) for k in keys])
+        return _pool([store.score(sets[k], model_dir, split=split, detector=detector) for k in keys])
 
     tests = ("multi-user", "new-user") if test == "both" else (test,)
     results: dict = {}
@@ -266,7 +279,8 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
     doc = {"format": "stereohead-protocol", "format_version": 1, "protocol": name, "title": title,
            "collection": {**collection.__dict__, "lighting": list(collection.lighting),
                           "frames_per_sequence": collection.frames_per_sequence(fraction)},
-           "fraction": fraction, "anchor": anchor, "render": dict(render or {}), "recipes": list(recipes),
+           "fraction": fraction, "anchor": anchor, "detector": detector, "render": dict(render or {}),
+           "train": dict(train or {}), "recipes": list(recipes),
            "inputs": list(inputs),
            "results": results, "poses": stats,
            "cost": {"this_run_seconds": time.perf_counter() - start,
@@ -296,11 +310,13 @@ def format_tables(docs: list[dict]) -> str:
         for test, by_recipe in doc["results"].items():
             paper = PAPER[(c["name"], test)]
             recipes = list(by_recipe)
+            changes = [f"detector {doc['detector']}"] if doc.get("detector", "disparity") != "disparity" else []
+            changes += [f"{k} {v}" for k, v in {**doc.get("render", {}), **doc.get("train", {})}.items()]
             lines += [f"### {c['name']}: {test} ({paper['source']})", "",
                       f"{c['people']} people, {c['frames_per_sequence']} frames a sequence "
                       f"({' and '.join(c['lighting'])}; fraction {doc['fraction']:g} of the paper's), anchor "
-                      f"{doc['anchor']}; the full estimator, pan / tilt MAE (deg), pan within 10 / 20 deg, "
-                      "heads found", "",
+                      f"{doc['anchor']}{''.join('; ' + x for x in changes)}; the full estimator, pan / tilt MAE "
+                      "(deg), pan within 10 / 20 deg, heads found", "",
                       "| input | " + " | ".join(f"ours, {RECIPE_NAMES.get(r, r)}" for r in recipes) + " | paper |",
                       "|---|" + "---|" * (len(recipes) + 1)]
             kinds = list(dict.fromkeys(k for r in recipes for k in by_recipe[r]))

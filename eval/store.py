@@ -206,18 +206,22 @@ class Store:
     # ------------------------------------------------------------------ patterns
 
     def patterns(self, dataset: str | os.PathLike, crop: str = "truth", stereo: dict | None = None,
-                 box_errors: str | None = None, anchor: str | None = None) -> Path:
+                 box_errors: str | None = None, anchor: str | None = None, detector: str | None = None) -> Path:
         """The pattern set of a rendered dataset (see :func:`stereohead.patterns.build.build_patterns`).
 
-        ``anchor`` None is the default depth anchor.
+        ``anchor`` and ``detector`` (for ``crop="detector"``) None are the defaults.
         """
+        from stereohead.frontend.detect import DEFAULT_DETECTOR
         from stereohead.frontend.pattern import DEFAULT_ANCHOR
         from stereohead.patterns.build import build_patterns
 
         request = {"source": self.dataset_key(dataset), "crop": crop, "stereo": stereo or {},
                    "box_errors": None if box_errors is None else Path(box_errors).read_text()}
-        if anchor not in (None, DEFAULT_ANCHOR):  # the default's key is that of sets made before the choice
+        # the defaults keep the keys of sets made before these could be chosen
+        if anchor not in (None, DEFAULT_ANCHOR):
             request["anchor"] = anchor
+        if detector not in (None, DEFAULT_DETECTOR):
+            request["detector"] = detector
         key = content_key(request)
         folder = self.root / "patterns" / key
         manifest = folder / "manifest.json"
@@ -226,7 +230,8 @@ class Store:
             return folder
         start = time.perf_counter()
         build_patterns(dataset, folder, crop=crop, stereo=stereo or None, box_errors=box_errors,
-                       anchor=anchor or DEFAULT_ANCHOR, workers=self.workers, progress=self.progress)
+                       anchor=anchor or DEFAULT_ANCHOR, detector=detector or DEFAULT_DETECTOR, workers=self.workers,
+                       progress=self.progress)
         self._record(Step("patterns", key, str(folder), False, time.perf_counter() - start))
         return folder
 
@@ -265,15 +270,18 @@ class Store:
     # ------------------------------------------------------------------ scores
 
     def score(self, dataset: str | os.PathLike, model_dir: str | os.PathLike | None = None, *,
-              method: str = "network", filter: bool = False, split: FrameSplit | None = None) -> dict:
+              method: str = "network", filter: bool = False, split: FrameSplit | None = None,
+              detector: str | None = None) -> dict:
         """The full estimator's figures on a rendered dataset (:func:`stereohead.eval.frames.summarize_frames`).
 
         ``model_dir`` is a model folder (``method="network"``); ``method="cog"``
         needs none. The estimator runs with its own detection and crops, the Kalman
-        filter on or off; with ``split``, on the ``"test"`` part of the frames only.
+        filter on or off; with ``split``, on the ``"test"`` part of the frames only; ``detector``
+        None is the estimator's default head detector.
         """
         from stereohead.data.renders import open_dataset
         from stereohead.eval.frames import run_estimator_on, summarize_frames
+        from stereohead.frontend.detect import DEFAULT_DETECTOR
         from stereohead.runtime.estimator import Estimator
 
         model_key = None if model_dir is None else content_key(
@@ -282,6 +290,8 @@ class Store:
                    "filter": bool(filter), "version": SCORE_VERSION}
         if split is not None:
             request["split"] = split.to_dict()
+        if detector not in (None, DEFAULT_DETECTOR):
+            request["detector"] = detector
         key = content_key(request)
         path = self.root / "scores" / f"{key}.json"
         if path.is_file():
@@ -293,7 +303,8 @@ class Store:
         if split is not None:
             ds = _Frames(ds, split.indices(len(ds), "test"))
         records = run_estimator_on(
-            lambda rig: Estimator.load(model_dir, rig, method=method, filter=filter, report=messages.append),
+            lambda rig: Estimator.load(model_dir, rig, method=method, filter=filter, report=messages.append,
+                                       detector=detector or DEFAULT_DETECTOR),
             [ds], progress=self.progress)
         result = summarize_frames(records)
         result["messages"] = sorted(set(messages))

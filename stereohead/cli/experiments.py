@@ -90,11 +90,35 @@ def _add_protocol(sub) -> None:
                                                                       "(default gray,depth,depth+gray)")
     p.add_argument("--anchor", default=None, choices=ANCHORS,
                    help="depth anchor of the patterns (default median; percentile: the paper's nose tip)")
+    p.add_argument("--detector", default=None,
+                   help="head detector of the training crops and the estimator: disparity (the default) or skin "
+                        "(the face's skin blob, as the paper's system found heads)")
     p.add_argument("--render", action="append", default=[], metavar="KEY=VALUE",
                    help="a render setting other than the protocol's, e.g. resolution=320x240 or spp=64 (repeatable)")
+    p.add_argument("--train", action="append", default=[], metavar="KEY=VALUE",
+                   help="a training setting on top of the recipe's, e.g. standardize=false or epochs=60 (repeatable)")
     p.add_argument("--list", action="store_true", help="list the protocols and exit")
     _add_store_flags(p)
     p.set_defaults(func=_cmd_protocol)
+
+
+def _settings(items: list[str], flag: str) -> dict:
+    """``KEY=VALUE`` strings as a dict: whole numbers, numbers, true / false, else text."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"{flag} takes KEY=VALUE, got {item!r}")
+        if value.lower() in ("true", "false"):
+            out[key.replace("-", "_")] = value.lower() == "true"
+            continue
+        for kind in (int, float, str):  # the setting's own check names a value of the wrong kind
+            try:
+                out[key.replace("-", "_")] = kind(value)
+                break
+            except ValueError:
+                continue
+    return out
 
 
 def _cmd_protocol(args) -> int:
@@ -111,18 +135,8 @@ def _cmd_protocol(args) -> int:
         raise ValueError("--out is required (the results folder)")
     if args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
-    render = {}
-    for item in args.render:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--render takes KEY=VALUE, got {item!r}")
-        for kind in (int, float, str):  # the setting's own check names a value of the wrong kind
-            try:
-                render[key.replace("-", "_")] = kind(value)
-                break
-            except ValueError:
-                continue
-    doc = run_protocol(args.name, args.out, fraction=args.fraction, render=render,
+    doc = run_protocol(args.name, args.out, fraction=args.fraction, render=_settings(args.render, "--render"),
+                       train=_settings(args.train, "--train"), detector=args.detector,
                        recipes=tuple(r for r in args.recipe.split(",") if r),
                        inputs=tuple(k for k in args.inputs.split(",") if k), anchor=args.anchor,
                        store_dir=args.store, progress=not args.quiet, workers=args.workers)
