@@ -166,7 +166,8 @@ class Store:
     def find_dataset(self, key: str) -> Path | None:
         """The folder under ``renders/`` whose manifest has the settings and size of ``key`` (None: none)."""
         direct = self.root / "renders" / key
-        candidates = [direct] + sorted(p for p in (self.root / "renders").iterdir() if p != direct and p.is_dir())
+        candidates = [direct] + sorted(p for p in (self.root / "renders").iterdir()
+                                       if p != direct and p.is_dir() and not p.name.endswith(".staging"))
         for folder in candidates:
             manifest = folder / "manifest.json"
             if not manifest.is_file():
@@ -182,7 +183,9 @@ class Store:
     def dataset(self, config) -> Path:
         """The rendered dataset of a :class:`~stereohead.render.config.RenderConfig` (``out`` is ignored).
 
-        Found by its settings, resumed when incomplete, rendered when missing.
+        Found by its settings, resumed when incomplete, rendered when missing. A missing
+        dataset starts from the shards of a smaller one with the same settings: sample i
+        depends only on the settings, the seed and i, so those are its first samples.
         """
         from stereohead.data.renders import open_dataset
         from stereohead.render.runner import render_dataset, resolved_config
@@ -193,10 +196,41 @@ class Store:
         if (folder / "manifest.json").is_file() and open_dataset(folder).manifest.get("complete"):
             self._record(Step("render", key, str(folder), True))
             return folder
+        if not folder.exists():
+            self._start_from_smaller(config.settings(), config.n, folder)
         start = time.perf_counter()
         stats = render_dataset(config.replace(out=str(folder)), progress=self.progress)
         self._record(Step("render", key, str(folder), False, time.perf_counter() - start, stats["rendered"]))
         return folder
+
+    def _start_from_smaller(self, settings: dict, n: int, folder: Path) -> None:
+        """Link the shards of the largest smaller dataset with ``settings`` into the new ``folder``.
+
+        Shard files are never changed once written (a redone shard replaces its file), so
+        hard links share them safely; the manifest is copied, and the renderer extends it.
+        """
+        import shutil
+
+        wanted = storage.canonical(settings)
+        best, best_n = None, 0
+        for manifest in (self.root / "renders").glob("*/manifest.json"):
+            if manifest.parent.name.endswith(".staging"):
+                continue
+            try:
+                m = json.loads(manifest.read_text())
+            except (OSError, ValueError):
+                continue
+            if storage.canonical(m.get("settings")) == wanted and best_n < int(m.get("n", 0)) < n:
+                best, best_n = manifest.parent, int(m["n"])
+        if best is None:
+            return
+        staging = folder.with_name(folder.name + ".staging")
+        shutil.rmtree(staging, ignore_errors=True)
+        (staging / "shards").mkdir(parents=True)
+        for shard in (best / "shards").iterdir():
+            os.link(shard, staging / "shards" / shard.name)
+        shutil.copy2(best / "manifest.json", staging / "manifest.json")
+        os.replace(staging, folder)
 
     def dataset_key(self, folder: str | os.PathLike) -> str:
         """The key of a rendered dataset folder, from its manifest."""

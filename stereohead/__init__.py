@@ -55,5 +55,6 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "stereohead.train.io": ("save_model",),
     "stereohead.eval.gate": ("Thresholds", "validate_model"),
     "stereohead.eval.sweep": ("SweepConfig", "load_sweep", "run_sweep", "list_presets"),
+    "stereohead.eval.protocol": ("run_protocol",),
     "stereohead.eval.store": ("Store",),
 })

@@ -187,6 +187,25 @@ def test_a_dataset_rendered_by_hand_with_the_same_settings_is_found(tmp_path, mi
     assert other.name != "my-own-name" and not store.steps[-1].reused
 
 
+def test_a_larger_dataset_starts_from_the_shards_of_a_smaller_one(tmp_path, mi):
+    from stereohead import open_dataset
+
+    store = Store(tmp_path / "store", progress=False)
+    config = _config(n_test=2).cells()[0].test_render_config("daylight", 230.0).replace(shard_size=1)
+    small = store.dataset(config)
+    large = store.dataset(config.replace(n=3))
+    assert store.steps[-1].renders == 1  # only the new sample was rendered
+    for k in (0, 1):  # the same files, linked, not copied
+        name = f"shards/shard-{k:06d}.npz"
+        assert (small / name).stat().st_ino == (large / name).stat().st_ino
+    a, b = open_dataset(small), open_dataset(large)
+    assert len(b) == 3 and a.manifest["n"] == 2  # the smaller one is untouched
+    np.testing.assert_array_equal(a[1].left, b[1].left)
+    # and it renders like a dataset made at its size in one go
+    whole = Store(tmp_path / "other", progress=False).dataset(config.replace(n=3))
+    np.testing.assert_array_equal(open_dataset(whole)[2].left, b[2].left)
+
+
 def test_a_folder_of_another_sweep_is_refused(tmp_path, mi):
     config = _config(inputs=["cog"], test_lighting=["daylight"], test_lux=[230], n_test=1)
     run_sweep(config, tmp_path / "out", progress=False, plots=False, say=lambda line: None)
