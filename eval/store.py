@@ -240,7 +240,8 @@ class Store:
     # ------------------------------------------------------------------ patterns
 
     def patterns(self, dataset: str | os.PathLike, crop: str = "truth", stereo: dict | None = None,
-                 box_errors: str | None = None, anchor: str | None = None, detector: str | None = None) -> Path:
+                 box_errors: str | None = None, anchor: str | None = None, detector: str | None = None,
+                 depth: str = "stereo") -> Path:
         """The pattern set of a rendered dataset (see :func:`stereohead.patterns.build.build_patterns`).
 
         ``anchor`` and ``detector`` (for ``crop="detector"``) None are the defaults.
@@ -256,6 +257,8 @@ class Store:
             request["anchor"] = anchor
         if detector not in (None, DEFAULT_DETECTOR):
             request["detector"] = detector
+        if depth != "stereo":
+            request["depth"] = depth
         key = content_key(request)
         folder = self.root / "patterns" / key
         manifest = folder / "manifest.json"
@@ -264,8 +267,8 @@ class Store:
             return folder
         start = time.perf_counter()
         build_patterns(dataset, folder, crop=crop, stereo=stereo or None, box_errors=box_errors,
-                       anchor=anchor or DEFAULT_ANCHOR, detector=detector or DEFAULT_DETECTOR, workers=self.workers,
-                       progress=self.progress)
+                       anchor=anchor or DEFAULT_ANCHOR, detector=detector or DEFAULT_DETECTOR, depth=depth,
+                       workers=self.workers, progress=self.progress)
         self._record(Step("patterns", key, str(folder), False, time.perf_counter() - start))
         return folder
 

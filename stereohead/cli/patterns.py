@@ -64,6 +64,9 @@ def _add_patterns(sub) -> None:
                         "default, least moved by stereo noise), percentile (the nose tip, the paper's), "
                         "nearest-cell or fit (the nearest cell of the pattern, smoothed or fitted); a model "
                         "trained on the patterns makes its estimator use the same")
+    p.add_argument("--depth", default="stereo", choices=("stereo", "exact"),
+                   help="the pattern's depth: stereo (the estimator's, the default) or exact (the renderer's, in "
+                        "the same crop: to measure what stereo costs; no camera gives it)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                    help="worker processes (default: the number of CPU cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -86,7 +89,7 @@ def _cmd_patterns(args) -> int:
     suffix = {"truth": "truth", "jitter": "jitter"}.get(args.crop, args.detector)
     out = args.out or f"{args.dataset.rstrip('/')}-patterns-{suffix}"
     stats = build_patterns(args.dataset, out, crop=args.crop, stereo=given, detector=args.detector,
-                           box_errors=args.box_errors, anchor=args.anchor, workers=args.workers,
+                           box_errors=args.box_errors, anchor=args.anchor, depth=args.depth, workers=args.workers,
                            progress=not args.quiet)
     print(f"{out}: {stats['patterns']} patterns ({stats['skipped']} already there, {stats['written']} built "
           f"in {stats['seconds']:.1f} s); detected {stats['detected']} ({stats['detected_share']:.1%})")

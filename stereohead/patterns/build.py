@@ -42,6 +42,10 @@ __all__ = ["build_patterns", "measure_box_errors", "source_entry"]
 
 #: Source fields the builder decodes: the images and the labels, never depth or disparity.
 _SOURCE_FIELDS = ("left", "right", "head_box", "window", *LABELS)
+#: Where a pattern's depth comes from: the estimator's stereo (what a camera gives), or the
+#: renderer's exact depth behind the same crop (to measure what stereo costs; no estimator
+#: has it, so models trained on it are for measurements).
+DEPTHS = ("stereo", "exact")
 #: Stream of the generator that draws each sample's box error for ``crop="jitter"``.
 _JITTER_STREAM = 0xB0C5
 
@@ -83,7 +87,7 @@ class _ShardBuilder:
     """Turns source shards into pattern shards; one per process (a worker's state)."""
 
     def __init__(self, source: str, out: str, crop: str, stereo: dict, detector: str | None,
-                 box_errors: dict | None = None, anchor: str = DEFAULT_ANCHOR):
+                 box_errors: dict | None = None, anchor: str = DEFAULT_ANCHOR, depth: str = "stereo"):
         from stereohead.frontend.detect import DEFAULT_DETECTOR
         from stereohead.frontend.pipeline import FrontEnd
         from stereohead.frontend.stereo import StereoSettings
@@ -91,13 +95,19 @@ class _ShardBuilder:
 
         self.source = _quietly_open(source)
         self.out = Path(out)
-        self.crop = crop
+        self.crop, self.depth = crop, depth
         self.stereo = StereoSettings.from_dict(stereo)
         self.box_errors = None if box_errors is None else BoxErrors.from_dict(box_errors)
         self.frontend = FrontEnd(self.source.rig, self.stereo, detector=detector or DEFAULT_DETECTOR,
                                  distance=source_distance_band(self.source), anchor=anchor)
 
-    def _truth_pattern(self, left: np.ndarray, right: np.ndarray, box: np.ndarray, index: int):
+    def _exact_pattern(self, left: np.ndarray, exact_depth: np.ndarray, box: np.ndarray) -> np.ndarray:
+        from stereohead.frontend.pattern import extract_pattern
+
+        return extract_pattern(left, exact_depth, box, "depth+gray", anchor=self.frontend.anchor)
+
+    def _truth_pattern(self, left: np.ndarray, right: np.ndarray, box: np.ndarray, index: int,
+                       exact_depth: np.ndarray | None = None):
         from stereohead.frontend.stereo import compute_disparity
         from stereohead.patterns.box_errors import jittered_box
 
@@ -106,23 +116,28 @@ class _ShardBuilder:
         if self.crop == "jitter":
             rng = np.random.default_rng([_JITTER_STREAM, int(index)])
             box = jittered_box(box, self.box_errors, rng, (left.shape[1], left.shape[0]))
+        if exact_depth is not None:
+            return self._exact_pattern(left, exact_depth, box), box
         # A head window is a crop of both views (the same rows and columns), so it has the frame's
         # disparities: match it as it is, whatever its size.
         dmap = compute_disparity(left, right, settings=self.stereo, orientation=self.source.rig.orientation)
         _, pattern = self.frontend.pattern_at(left, right, dmap, box)
         return pattern, box
 
-    def _detector_pattern(self, left: np.ndarray, right: np.ndarray):
+    def _detector_pattern(self, left: np.ndarray, right: np.ndarray, exact_depth: np.ndarray | None = None):
         result = self.frontend.process(left, right)
         if not result.detection.found:
             return None, None
+        if exact_depth is not None:  # the detector's box, the renderer's depth
+            return self._exact_pattern(left, exact_depth, result.detection.box), result.detection.box
         return result.pattern, result.detection.box
 
     def __call__(self, task: tuple[int, int, int, str], on_sample: Callable[[], None] | None = None):
         """Build and write pattern shard ``index`` from source shard ``index``; returns the shard info."""
         index, start, stop, source_sha256 = task
         rec = self.source.shard_records[index]
-        a = storage.read_shard(self.source.path / rec["file"], sha256=source_sha256, fields=_SOURCE_FIELDS,
+        fields = (*_SOURCE_FIELDS, "depth") if self.depth == "exact" else _SOURCE_FIELDS
+        a = storage.read_shard(self.source.path / rec["file"], sha256=source_sha256, fields=fields,
                                redo_hint="the source dataset changed while patterns were built; rerun")
         if a["index"].tolist() != list(range(start, stop)):
             raise storage.CorruptShardError(f"source shard {rec['file']} does not hold samples [{start}, {stop})")
@@ -135,11 +150,13 @@ class _ShardBuilder:
                 if j == 0 or a["sequence"][j] != sequence:  # the skin model adapts within a sequence only
                     self.frontend.reset()
                 sequence = a["sequence"][j]
-                pattern, box = self._detector_pattern(a["left"][j], a["right"][j])
+                exact = a["depth"][j] if self.depth == "exact" else None
+                pattern, box = self._detector_pattern(a["left"][j], a["right"][j], exact)
             else:
                 window = a["window"][j] if "window" in a else None
                 left, right = (window_pixels(a[k][j], window) for k in ("left", "right"))
-                pattern, box = self._truth_pattern(left, right, a["head_box"][j], int(a["index"][j]))
+                exact = window_pixels(a["depth"][j], window) if self.depth == "exact" else None
+                pattern, box = self._truth_pattern(left, right, a["head_box"][j], int(a["index"][j]), exact)
             if pattern is not None:
                 patterns[j], boxes[j], detected[j] = pattern, box, True
             if on_sample is not None:
@@ -226,7 +243,8 @@ def _open_source(source: str | os.PathLike):
 
 def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: str = "truth",
                    stereo=None, detector: str = "disparity", box_errors=None, anchor: str = DEFAULT_ANCHOR,
-                   workers: int = 1, progress: bool = True, preview: bool = True) -> dict[str, Any]:
+                   depth: str = "stereo", workers: int = 1, progress: bool = True,
+                   preview: bool = True) -> dict[str, Any]:
     """Build (or resume building) the pattern dataset of a rendered dataset.
 
     Parameters
@@ -258,6 +276,10 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
         (the default, 0.10 m in front of the head's median depth) or ``percentile`` (the nose
         tip, as the paper has it), among others; recorded in the pattern layout, so that a
         model trained on the patterns makes its estimator use the same.
+    depth : {"stereo", "exact"}
+        The pattern's depth from the estimator's stereo (the default), or the renderer's
+        exact depth in the same crop (:data:`DEPTHS`; recorded in the settings). The
+        estimator only ever has stereo: exact-depth patterns measure what stereo costs.
     workers : int
         Processes building shards in parallel; the shards are the same for any number.
         More than one starts processes with ``spawn``: a calling script needs the
@@ -290,8 +312,12 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
     if out.resolve() == src.path.resolve():
         raise ValueError(f"the pattern folder {out} is the source dataset itself; choose another --out")
     _check_windows(src, crop, stereo)
+    if depth not in DEPTHS:
+        raise ValueError(f"unknown depth source {depth!r}; choose one of {', '.join(DEPTHS)}")
     settings = {"crop": crop, "detector": detector if crop == "detector" else None, "stereo": stereo.to_dict(),
                 "pattern": pattern_layout(anchor)}
+    if depth != "stereo":  # absent for stereo: the settings of sets made before the choice
+        settings["depth"] = depth
     if crop == "jitter":
         from stereohead.patterns.box_errors import BoxErrors, load_box_errors
 
@@ -307,7 +333,8 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
     stats: dict[str, Any] = {"path": str(out), "written": 0, "skipped": len(src) - todo, "seconds": 0.0}
     bar = tqdm(total=len(src), initial=len(src) - todo, unit="pair", desc="patterns", disable=not progress,
                dynamic_ncols=True, file=sys.stderr)
-    args = (str(src.path), str(out), crop, stereo.to_dict(), settings["detector"], settings.get("box_errors"), anchor)
+    args = (str(src.path), str(out), crop, stereo.to_dict(), settings["detector"], settings.get("box_errors"), anchor,
+            depth)
     t0 = time.perf_counter()
 
     def record(info: dict, counted: bool) -> None:

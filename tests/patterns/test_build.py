@@ -348,6 +348,29 @@ def test_the_papers_nose_tip_anchor_is_chosen_recorded_and_followed(source, refe
     assert model_pattern_anchor(model.metadata) == "percentile"
 
 
+def test_exact_depth_patterns_use_the_renderers_depth_in_the_same_crop(source, reference, tmp_path):
+    out = tmp_path / "exact"
+    build(source, out, depth="exact")
+    exact, stereo, src = open_patterns(out), open_patterns(reference), open_dataset(source)
+    assert exact.manifest["settings"]["depth"] == "exact" and "depth" not in stereo.manifest["settings"]
+    for i in range(N):
+        e, s = exact[i], src[i]
+        if not e.detected:
+            continue
+        want = extract_pattern(s.left, s.depth, s.head_box)  # the stored depth, the true box
+        np.testing.assert_allclose(e.pattern, want, atol=1e-6)
+        assert not np.array_equal(e.pattern[0], stereo[i].pattern[0])
+    det = tmp_path / "exact-det"
+    build(source, det, crop="detector", depth="exact")
+    for i in range(N):
+        p = open_patterns(det)[i]
+        if p.detected:  # the detector's box, the true depth
+            np.testing.assert_allclose(p.pattern, extract_pattern(src[i].left, src[i].depth, p.box), atol=1e-6)
+    with pytest.raises(ValueError, match="exact"):
+        build(source, tmp_path / "bad", depth="lidar")
+    assert not (tmp_path / "bad").exists()
+
+
 def test_bad_arguments_are_named(source, reference, tmp_path):
     with pytest.raises(FileNotFoundError, match="missing"):
         build(tmp_path / "missing", tmp_path / "out")
