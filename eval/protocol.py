@@ -172,8 +172,9 @@ def plot_poses(stats: dict, out_png: Path, title: str) -> Path:
 def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0,
                  recipes: tuple[str, ...] = ("paper",), inputs: tuple[str, ...] = ("gray", "depth", "depth+gray"),
                  anchor: str | None = None, detector: str | None = None, render: dict | None = None,
-                 train: dict | None = None, store_dir: str | os.PathLike | None = None, progress: bool = True,
-                 workers: int = 1, say=print) -> dict:
+                 train: dict | None = None, depth: str = "stereo", scoring: str = "estimator",
+                 store_dir: str | os.PathLike | None = None, progress: bool = True, workers: int = 1,
+                 say=print) -> dict:
     """Render, train and score one of :data:`PROTOCOLS`; writes ``DIR/results/NAME.json`` and the tables.
 
     Parameters
@@ -198,6 +199,11 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
         Render settings that differ from the protocol's (``resolution``, ``spp``, ...).
     train : dict, optional
         Training settings on top of each recipe's (TrainConfig fields, e.g. ``{"standardize": False}``).
+    depth : {"stereo", "exact"}
+        The patterns' depth; ``exact`` (the renderer's) needs ``scoring="patterns"``.
+    scoring : {"estimator", "patterns"}
+        The full estimator on the test frames (the protocol's), or the model on the test
+        frames' own patterns (the same crops as training; what exact depth can be scored on).
     store_dir : path-like, optional
         The store (default ``out_dir/store``); share it with sweeps or other protocol folders.
     """
@@ -216,6 +222,12 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
         if k not in KINDS:
             raise ValueError(f"unknown input kind {k!r}; choose one of {', '.join(KINDS)}")
     anchor = check_anchor(anchor or DEFAULT_ANCHOR)
+    if scoring not in ("estimator", "patterns"):
+        raise ValueError(f"unknown scoring {scoring!r}; choose estimator or patterns")
+    if depth not in ("stereo", "exact"):
+        raise ValueError(f"unknown depth source {depth!r}; choose stereo or exact")
+    if depth == "exact" and scoring == "estimator":
+        raise ValueError("the estimator only has stereo depth: exact-depth patterns need scoring on patterns")
     detector = detector or DEFAULT_DETECTOR
     if detector not in DETECTORS:
         raise ValueError(f"unknown detector {detector!r}; choose one of {', '.join(DETECTORS)}")
@@ -231,7 +243,7 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
     store = Store(Path(store_dir) if store_dir is not None else out / "store", progress=progress, workers=workers)
     start = time.perf_counter()
     sets = {key: store.dataset(config) for key, config in configs.items()}
-    patterns = {key: store.patterns(path, crop="detector", anchor=anchor, detector=detector)
+    patterns = {key: store.patterns(path, crop="detector", anchor=anchor, detector=detector, depth=depth)
                 for key, path in sets.items()}
     stats = pose_statistics(list(sets.values()))
     plot_poses(stats, out / f"poses-{collection.name}.png",
@@ -242,6 +254,8 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
         return store.model([patterns[k] for k in keys], config, split)
 
     def score(model_dir, keys, split=None):
+        if scoring == "patterns":
+            return _pool([store.pattern_score(patterns[k], model_dir, split=split) for k in keys])
         return _pool([store.score(sets[k], model_dir, split=split, detector=detector) for k in keys])
 
     tests = ("multi-user", "new-user") if test == "both" else (test,)
@@ -279,7 +293,8 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
     doc = {"format": "stereohead-protocol", "format_version": 1, "protocol": name, "title": title,
            "collection": {**collection.__dict__, "lighting": list(collection.lighting),
                           "frames_per_sequence": collection.frames_per_sequence(fraction)},
-           "fraction": fraction, "anchor": anchor, "detector": detector, "render": dict(render or {}),
+           "fraction": fraction, "anchor": anchor, "detector": detector, "depth": depth, "scoring": scoring,
+           "render": dict(render or {}),
            "train": dict(train or {}), "recipes": list(recipes),
            "inputs": list(inputs),
            "results": results, "poses": stats,
@@ -311,6 +326,9 @@ def format_tables(docs: list[dict]) -> str:
             paper = PAPER[(c["name"], test)]
             recipes = list(by_recipe)
             changes = [f"detector {doc['detector']}"] if doc.get("detector", "disparity") != "disparity" else []
+            changes += [f"{doc['depth']} depth"] if doc.get("depth", "stereo") != "stereo" else []
+            changes += ["scored on the test frames' patterns, not the estimator"] if doc.get(
+                "scoring", "estimator") != "estimator" else []
             changes += [f"{k} {v}" for k, v in {**doc.get("render", {}), **doc.get("train", {})}.items()]
             lines += [f"### {c['name']}: {test} ({paper['source']})", "",
                       f"{c['people']} people, {c['frames_per_sequence']} frames a sequence "

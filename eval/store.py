@@ -321,8 +321,7 @@ class Store:
         from stereohead.frontend.detect import DEFAULT_DETECTOR
         from stereohead.runtime.estimator import Estimator
 
-        model_key = None if model_dir is None else content_key(
-            {"model": Path(model_dir).name, "metadata": (Path(model_dir) / "model.json").read_text()})
+        model_key = None if model_dir is None else _model_key(model_dir)
         request = {"dataset": self.dataset_key(dataset), "model": model_key, "method": method,
                    "filter": bool(filter), "version": SCORE_VERSION}
         if split is not None:
@@ -349,6 +348,44 @@ class Store:
         self._record(Step("score", key, str(path), False, time.perf_counter() - start))
         return json.loads(path.read_text())
 
+    def pattern_score(self, pattern_dir: str | os.PathLike, model_dir: str | os.PathLike, *,
+                      split: FrameSplit | None = None) -> dict:
+        """A model's figures on a pattern set's own crops, without the estimator (e.g. exact-depth patterns).
+
+        The same keys as :meth:`score`: ``pan_mae`` ... over the patterns with a head,
+        ``drr10`` and ``drr20`` over all frames (a frame without a head is a miss),
+        ``detection_rate`` the share with a head, ``n_frames`` and ``n_answered``.
+        """
+        from stereohead.data.patterns import open_patterns
+        from stereohead.eval.metrics import angle_errors
+        from stereohead.model.loading import load_model
+
+        request = {"patterns": Path(pattern_dir).name, "model": _model_key(model_dir), "version": SCORE_VERSION}
+        if split is not None:
+            request["split"] = split.to_dict()
+        key = content_key(request)
+        path = self.root / "scores" / f"{key}.json"
+        if path.is_file():
+            self._record(Step("score", key, str(path), True))
+            return json.loads(path.read_text())
+        start = time.perf_counter()
+        model = load_model(model_dir)
+        ds = open_patterns(pattern_dir, kind=model.inputs)
+        a = ds.arrays()
+        keep = np.ones(len(a["patterns"]), bool) if split is None else np.isin(
+            a["source_index"], split.indices(len(ds), "test"))
+        found = a["detected"][keep]
+        errors = angle_errors(model.predict(a["patterns"][keep][found]), a["pose"][keep][found].astype(np.float64))
+        n = int(keep.sum())
+        result = {"n_frames": n, "n_answered": int(found.sum()),
+                  "detection_rate": float(found.mean()) if n else None,
+                  **{f"{angle}_mae": float(np.mean(np.abs(errors[:, k]))) if len(errors) else None
+                     for k, angle in enumerate(("pan", "tilt", "roll"))},
+                  **{f"drr{t}": float(np.sum(np.abs(errors[:, 0]) < t) / n) if n else None for t in (10, 20)}}
+        _write_json(path, result)
+        self._record(Step("score", key, str(path), False, time.perf_counter() - start))
+        return result
+
     # ------------------------------------------------------------------ summaries
 
     def run_cost(self) -> dict:
@@ -364,6 +401,11 @@ class Store:
             row["seconds"] += s.seconds
             row["renders"] += s.renders
         return out
+
+
+def _model_key(model_dir: str | os.PathLike) -> str:
+    """A model folder's key: its name and its model.json (which records its training)."""
+    return content_key({"model": Path(model_dir).name, "metadata": (Path(model_dir) / "model.json").read_text()})
 
 
 def _split_pattern_sets(pattern_dirs, kind: str, split: FrameSplit) -> tuple[dict, list[dict]]:

@@ -93,6 +93,11 @@ def _add_protocol(sub) -> None:
     p.add_argument("--detector", default=None,
                    help="head detector of the training crops and the estimator: disparity (the default) or skin "
                         "(the face's skin blob, as the paper's system found heads)")
+    p.add_argument("--depth", default="stereo", choices=("stereo", "exact"),
+                   help="the patterns' depth: stereo (the default) or exact (the renderer's; needs --scoring patterns)")
+    p.add_argument("--scoring", default="estimator", choices=("estimator", "patterns"),
+                   help="score the full estimator on the test frames (the default), or the model on the test "
+                        "frames' own patterns")
     p.add_argument("--render", action="append", default=[], metavar="KEY=VALUE",
                    help="a render setting other than the protocol's, e.g. resolution=320x240 or spp=64 (repeatable)")
     p.add_argument("--train", action="append", default=[], metavar="KEY=VALUE",
@@ -136,7 +141,8 @@ def _cmd_protocol(args) -> int:
     if args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
     doc = run_protocol(args.name, args.out, fraction=args.fraction, render=_settings(args.render, "--render"),
-                       train=_settings(args.train, "--train"), detector=args.detector,
+                       train=_settings(args.train, "--train"), detector=args.detector, depth=args.depth,
+                       scoring=args.scoring,
                        recipes=tuple(r for r in args.recipe.split(",") if r),
                        inputs=tuple(k for k in args.inputs.split(",") if k), anchor=args.anchor,
                        store_dir=args.store, progress=not args.quiet, workers=args.workers)

@@ -73,6 +73,17 @@ def test_robot_protocol_holds_out_people_and_frames_and_reuses_its_work(tmp_path
     assert again["results"] == doc["results"]
     assert all(s["built"] == 0 for s in again["cost"]["this_run"].values())
 
+    # the renderer's exact depth behind the same crops, scored on the test frames' patterns
+    exact = run_protocol("robot", tmp_path / "exact", fraction=0.01, inputs=("gray",), render=TINY,
+                         depth="exact", scoring="patterns", store_dir=tmp_path / "store", progress=False,
+                         say=lambda line: None)
+    assert exact["cost"]["this_run"]["render"]["built"] == 0  # the same renders
+    e = exact["results"]["multi-user"]["paper"]["gray"]
+    assert e["n"] == 12 and 0 <= e["detection_rate"] <= 1 and e["drr10"] <= e["detection_rate"]
+    assert "exact depth" in (tmp_path / "exact" / "tables.md").read_text()
+    with pytest.raises(ValueError, match="stereo"):
+        run_protocol("robot", tmp_path / "x", depth="exact")
+
 
 def test_bad_protocol_arguments_are_one_line(tmp_path):
     for kwargs, word in (({"fraction": 0}, "fraction"), ({"recipes": ("cnn",)}, "recipe"),
