@@ -328,11 +328,9 @@ class Store:
             request["split"] = split.to_dict()
         if detector not in (None, DEFAULT_DETECTOR):
             request["detector"] = detector
-        key = content_key(request)
-        path = self.root / "scores" / f"{key}.json"
-        if path.is_file():
-            self._record(Step("score", key, str(path), True))
-            return json.loads(path.read_text())
+        key, path, cached = self._cached_score(request)
+        if cached is not None:
+            return cached
         start = time.perf_counter()
         messages: list[str] = []
         ds = open_dataset(dataset)
@@ -347,6 +345,15 @@ class Store:
         _write_json(path, _finite(storage.canonical(result)))
         self._record(Step("score", key, str(path), False, time.perf_counter() - start))
         return json.loads(path.read_text())
+
+    def _cached_score(self, request: dict) -> tuple[str, Path, dict | None]:
+        """The key and file of a score, and the score when the store holds it (recorded as reused)."""
+        key = content_key(request)
+        path = self.root / "scores" / f"{key}.json"
+        if not path.is_file():
+            return key, path, None
+        self._record(Step("score", key, str(path), True))
+        return key, path, json.loads(path.read_text())
 
     def pattern_score(self, pattern_dir: str | os.PathLike, model_dir: str | os.PathLike, *,
                       split: FrameSplit | None = None) -> dict:
@@ -363,11 +370,9 @@ class Store:
         request = {"patterns": Path(pattern_dir).name, "model": _model_key(model_dir), "version": SCORE_VERSION}
         if split is not None:
             request["split"] = split.to_dict()
-        key = content_key(request)
-        path = self.root / "scores" / f"{key}.json"
-        if path.is_file():
-            self._record(Step("score", key, str(path), True))
-            return json.loads(path.read_text())
+        key, path, cached = self._cached_score(request)
+        if cached is not None:
+            return cached
         start = time.perf_counter()
         model = load_model(model_dir)
         ds = open_patterns(pattern_dir, kind=model.inputs)
