@@ -361,10 +361,14 @@ class Store:
 
         The same keys as :meth:`score`: ``pan_mae`` ... over the patterns with a head,
         ``drr10`` and ``drr20`` over all frames (a frame without a head is a miss),
-        ``detection_rate`` the share with a head, ``n_frames`` and ``n_answered``.
+        ``detection_rate`` the share whose crop is on the true head (IoU >= 0.5, as the
+        estimator's), ``n_frames`` and ``n_answered``.
         """
         from stereohead.data.patterns import open_patterns
+        from stereohead.data.renders import open_dataset
+        from stereohead.eval.frames import IOU_FOUND
         from stereohead.eval.metrics import angle_errors
+        from stereohead.frontend.detect.base import box_iou
         from stereohead.model.loading import load_model
 
         request = {"patterns": Path(pattern_dir).name, "model": _model_key(model_dir), "version": SCORE_VERSION}
@@ -382,8 +386,11 @@ class Store:
         found = a["detected"][keep]
         errors = angle_errors(model.predict(a["patterns"][keep][found]), a["pose"][keep][found].astype(np.float64))
         n = int(keep.sum())
+        source = open_dataset(ds.source["path"])
+        on_head = [box_iou(box, source[int(i)].head_box) >= IOU_FOUND
+                   for box, i, f in zip(a["box"][keep], a["source_index"][keep], found) if f]
         result = {"n_frames": n, "n_answered": int(found.sum()),
-                  "detection_rate": float(found.mean()) if n else None,
+                  "detection_rate": float(np.sum(on_head) / n) if n else None,
                   **{f"{angle}_mae": float(np.mean(np.abs(errors[:, k]))) if len(errors) else None
                      for k, angle in enumerate(("pan", "tilt", "roll"))},
                   **{f"drr{t}": float(np.sum(np.abs(errors[:, 0]) < t) / n) if n else None for t in (10, 20)}}

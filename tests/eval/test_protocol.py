@@ -79,7 +79,7 @@ def test_robot_protocol_holds_out_people_and_frames_and_reuses_its_work(tmp_path
                          say=lambda line: None)
     assert exact["cost"]["this_run"]["render"]["built"] == 0  # the same renders
     e = exact["results"]["multi-user"]["paper"]["gray"]
-    assert e["n"] == 12 and 0 <= e["detection_rate"] <= 1 and e["drr10"] <= e["detection_rate"]
+    assert e["n"] == 12 and 0 <= e["detection_rate"] <= 1 and e["drr10"] <= e["n_answered"] / e["n"]
     assert "exact depth" in (tmp_path / "exact" / "tables.md").read_text()
     with pytest.raises(ValueError, match="stereo"):
         run_protocol("robot", tmp_path / "x", depth="exact")

@@ -1,0 +1,93 @@
+r"""What keeps the paper's perceptrons from the paper's figures on renders: one factor at a time.
+
+Usage::
+
+    python benchmarks/perceptron_gap.py --out G --store S --fraction 0.1
+    python benchmarks/perceptron_gap.py --out G --store S --fraction 0.1 --factors baseline,anchor,exact-depth
+
+Each factor is the Portrait View new-user protocol (``stereohead protocol new-user``) with
+the paper's perceptrons and one setting changed from the baseline; the table gives each
+one's new-user error beside the baseline's and the paper's (depth+gray 7.5 / 6.7 deg):
+
+* ``baseline``: the protocol as it is (sequences, 640x480, disparity-detector crops of the
+  whole head, stereo depth, 16 spp, standardised inputs, the median depth anchor);
+* ``uniform-poses``: uniform random poses instead of looking around (``sampler=random``);
+* ``320x240``: half the resolution;
+* ``face-crop``: the skin detector's face blob instead of the whole head with hair;
+* ``exact-depth``: the renderer's depth behind the same crops (scored on the patterns, so
+  its row is compared with ``baseline-patterns``, the baseline scored the same way);
+* ``spp64``: four times the samples per pixel (less render noise);
+* ``plain-inputs``: the paper's plain [0, 1] inputs (no standardisation);
+* ``nose-anchor``: depth 1 at the nose tip (the paper's anchor).
+
+Every run goes through one store, so the factors share their renders and patterns where
+their settings agree. Written: ``OUT/factors.md``, ``OUT/factors.json`` and each factor's
+protocol folder ``OUT/FACTOR/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from stereohead.eval.paper import PAPER
+from stereohead.eval.protocol import run_protocol
+
+#: factor -> run_protocol keywords that change it (on top of the baseline's).
+FACTORS = {
+    "baseline": {},
+    "baseline-patterns": {"scoring": "patterns"},
+    "uniform-poses": {"render": {"sampler": "random"}},
+    "320x240": {"render": {"resolution": "320x240"}},
+    "face-crop": {"detector": "skin"},
+    "exact-depth": {"depth": "exact", "scoring": "patterns"},
+    "spp64": {"render": {"spp": 64}},
+    "plain-inputs": {"train": {"standardize": False}},
+    "nose-anchor": {"anchor": "percentile"},
+}
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--store", required=True)
+    ap.add_argument("--fraction", type=float, default=1.0)
+    ap.add_argument("--factors", default=",".join(FACTORS))
+    ap.add_argument("--inputs", default="depth+gray")
+    ap.add_argument("--render", action="append", default=[], metavar="KEY=VALUE",
+                    help="render settings under every factor (e.g. a tiny smoke run)")
+    args = ap.parse_args(argv)
+    base_render = dict(item.split("=", 1) for item in args.render)
+    base_render = {k: int(v) if v.isdigit() else v for k, v in base_render.items()}
+    inputs = tuple(args.inputs.split(","))
+    out = Path(args.out)
+    rows = {}
+    for factor in args.factors.split(","):
+        if factor not in FACTORS:
+            raise SystemExit(f"unknown factor {factor!r}; choose from {', '.join(FACTORS)}")
+        change = dict(FACTORS[factor])
+        change["render"] = {**base_render, **change.get("render", {})}
+        doc = run_protocol("new-user", out / factor, fraction=args.fraction, inputs=inputs, store_dir=args.store,
+                           progress=False, say=lambda line: None, **change)
+        rows[factor] = {kind: {k: f[k] for k in ("pan_mae", "tilt_mae", "drr10", "drr20", "detection_rate")}
+                        for kind, f in doc["results"]["new-user"]["paper"].items()}
+        rows[factor]["seconds"] = doc["cost"]["this_run_seconds"]
+        print(factor, json.dumps(rows[factor]), flush=True)
+    paper = PAPER[("portrait", "new-user")]
+    lines = [f"New-user Portrait View, the paper's perceptrons, fraction {args.fraction:g}: pan / tilt MAE (deg), "
+             "pan within 10 deg, heads found", "",
+             "| factor | " + " | ".join(inputs) + " |", "|---|" + "---|" * len(inputs)]
+    for factor, r in rows.items():
+        lines.append(f"| {factor} | " + " | ".join(
+            f"{r[k]['pan_mae']:.1f} / {r[k]['tilt_mae']:.1f}; {100 * r[k]['drr10']:.0f} %; "
+            f"{100 * r[k]['detection_rate']:.0f} %" for k in inputs) + " |")
+    lines.append("| paper | " + " | ".join(f"{paper[k][0]} / {paper[k][1]}" for k in inputs) + " |")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "factors.md").write_text("\n".join(lines) + "\n")
+    (out / "factors.json").write_text(json.dumps(rows, indent=1) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
