@@ -24,7 +24,9 @@ for the training sets only (e.g. ``window = "head"``: test sets are always full
 frames, as the estimator sees them); an ``[axes]`` table of render settings with
 lists of alternatives (``resolution = ["320x240", "640x480"]``), each a grid
 axis; and named recipes as sub-tables ``[train.NAME]`` (the flat ``[train]`` keys
-are common to all), each a grid axis too.
+are common to all), each a grid axis too. A ``[models]`` table of ``name = "MODEL_DIR"``
+(``"recommended"``: the shipped model) scores models as they are, beside the trained ones,
+on the same test cells.
 
 Every cell renders what it needs, builds the patterns, trains, and runs the full
 estimator (its own disparity, detection and crops) on the unseen people. What it
@@ -63,7 +65,9 @@ PRESET_DIR = Path(__file__).with_name("sweeps")
 _SWEEP_RENDER_KEYS = ("lighting", "lux", "n", "identities", "seed", "out")
 _SWEEP_KEYS = ("description", "train_lighting", "test_lighting", "test_lux", "inputs", "n_train", "n_test",
                "train_identities", "test_identities", "train_lux", "crops", "seed", "filter")
-_TABLES = ("sweep", "render", "train_render", "train", "axes")
+_TABLES = ("sweep", "render", "train_render", "train", "axes", "models")
+#: A ``[models]`` entry that names the model shipped with the package.
+RECOMMENDED = "recommended"
 
 
 def _span(value, name: str) -> tuple[int, int]:
@@ -144,6 +148,7 @@ class SweepConfig:
     train_render: dict = field(default_factory=dict)
     axes: dict = field(default_factory=dict)
     recipes: dict = field(default_factory=lambda: {"default": {}})
+    models: dict = field(default_factory=dict)
     source: str = ""
 
     @classmethod
@@ -156,15 +161,20 @@ class SweepConfig:
         bad = sorted(set(sweep) - set(_SWEEP_KEYS))
         if bad:
             raise ValueError(f"unknown [sweep] key(s) {', '.join(bad)}; known: {', '.join(_SWEEP_KEYS)}")
+        models = data.get("models", {})
+        if not isinstance(models, dict) or not all(isinstance(v, str) and v for v in models.values()):
+            raise ValueError('[models] must be a table of name = "MODEL_DIR" (or "recommended")')
         for key in ("train_lighting", "test_lighting", "test_lux", "inputs"):
-            if key not in sweep and not (key == "train_lighting" and _only_cog(sweep.get("inputs"))):
+            trains_nothing = _only_cog(sweep.get("inputs")) or (models and not sweep.get("inputs"))
+            if key not in sweep and not (key in ("train_lighting", "inputs") and trains_nothing):
                 raise ValueError(f"[sweep] needs {key}")
         entries = []
         for entry in sweep.get("train_lighting", []):
             entries.append(_strings(entry, "train_lighting entry"))
         values = {
             "train_lighting": tuple(entries), "test_lighting": _strings(sweep["test_lighting"], "test_lighting"),
-            "test_lux": _numbers(sweep["test_lux"], "test_lux"), "inputs": _strings(sweep["inputs"], "inputs"),
+            "test_lux": _numbers(sweep["test_lux"], "test_lux"),
+            "inputs": _strings(sweep["inputs"], "inputs") if "inputs" in sweep else (), "models": dict(models),
         }
         for key in ("n_train", "n_test"):
             if key in sweep:
@@ -226,28 +236,49 @@ class SweepConfig:
         if nets and a[0] < b[1] and b[0] < a[1]:
             raise ValueError(f"test_identities {b[0]}:{b[1]} overlap train_identities {a[0]}:{a[1]}: "
                              "the test must be of people the nets never saw")
+        for name in self.models:
+            seen = set(self.model_metadata(name)["training"].get("train_identities", []))
+            if seen & set(range(*b)):
+                raise ValueError(f"model {name} was trained on some of test_identities {b[0]}:{b[1]}: "
+                                 "the test must be of people it never saw")
         for crop in self.crops:
             if crop not in ("truth", "detector", "jitter"):
                 raise ValueError(f"unknown crop {crop!r}; choose from truth, detector, jitter")
         for cell in self.cells():  # every set's render settings and every recipe parse
-            if cell.inputs != COG:
+            if cell.trains:
                 cell.train_config()
                 cell.train_render_config()
             for light, lux in itertools.product(self.test_lighting, self.test_lux):
                 cell.test_render_config(light, lux)
+
+    def model_dir(self, name: str) -> Path:
+        """The folder of the given model ``name`` (``[models]``; ``"recommended"``: the shipped one)."""
+        from stereohead.runtime.estimator import resolve_model_dir
+
+        given = self.models[name]
+        folder = resolve_model_dir(None if given == RECOMMENDED else given)
+        if not (folder / "model.json").is_file():
+            raise FileNotFoundError(f"[models] {name}: no model folder {folder}")
+        return folder
+
+    def model_metadata(self, name: str) -> dict:
+        """The ``model.json`` of the given model ``name``."""
+        return json.loads((self.model_dir(name) / "model.json").read_text())
 
     def axis_columns(self) -> tuple[str, ...]:
         """The settings columns beyond :data:`RESULT_COLUMNS`: ``recipe`` when there are several, then the axes."""
         return (("recipe",) if len(self.recipes) > 1 else ()) + tuple(self.axes)
 
     def cells(self) -> list["SweepCell"]:
-        """One cell per model (training light x recipe x axes x net input), then one per axes for ``cog``."""
+        """One cell per model (training light x recipe x axes x net input), then the given models, then ``cog``."""
         combos = [dict(zip(self.axes, values)) for values in itertools.product(*self.axes.values())]
         out = []
         for axes in combos:
             for entry, recipe, kind in itertools.product(self.train_lighting, self.recipes,
                                                          [k for k in self.inputs if k != COG]):
                 out.append(SweepCell(self, kind, entry, recipe, axes))
+            for name in self.models:  # scored as they are, on the same test cells
+                out.append(SweepCell(self, self.model_metadata(name)["inputs"]["kind"], (), "", axes, name))
             if COG in self.inputs:
                 out.append(SweepCell(self, COG, (), "", axes))
         return out
@@ -279,6 +310,12 @@ class SweepCell:
     train_lighting: tuple[str, ...]
     recipe: str
     axes: dict
+    model: str = ""  # a [models] name: scored as it is, not trained
+
+    @property
+    def trains(self) -> bool:
+        """Whether the cell trains its model (not ``cog``, not a given model)."""
+        return self.inputs != COG and not self.model
 
     def _render(self, **settings):
         from stereohead.render.config import load_config
@@ -303,8 +340,8 @@ class SweepCell:
 
     def columns(self, lighting: str, lux: float) -> dict:
         """The settings columns of this cell's row under one test light and lux."""
-        row = {"train_lighting": lighting_label(self.train_lighting), "test_lighting": lighting, "test_lux": lux,
-               "inputs": self.inputs}
+        trained = f"model {self.model}" if self.model else lighting_label(self.train_lighting)
+        row = {"train_lighting": trained, "test_lighting": lighting, "test_lux": lux, "inputs": self.inputs}
         if len(self.sweep.recipes) > 1:
             row["recipe"] = self.recipe
         for key, value in self.axes.items():
@@ -344,7 +381,7 @@ def plan_sweep(config: SweepConfig) -> dict:
     """What the sweep builds at most (before reuse): distinct sets, renders, trainings, result rows."""
     train_sets, test_sets, models = set(), set(), 0
     for cell in config.cells():
-        if cell.inputs != COG:
+        if cell.trains:
             train_sets.add(json.dumps(storage.canonical(cell.train_render_config().settings()), sort_keys=True))
             models += 1
         for light, lux in itertools.product(config.test_lighting, config.test_lux):
@@ -430,8 +467,8 @@ def run_sweep(config: SweepConfig, out_dir: str | os.PathLike, store_dir: str | 
 
     for cell in config.cells():
         before = len(store.steps)
-        model_dir = None
-        if cell.inputs != COG:
+        model_dir = config.model_dir(cell.model) if cell.model else None
+        if cell.trains:
             train_set = store.dataset(cell.train_render_config())
             pattern_dirs = [store.patterns(train_set, crop) for crop in config.crops]
             model_dir = store.model(pattern_dirs, cell.train_config())

@@ -231,3 +231,18 @@ def test_the_command_lists_presets_and_refuses_a_bad_file_in_one_line(tmp_path, 
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "overlap" in err and "bad.toml" in err
     assert not (tmp_path / "out").exists()
+
+
+def test_given_models_are_scored_beside_and_never_on_their_own_people(tmp_path, mi, model_dir):
+    data = {"sweep": {"test_lighting": ["daylight"], "test_lux": [230], "n_test": 2, "test_identities": "80:82"},
+            "render": TINY["render"], "models": {"mine": str(model_dir)}}
+    config = SweepConfig.from_dict(data)
+    assert plan_sweep(config)["trainings"] == 0 and plan_sweep(config)["training_sets"] == 0
+    doc = run_sweep(config, tmp_path / "out", progress=False, plots=False, say=lambda line: None)
+    (row,) = doc["rows"]
+    assert row["train_lighting"] == "model mine" and row["inputs"] == "depth+gray" and row["n"] == 2
+    assert doc["cost"]["this_run"]["steps"].get("train") is None  # nothing trained
+    with pytest.raises(ValueError, match="never saw"):
+        SweepConfig.from_dict({**data, "sweep": {**data["sweep"], "test_identities": "0:4"}})
+    with pytest.raises(FileNotFoundError, match="nowhere"):
+        SweepConfig.from_dict({**data, "models": {"x": str(tmp_path / "nowhere")}})
