@@ -496,7 +496,8 @@ def _describe(row: dict) -> str:
     def num(v, fmt):
         return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
 
-    extra = "".join(f" {k}={row[k]}" for k in row if k not in (*RESULT_COLUMNS, *METRIC_COLUMNS, "n_answered"))
+    extra = "".join(f" {k}={row[k]}" for k in row
+                    if k not in (*RESULT_COLUMNS, *METRIC_COLUMNS, "n_answered") and row[k] != "")
     return (f"{row['inputs']:<11} trained {row['train_lighting'] or '-':<10} tested {row['test_lighting']:<10} "
             f"{row['test_lux']:>5g} lux{extra}: pan {num(row['pan_mae'], '.2f')} tilt {num(row['tilt_mae'], '.2f')} "
             f"deg, pan<10 {num(row['drr10'], '.1%')}, found {num(row['detection_rate'], '.1%')} (n {row['n']})")
