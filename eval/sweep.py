@@ -44,7 +44,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 
 if sys.version_info >= (3, 11):
@@ -401,6 +401,20 @@ def _row(cell: SweepCell, lighting: str, lux: float, score: dict) -> dict:
     return row
 
 
+def _definition(sweep: dict) -> dict:
+    """What makes two sweeps the same: their settings, with each recipe as the TrainConfig it names."""
+    defaults = {f.name: f.default_factory() if f.default_factory is not MISSING else f.default
+                for f in fields(SweepConfig) if f.default is not MISSING or f.default_factory is not MISSING}
+    sweep = {**storage.canonical(defaults), **sweep}  # keys added since a results file was written
+    out = {k: v for k, v in sweep.items() if k not in ("name", "source", "description", "recipes")}
+    try:
+        out["recipes"] = {name: {**train_config_from(options, "gray").to_dict(), "inputs": None}
+                          for name, options in sweep.get("recipes", {}).items()}
+    except ValueError:  # a recipe this version cannot read: compare it as written
+        out["recipes"] = sweep.get("recipes")
+    return out
+
+
 def _check_out(out_dir: Path, config: SweepConfig) -> None:
     results = out_dir / "results.json"
     if not results.is_file():
@@ -409,9 +423,7 @@ def _check_out(out_dir: Path, config: SweepConfig) -> None:
         old = json.loads(results.read_text())["sweep"]
     except (OSError, ValueError, KeyError):
         raise ValueError(f"{results} exists but is not a sweep's results; choose another --out") from None
-    mine = config.to_dict()
-    same = ("name", "source", "description")
-    if {k: v for k, v in old.items() if k not in same} != {k: v for k, v in mine.items() if k not in same}:
+    if _definition(old) != _definition(config.to_dict()):
         raise ValueError(f"{out_dir} holds the results of another sweep ({old.get('name')}, other settings); "
                          "choose another --out")
 

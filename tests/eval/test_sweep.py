@@ -246,3 +246,17 @@ def test_given_models_are_scored_beside_and_never_on_their_own_people(tmp_path, 
         SweepConfig.from_dict({**data, "sweep": {**data["sweep"], "test_identities": "0:4"}})
     with pytest.raises(FileNotFoundError, match="nowhere"):
         SweepConfig.from_dict({**data, "models": {"x": str(tmp_path / "nowhere")}})
+
+
+def test_a_recipe_spelled_another_way_is_the_same_sweep(tmp_path):
+    from stereohead.eval.sweep import _check_out
+
+    spelled = _config()
+    named = SweepConfig.from_dict({**TINY, "train": {"recipe": "paper", "epochs": 2, "hidden": 8,
+                                                      "val-identities": 0}}, name="tiny")
+    doc = {"sweep": {k: v for k, v in spelled.to_dict().items() if k != "models"}}  # written before [models]
+    (tmp_path / "results.json").write_text(json.dumps(doc))
+    _check_out(tmp_path, named)  # the same TrainConfig: the same sweep
+    other = SweepConfig.from_dict({**TINY, "train": {"epochs": 3, "hidden": 8, "val-identities": 0}}, name="tiny")
+    with pytest.raises(ValueError, match="another sweep"):
+        _check_out(tmp_path, other)
