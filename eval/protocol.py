@@ -41,6 +41,7 @@ import numpy as np
 from stereohead.data import storage
 from stereohead.eval.paper import PAPER
 from stereohead.eval.store import FrameSplit, Store
+from stereohead.eval.sweep_results import pool_figures
 
 __all__ = ["Collection", "COLLECTIONS", "PROTOCOLS", "PAPER", "run_protocol", "pose_statistics",
            "write_tables", "format_tables"]
@@ -102,19 +103,6 @@ PROTOCOLS = {
 RECIPE_NAMES = {"paper": "perceptrons", "recommended": "CNN recipe"}
 #: Frames of every sequence held out for the multi-user tests.
 MULTI_USER_SPLIT = FrameSplit(test_share=0.2, seed=0)
-
-
-def _pool(scores: list[dict]) -> dict:
-    """Figures of several scored sets together (MAE over answered frames, rates over all frames)."""
-    n = sum(s["n_frames"] for s in scores)
-    answered = sum(s["n_answered"] for s in scores)
-    out = {"n": n, "n_answered": answered}
-    for key in ("pan_mae", "tilt_mae", "roll_mae"):
-        parts = [(s[key], s["n_answered"]) for s in scores if s.get(key) is not None and s["n_answered"]]
-        out[key] = sum(v * w for v, w in parts) / sum(w for _, w in parts) if parts else None
-    for key in ("drr10", "drr20", "detection_rate"):
-        out[key] = sum(s[key] * s["n_frames"] for s in scores if s.get(key) is not None) / n if n else None
-    return out
 
 
 def _fold_mean(folds: list[dict]) -> dict:
@@ -255,8 +243,10 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
 
     def score(model_dir, keys, split=None):
         if scoring == "patterns":
-            return _pool([store.pattern_score(patterns[k], model_dir, split=split) for k in keys])
-        return _pool([store.score(sets[k], model_dir, split=split, detector=detector) for k in keys])
+            scores = [store.pattern_score(patterns[k], model_dir, split=split) for k in keys]
+        else:
+            scores = [store.score(sets[k], model_dir, split=split, detector=detector) for k in keys]
+        return pool_figures(scores, frames="n_frames")
 
     tests = ("multi-user", "new-user") if test == "both" else (test,)
     results: dict = {}
@@ -282,14 +272,6 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
                 say(f"{collection.name} {t}, {recipe} {kind}: pan {_num(figures['pan_mae'])} / tilt "
                     f"{_num(figures['tilt_mae'])} deg, pan<10 {_pct(figures['drr10'])}, pan<20 "
                     f"{_pct(figures['drr20'])}, found {_pct(figures['detection_rate'])}")
-    built = {}
-    for s in store.steps:
-        c = store.build_cost(s.key)
-        row = built.setdefault(s.kind, {"keys": set(), "seconds": 0.0, "renders": 0})
-        if s.key not in row["keys"]:
-            row["keys"].add(s.key)
-            row["seconds"] += c["seconds"]
-            row["renders"] += c["renders"]
     doc = {"format": "stereohead-protocol", "format_version": 1, "protocol": name, "title": title,
            "collection": {**collection.__dict__, "lighting": list(collection.lighting),
                           "frames_per_sequence": collection.frames_per_sequence(fraction)},
@@ -299,8 +281,7 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
            "inputs": list(inputs),
            "results": results, "poses": stats,
            "cost": {"this_run_seconds": time.perf_counter() - start,
-                    "built": {k: {"count": len(v["keys"]), "seconds": v["seconds"], "renders": v["renders"]}
-                              for k, v in built.items()},
+                    "built": store.built_cost(),
                     "this_run": store.run_cost()}}
     (out / "results").mkdir(exist_ok=True)
     storage.atomic_write(out / "results" / f"{name}.json", (json.dumps(doc, indent=1) + "\n").encode(),

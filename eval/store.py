@@ -387,7 +387,9 @@ class Store:
         errors = angle_errors(model.predict(a["patterns"][keep][found]), a["pose"][keep][found].astype(np.float64))
         n = int(keep.sum())
         source = open_dataset(ds.source["path"])
-        on_head = [box_iou(box, source[int(i)].head_box) >= IOU_FOUND
+        truth = np.concatenate([storage.read_shard(source.path / rec["file"], fields=("head_box",))["head_box"]
+                                for rec in source.shard_records])  # the boxes only, not the images
+        on_head = [box_iou(box, truth[int(i)]) >= IOU_FOUND
                    for box, i, f in zip(a["box"][keep], a["source_index"][keep], found) if f]
         result = {"n_frames": n, "n_answered": int(found.sum()),
                   "detection_rate": float(np.sum(on_head) / n) if n else None,
@@ -399,6 +401,20 @@ class Store:
         return result
 
     # ------------------------------------------------------------------ summaries
+
+    def built_cost(self) -> dict:
+        """What building the distinct artefacts of this run's steps took, over all runs, per kind.
+
+        Kind -> ``count``, ``seconds`` and ``renders`` (:meth:`build_cost` summed).
+        """
+        out: dict[str, dict] = {}
+        for key, kind in {s.key: s.kind for s in self.steps}.items():
+            c = self.build_cost(key)
+            row = out.setdefault(kind, {"count": 0, "seconds": 0.0, "renders": 0})
+            row["count"] += 1
+            row["seconds"] += c["seconds"]
+            row["renders"] += c["renders"]
+        return out
 
     def run_cost(self) -> dict:
         """Work of this run per kind of step: distinct artefacts ``built``, ``reused``; ``seconds``, ``renders``."""

@@ -458,39 +458,24 @@ def run_sweep(config: SweepConfig, out_dir: str | os.PathLike, store_dir: str | 
     store = Store(Path(store_dir) if store_dir is not None else out / "store", progress=progress, workers=workers)
     start = time.perf_counter()
     rows: list[dict] = []
-    used: dict[str, str] = {}  # artefact key -> kind, for the sweep's build cost
 
     def cost() -> dict:
-        built: dict[str, dict] = {}
-        for key, kind in used.items():
-            c = store.build_cost(key)
-            row = built.setdefault(kind, {"count": 0, "seconds": 0.0, "renders": 0})
-            row["count"] += 1
-            row["seconds"] += c["seconds"]
-            row["renders"] += c["renders"]
+        built = store.built_cost()
         n_cells = max(len(rows), 1)
         total = sum(r["seconds"] for r in built.values())
         return {"this_run": {"seconds": time.perf_counter() - start, "steps": store.run_cost()},
                 "built": built, "built_seconds": total, "built_seconds_per_cell": total / n_cells}
 
-    def use(steps_before: int) -> None:
-        for s in store.steps[steps_before:]:
-            used[s.key] = s.kind
-
     for cell in config.cells():
-        before = len(store.steps)
         model_dir = config.model_dir(cell.model) if cell.model else None
         if cell.trains:
             train_set = store.dataset(cell.train_render_config())
             pattern_dirs = [store.patterns(train_set, crop) for crop in config.crops]
             model_dir = store.model(pattern_dirs, cell.train_config())
-        use(before)
         for light, lux in itertools.product(config.test_lighting, config.test_lux):
-            before = len(store.steps)
             test_set = store.dataset(cell.test_render_config(light, lux))
             score = store.score(test_set, model_dir, method="cog" if cell.inputs == COG else "network",
                                 filter=config.filter)
-            use(before)
             row = _row(cell, light, lux, score)
             rows.append(row)
             write_results(out, config.to_dict(), config.axis_columns(), rows, cost())

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from stereohead.data import storage
 
-__all__ = ["COG", "RESULT_COLUMNS", "METRIC_COLUMNS", "write_results", "changed_lighting"]
+__all__ = ["COG", "RESULT_COLUMNS", "METRIC_COLUMNS", "write_results", "changed_lighting", "pool_figures"]
 
 #: The network-free method a sweep scores beside the nets (:mod:`stereohead.frontend.cog`).
 COG = "cog"
@@ -44,17 +44,19 @@ def write_results(out_dir: Path, sweep: dict, extra_columns: tuple[str, ...], ro
     storage.atomic_write(out_dir / "results.csv", text.getvalue().encode(), prefix=".sweep-")
 
 
-def _pool(rows: list[dict]) -> dict:
-    """Figures of several cells together: MAE weighted by answered frames, rates by frames."""
-    n = sum(r["n"] for r in rows)
-    answered = sum(r["n_answered"] for r in rows)
-    out = {"n": n, "n_answered": answered}
+def pool_figures(parts: list[dict], frames: str = "n") -> dict:
+    """Figures of several cells or scores together: MAE weighted by answered frames, rates by frames.
+
+    ``frames`` names the key of each part's frame count (``"n"`` in rows, ``"n_frames"`` in scores).
+    """
+    n = sum(p[frames] for p in parts)
+    out = {"n": n, "n_answered": sum(p["n_answered"] for p in parts)}
     for key in ("pan_mae", "tilt_mae", "roll_mae"):
-        parts = [(r[key], r["n_answered"]) for r in rows if r[key] is not None and r["n_answered"]]
-        out[key] = sum(v * w for v, w in parts) / sum(w for _, w in parts) if parts else None
+        weighted = [(p[key], p["n_answered"]) for p in parts if p.get(key) is not None and p["n_answered"]]
+        out[key] = sum(v * w for v, w in weighted) / sum(w for _, w in weighted) if weighted else None
     for key in ("drr10", "drr20", "detection_rate"):
-        parts = [(r[key], r["n"]) for r in rows if r[key] is not None]
-        out[key] = sum(v * w for v, w in parts) / n if parts and n else None
+        weighted = [(p[key], p[frames]) for p in parts if p.get(key) is not None]
+        out[key] = sum(v * w for v, w in weighted) / n if weighted and n else None
     return out
 
 
@@ -83,7 +85,7 @@ def changed_lighting(rows: list[dict], trained: str = "daylight") -> list[dict]:
         if not other:
             continue
         columns = dict(key)
-        out.append({**columns, "trained_on": trained, "trained": _pool(same) if same else None,
-                    "changed": _pool(other), "changed_lights": sorted({r["test_lighting"] for r in other}),
+        out.append({**columns, "trained_on": trained, "trained": pool_figures(same) if same else None,
+                    "changed": pool_figures(other), "changed_lights": sorted({r["test_lighting"] for r in other}),
                     "paper_pan": PAPER_FIGURE_3_PAN.get(columns["inputs"])})
     return out
