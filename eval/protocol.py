@@ -74,10 +74,13 @@ class Collection:
         ``render`` changes other render settings (e.g. ``{"resolution": "320x240"}``).
         """
         from stereohead.render.config import load_config
+        from stereohead.scenes.poses import FPS
 
         n = self.frames_per_sequence(fraction)
+        # A fraction keeps the paper's stretch of looking around and films it at a lower frame rate:
+        # frame k is the full-size sequence's frame k * frames / n, so the poses stay as spread.
         fixed = {"n": n, "sequence_length": n, "identities": (identity, identity + 1), "lighting": [lighting],
-                 "seed": self.seed + self.lighting.index(lighting)}
+                 "seed": self.seed + self.lighting.index(lighting), "frame_rate": FPS * n / self.frames}
         clash = sorted(set(render or {}) & {*fixed, "out"})
         if clash:
             raise ValueError(f"a protocol sets {', '.join(clash)} itself")

@@ -20,7 +20,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 from stereohead.render.window import WINDOWS, WindowPlan
 from stereohead.scenes.lighting import load_presets
-from stereohead.scenes.poses import SAMPLERS, PoseRanges
+from stereohead.scenes.poses import FPS, SAMPLERS, PoseRanges
 from stereohead.scenes.scenario import SCENARIOS, check_distance, distance_band
 
 #: What of a person is rendered: the whole figure, or the head-and-shoulders bust of earlier versions.
@@ -68,6 +68,9 @@ class RenderConfig:
     identities: tuple[int, int] = (0, 80)
     sampler: str = "random"
     sequence_length: int = 300
+    # Frames per second of the sequence samplers: a lower rate spreads the same frame count over a
+    # longer stretch of looking around (frame k at rate r is the person at time k / r).
+    frame_rate: float = FPS
     grid_steps: tuple[float, float, float] = (15.0, 10.0, 10.0)
     pan: tuple[float, float] = (-90.0, 90.0)
     tilt: tuple[float, float] = (-40.0, 40.0)
@@ -157,6 +160,8 @@ class RenderConfig:
             raise ValueError(f"shard_size must be >= 1, got {self.shard_size}")
         if self.sequence_length < 2:
             raise ValueError(f"sequence_length must be >= 2, got {self.sequence_length}")
+        if not 0.01 <= float(self.frame_rate) <= 1000:
+            raise ValueError(f"frame_rate must be in [0.01, 1000] frames per second, got {self.frame_rate}")
         for name in ("pan", "tilt", "roll"):
             setattr(self, name, _range(getattr(self, name), name))
         if self.distance is not None:
@@ -215,6 +220,8 @@ class RenderConfig:
         d = dataclasses.asdict(self)
         for k in RUN_ONLY_FIELDS:
             d.pop(k)
+        if d["frame_rate"] == FPS:  # the setting is newer than most data: at its default, keys stay as they were
+            d.pop("frame_rate")
         for k, v in d.items():
             if isinstance(v, tuple):
                 d[k] = list(v)

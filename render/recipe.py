@@ -56,6 +56,7 @@ def sample_spec(config: RenderConfig, index: int) -> SampleSpec:
     pose, sequence, frame = pose_for_index(
         config.sampler, index, config.seed, pose_ranges(config),
         grid_steps=tuple(config.grid_steps), sequence_length=config.sequence_length,
+        fps=config.frame_rate,
     )
     key = sequence if config.sampler in SEQUENCE_SAMPLERS else index
     seed = config.seed

@@ -23,6 +23,8 @@ RENDER_FLAGS = {
     "--sampler": ("sampler", "pose sampler: random, grid, sequence (looking around a room) or glances (at a "
                              "desk or a wheel: mostly ahead, glances away)"),
     "--sequence-length": ("sequence_length", "frames per sequence for --sampler sequence or glances"),
+    "--frame-rate": ("frame_rate", "frames per second of --sampler sequence or glances (default 25); lower spreads "
+                                   "the frames over a longer stretch of looking around"),
     "--grid-steps": ("grid_steps", "pan,tilt,roll steps in degrees for --sampler grid"),
     "--pan": ("pan", "pan range lo:hi in degrees (default -90:90)"),
     "--tilt": ("tilt", "tilt range lo:hi in degrees (default -40:40)"),
@@ -62,8 +64,8 @@ RENDER_FLAGS = {
 _INT_FIELDS = {"seed", "spp", "max_depth", "emitter_samples", "sequence_length", "shard_size", "workers", "threads"}
 
 
-_FLOAT_FIELDS = {"baseline", "focal_length_mm", "sensor_width_mm", "camera_height", "camera_tilt", "hands_near_face",
-                 "orbit"}
+_FLOAT_FIELDS = {"frame_rate", "baseline", "focal_length_mm", "sensor_width_mm", "camera_height", "camera_tilt",
+                 "hands_near_face", "orbit"}
 
 
 def _add_render(sub) -> None:

@@ -222,7 +222,10 @@ def extract_pattern(image_rgb: np.ndarray, depth: np.ndarray, box: np.ndarray,
         return out
     z_head = np.median(z[centre][valid[centre]])
     near_enough = valid & (z > z_head - _NEAR_LIMIT_M)
-    z_nose = np.percentile(z[near_enough & (z < z_head + HEAD_DEPTH_RANGE_M)], _NOSE_PERCENTILE)
+    in_head_range = near_enough & (z < z_head + HEAD_DEPTH_RANGE_M)
+    if not in_head_range.any():  # e.g. a box on far background, where depths are too large to tell apart
+        return out
+    z_nose = np.percentile(z[in_head_range], _NOSE_PERCENTILE)
     head_samples = near_enough & (z < z_nose + HEAD_DEPTH_RANGE_M)
     count = _pattern_sums(head_samples.astype(np.float64), s)
     head = count >= 0.5 * s * s

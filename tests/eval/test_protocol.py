@@ -38,6 +38,20 @@ def test_collections_follow_the_paper():
         portrait.render_config(300, "daylight", 0.1, {"identities": "0:2"})
 
 
+def test_a_fraction_films_the_same_looking_around_at_a_lower_frame_rate():
+    from stereohead.render.recipe import sample_spec
+
+    portrait = COLLECTIONS["portrait"]
+    full, tenth = portrait.render_config(300, "daylight", 1.0), portrait.render_config(300, "daylight", 0.1)
+    assert tenth.n == 50 and tenth.frame_rate == pytest.approx(full.frame_rate / 10)
+    # frame k of the tenth is frame 10 k of the paper's sequence: the same 20 s of poses, not its first 2 s
+    for k in (0, 7, 23, 49):
+        np.testing.assert_allclose(sample_spec(tenth, k).pose.as_array(), sample_spec(full, 10 * k).pose.as_array(),
+                                   atol=1e-9)
+    spread = np.ptp([sample_spec(tenth, k).pose.pan for k in range(50)])
+    assert spread > 60  # a person looking around the room for 20 s, not holding one gaze
+
+
 def test_robot_protocol_holds_out_people_and_frames_and_reuses_its_work(tmp_path, mi):
     from stereohead import load_model
 
