@@ -18,7 +18,11 @@ one's new-user error beside the baseline's and the paper's (depth+gray 7.5 / 6.7
   its row is compared with ``baseline-patterns``, the baseline scored the same way);
 * ``spp64``: four times the samples per pixel (less render noise);
 * ``plain-inputs``: the paper's plain [0, 1] inputs (no standardisation);
-* ``nose-anchor``: depth 1 at the nose tip (the paper's anchor).
+* ``nose-anchor``: depth 1 at the nose tip (the paper's anchor);
+* ``denoised``: Open Image Denoise on the renders (the renderer's Monte Carlo noise, cheaper than spp);
+* ``epochs300``: ten times the default epochs (the defaults are sized for 50,000 patterns, a
+  protocol's training set has about a thousand);
+* ``no-holdout``: every training person trains (the default holds a fifth out for validation).
 
 Every run goes through one store, so the factors share their renders and patterns where
 their settings agree. Written: ``OUT/factors.md``, ``OUT/factors.json`` and each factor's
@@ -45,6 +49,9 @@ FACTORS = {
     "spp64": {"render": {"spp": 64}},
     "plain-inputs": {"train": {"standardize": False}},
     "nose-anchor": {"anchor": "percentile"},
+    "denoised": {"render": {"denoise": "oidn"}},
+    "epochs300": {"train": {"epochs": 300}},
+    "no-holdout": {"train": {"val_identities": 0}},
 }
 
 

@@ -275,20 +275,31 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
                 say(f"{collection.name} {t}, {recipe} {kind}: pan {_num(figures['pan_mae'])} / tilt "
                     f"{_num(figures['tilt_mae'])} deg, pan<10 {_pct(figures['drr10'])}, pan<20 "
                     f"{_pct(figures['drr20'])}, found {_pct(figures['detection_rate'])}")
-    doc = {"format": "stereohead-protocol", "format_version": 1, "protocol": name, "title": title,
-           "collection": {**collection.__dict__, "lighting": list(collection.lighting),
-                          "frames_per_sequence": collection.frames_per_sequence(fraction)},
-           "fraction": fraction, "anchor": anchor, "detector": detector, "depth": depth, "scoring": scoring,
-           "render": dict(render or {}),
-           "train": dict(train or {}), "recipes": list(recipes),
-           "inputs": list(inputs),
-           "results": results, "poses": stats,
+    setup = {"format": "stereohead-protocol", "format_version": 1, "protocol": name, "title": title,
+             "collection": {**collection.__dict__, "lighting": list(collection.lighting),
+                            "frames_per_sequence": collection.frames_per_sequence(fraction)},
+             "fraction": fraction, "anchor": anchor, "detector": detector, "depth": depth, "scoring": scoring,
+             "render": dict(render or {}), "train": dict(train or {})}
+    artefacts = store.artefacts()
+    path = out / "results" / f"{name}.json"
+    earlier = json.loads(path.read_text()) if path.is_file() else None
+    if earlier is not None and {k: earlier.get(k) for k in setup} == setup:
+        # the same protocol with other recipes or inputs: its figures join the earlier ones in one table
+        merged = earlier["results"]
+        for t, by_recipe in results.items():
+            for recipe, by_kind in by_recipe.items():
+                merged.setdefault(t, {}).setdefault(recipe, {}).update(by_kind)
+        results = merged
+        artefacts = {**earlier.get("artefacts", {}), **artefacts}
+        recipes = tuple(dict.fromkeys([*earlier["recipes"], *recipes]))
+        inputs = tuple(dict.fromkeys([*earlier["inputs"], *inputs]))
+    doc = {**setup, "recipes": list(recipes), "inputs": list(inputs), "results": results, "poses": stats,
+           "artefacts": artefacts,
            "cost": {"this_run_seconds": time.perf_counter() - start,
-                    "built": store.built_cost(),
+                    "built": store.built_cost(artefacts),
                     "this_run": store.run_cost()}}
     (out / "results").mkdir(exist_ok=True)
-    storage.atomic_write(out / "results" / f"{name}.json", (json.dumps(doc, indent=1) + "\n").encode(),
-                         prefix=".protocol-")
+    storage.atomic_write(path, (json.dumps(doc, indent=1) + "\n").encode(), prefix=".protocol-")
     write_tables(out)
     return doc
 

@@ -402,13 +402,17 @@ class Store:
 
     # ------------------------------------------------------------------ summaries
 
-    def built_cost(self) -> dict:
-        """What building the distinct artefacts of this run's steps took, over all runs, per kind.
+    def artefacts(self) -> dict[str, str]:
+        """Key -> kind of every distinct artefact this run's steps built or reused."""
+        return {s.key: s.kind for s in self.steps}
+
+    def built_cost(self, artefacts: dict[str, str] | None = None) -> dict:
+        """What building the distinct artefacts of this run's steps (or ``artefacts``) took, over all runs, per kind.
 
         Kind -> ``count``, ``seconds`` and ``renders`` (:meth:`build_cost` summed).
         """
         out: dict[str, dict] = {}
-        for key, kind in {s.key: s.kind for s in self.steps}.items():
+        for key, kind in (self.artefacts() if artefacts is None else artefacts).items():
             c = self.build_cost(key)
             row = out.setdefault(kind, {"count": 0, "seconds": 0.0, "renders": 0})
             row["count"] += 1

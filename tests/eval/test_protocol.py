@@ -86,6 +86,11 @@ def test_robot_protocol_holds_out_people_and_frames_and_reuses_its_work(tmp_path
                          say=lambda line: None)
     assert again["results"] == doc["results"]
     assert all(s["built"] == 0 for s in again["cost"]["this_run"].values())
+    # another input kind joins the earlier figures in the same tables, which are kept
+    more = run_protocol("robot", tmp_path, fraction=0.01, inputs=("depth",), render=TINY, progress=False,
+                        say=lambda line: None)
+    assert more["inputs"] == ["gray", "depth"] and more["results"]["new-user"]["paper"]["gray"] == new
+    assert "depth" in more["results"]["new-user"]["paper"] and more["cost"]["built"]["train"]["count"] == 14
 
     # the renderer's exact depth behind the same crops, scored on the test frames' patterns
     exact = run_protocol("robot", tmp_path / "exact", fraction=0.01, inputs=("gray",), render=TINY,
