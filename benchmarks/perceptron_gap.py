@@ -69,31 +69,50 @@ def main(argv=None) -> None:
     base_render = {k: int(v) if v.isdigit() else v for k, v in base_render.items()}
     inputs = tuple(args.inputs.split(","))
     out = Path(args.out)
-    rows = {}
+    # factors of earlier runs at the same fraction and inputs stay in the table (they run one by one)
+    earlier = json.loads((out / "factors.json").read_text()) if (out / "factors.json").is_file() else {}
+    same = earlier.get("fraction") == args.fraction and earlier.get("inputs") == list(inputs)
+    rows = dict(earlier.get("factors", {})) if same else {}
     for factor in args.factors.split(","):
         if factor not in FACTORS:
             raise SystemExit(f"unknown factor {factor!r}; choose from {', '.join(FACTORS)}")
+    for factor in args.factors.split(","):
         change = dict(FACTORS[factor])
         change["render"] = {**base_render, **change.get("render", {})}
         doc = run_protocol("new-user", out / factor, fraction=args.fraction, inputs=inputs, store_dir=args.store,
                            progress=False, say=lambda line: None, **change)
         rows[factor] = {kind: {k: f[k] for k in ("pan_mae", "tilt_mae", "drr10", "drr20", "detection_rate")}
                         for kind, f in doc["results"]["new-user"]["paper"].items()}
-        rows[factor]["seconds"] = doc["cost"]["this_run_seconds"]
+        rows[factor]["built_seconds"] = sum(c["seconds"] for c in doc["cost"]["built"].values())
         print(factor, json.dumps(rows[factor]), flush=True)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "factors.json").write_text(json.dumps({"fraction": args.fraction, "inputs": list(inputs),
+                                                      "factors": rows}, indent=1) + "\n")
+    text = format_factors(rows, inputs, args.fraction)
+    (out / "factors.md").write_text(text)
+    print(text)
+
+
+def format_factors(rows: dict, inputs: tuple[str, ...], fraction: float) -> str:
+    """Markdown: each factor's new-user error beside the baseline it changes and the paper's."""
     paper = PAPER[("portrait", "new-user")]
-    lines = [f"New-user Portrait View, the paper's perceptrons, fraction {args.fraction:g}: pan / tilt MAE (deg), "
-             "pan within 10 deg, heads found", "",
+    lines = [f"New-user Portrait View, the paper's perceptrons, fraction {fraction:g}: pan / tilt MAE (deg), "
+             "pan within 10 deg, heads found; the change of pan MAE from its baseline", "",
              "| factor | " + " | ".join(inputs) + " |", "|---|" + "---|" * len(inputs)]
-    for factor, r in rows.items():
-        lines.append(f"| {factor} | " + " | ".join(
-            f"{r[k]['pan_mae']:.1f} / {r[k]['tilt_mae']:.1f}; {100 * r[k]['drr10']:.0f} %; "
-            f"{100 * r[k]['detection_rate']:.0f} %" for k in inputs) + " |")
+    order = [f for f in FACTORS if f in rows]
+    for factor in order:
+        r = rows[factor]
+        base = rows.get("baseline-patterns" if FACTORS[factor].get("scoring") == "patterns" else "baseline")
+        cells = []
+        for k in inputs:
+            cell = (f"{r[k]['pan_mae']:.1f} / {r[k]['tilt_mae']:.1f}; {100 * r[k]['drr10']:.0f} %; "
+                    f"{100 * r[k]['detection_rate']:.0f} %")
+            if base is not None and base is not r:
+                cell += f"; {r[k]['pan_mae'] - base[k]['pan_mae']:+.1f}"
+            cells.append(cell)
+        lines.append(f"| {factor} | " + " | ".join(cells) + " |")
     lines.append("| paper | " + " | ".join(f"{paper[k][0]} / {paper[k][1]}" for k in inputs) + " |")
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "factors.md").write_text("\n".join(lines) + "\n")
-    (out / "factors.json").write_text(json.dumps(rows, indent=1) + "\n")
-    print("\n".join(lines))
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":
