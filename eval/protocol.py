@@ -230,6 +230,18 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
     configs = {(p, light): collection.render_config(p, light, fraction, render)  # bad settings: before any writing
                for p in people for light in collection.lighting}
     out = Path(out_dir)
+    setup = json.loads(json.dumps(
+        {"format": "stereohead-protocol", "format_version": 1, "protocol": name, "title": title,
+         "collection": {**collection.__dict__, "lighting": list(collection.lighting),
+                        "frames_per_sequence": collection.frames_per_sequence(fraction)},
+         "fraction": fraction, "anchor": anchor, "detector": detector, "depth": depth, "scoring": scoring,
+         "render": dict(render or {}), "train": dict(train or {})}))
+    path = out / "results" / f"{name}.json"
+    earlier = json.loads(path.read_text()) if path.is_file() else None
+    if earlier is not None:
+        differ = [k for k in setup if earlier.get(k) != setup[k]]
+        if differ:  # its tables would be replaced: refuse before any work
+            raise ValueError(f"{path} holds {name} with other {', '.join(differ)}; give another --out")
     out.mkdir(parents=True, exist_ok=True)
     store = Store(Path(store_dir) if store_dir is not None else out / "store", progress=progress, workers=workers)
     start = time.perf_counter()
@@ -275,15 +287,8 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
                 say(f"{collection.name} {t}, {recipe} {kind}: pan {_num(figures['pan_mae'])} / tilt "
                     f"{_num(figures['tilt_mae'])} deg, pan<10 {_pct(figures['drr10'])}, pan<20 "
                     f"{_pct(figures['drr20'])}, found {_pct(figures['detection_rate'])}")
-    setup = {"format": "stereohead-protocol", "format_version": 1, "protocol": name, "title": title,
-             "collection": {**collection.__dict__, "lighting": list(collection.lighting),
-                            "frames_per_sequence": collection.frames_per_sequence(fraction)},
-             "fraction": fraction, "anchor": anchor, "detector": detector, "depth": depth, "scoring": scoring,
-             "render": dict(render or {}), "train": dict(train or {})}
     artefacts = store.artefacts()
-    path = out / "results" / f"{name}.json"
-    earlier = json.loads(path.read_text()) if path.is_file() else None
-    if earlier is not None and {k: earlier.get(k) for k in setup} == setup:
+    if earlier is not None:
         # the same protocol with other recipes or inputs: its figures join the earlier ones in one table
         merged = earlier["results"]
         for t, by_recipe in results.items():

@@ -91,6 +91,12 @@ def test_robot_protocol_holds_out_people_and_frames_and_reuses_its_work(tmp_path
                         say=lambda line: None)
     assert more["inputs"] == ["gray", "depth"] and more["results"]["new-user"]["paper"]["gray"] == new
     assert "depth" in more["results"]["new-user"]["paper"] and more["cost"]["built"]["train"]["count"] == 14
+    # other settings would replace those tables: refused before any work, the tables kept
+    before = (tmp_path / "results" / "robot.json").read_text()
+    with pytest.raises(ValueError, match="other anchor; give another --out"):
+        run_protocol("robot", tmp_path, fraction=0.01, inputs=("gray",), anchor="percentile", render=TINY,
+                     progress=False, say=lambda line: None)
+    assert (tmp_path / "results" / "robot.json").read_text() == before
 
     # the renderer's exact depth behind the same crops, scored on the test frames' patterns
     exact = run_protocol("robot", tmp_path / "exact", fraction=0.01, inputs=("gray",), render=TINY,
