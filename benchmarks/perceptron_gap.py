@@ -35,6 +35,7 @@ import argparse
 import json
 from pathlib import Path
 
+from stereohead.cli.experiments import _settings as settings  # the CLI's KEY=VALUE parsing
 from stereohead.eval.paper import PAPER
 from stereohead.eval.protocol import run_protocol
 
@@ -65,8 +66,7 @@ def main(argv=None) -> None:
     ap.add_argument("--render", action="append", default=[], metavar="KEY=VALUE",
                     help="render settings under every factor (e.g. a tiny smoke run)")
     args = ap.parse_args(argv)
-    base_render = dict(item.split("=", 1) for item in args.render)
-    base_render = {k: int(v) if v.isdigit() else v for k, v in base_render.items()}
+    base_render = settings(args.render, "--render")
     inputs = tuple(args.inputs.split(","))
     out = Path(args.out)
     # factors of earlier runs at the same fraction and inputs stay in the table (they run one by one)

@@ -34,6 +34,7 @@ import argparse
 import json
 from pathlib import Path
 
+from stereohead.cli.experiments import _settings as settings  # the CLI's KEY=VALUE parsing
 from stereohead.eval.protocol import COLLECTIONS
 from stereohead.eval.store import Store
 from stereohead.eval.sweep_results import pool_figures
@@ -81,7 +82,7 @@ def main(argv=None) -> None:
     ap.add_argument("--render", action="append", default=[], metavar="KEY=VALUE",
                     help="render settings of every set and test (e.g. a tiny smoke run)")
     args = ap.parse_args(argv)
-    render = {k: int(v) if v.isdigit() else v for k, v in (item.split("=", 1) for item in args.render)}
+    render = settings(args.render, "--render")
     from stereohead.data.renders import open_dataset
     from stereohead.train.config import train_config_from
 
