@@ -15,9 +15,18 @@ import numpy as np
 import pytest
 
 from stereohead.frontend.detect import DEFAULT_DETECTOR, DETECTORS, make_detector
-from stereohead.frontend.detect.base import HeadDetection, HeadSizeModel, box_iou
+from stereohead.frontend.detect.base import (
+    BAND_FAR_SLACK,
+    BAND_NEAR_SLACK_M,
+    HeadDetection,
+    HeadSizeModel,
+    box_iou,
+    head_distance,
+    in_band,
+)
 from stereohead.frontend.detect.disparity import DisparityHeadDetector
 from stereohead.frontend.detect.skin import SkinColourModel, SkinHeadDetector
+from stereohead.frontend.pipeline import FrontEnd
 from stereohead.frontend.stereo import DisparityMap, StereoSettings, compute_disparity
 from stereohead.rig import StereoRig
 
@@ -303,6 +312,107 @@ def test_disparity_detector_finds_a_person_standing_on_a_floor_that_runs_to_far_
     assert det.depth == pytest.approx(3.0, rel=0.03)
 
 
+def test_head_distance_is_depth_along_the_ray_through_the_box():
+    on_axis = [RIG.cx - 10, RIG.cy - 12, RIG.cx + 10, RIG.cy + 12]
+    assert head_distance(2.0, on_axis, RIG) == pytest.approx(2.0)
+    # a box centred 30 deg right of the axis: the head is 1 / cos(30 deg) farther than deep
+    u = RIG.cx + RIG.fx * math.tan(math.radians(30))
+    assert head_distance(2.0, [u - 10, RIG.cy - 12, u + 10, RIG.cy + 12], RIG) == pytest.approx(
+        2.0 / math.cos(math.radians(30)))
+
+
+def test_in_band_allows_the_surface_before_the_head_centre_and_nothing_else():
+    band = (0.4, 1.5)
+    assert in_band(0.4 - BAND_NEAR_SLACK_M + 1e-6, band) and not in_band(0.4 - BAND_NEAR_SLACK_M - 1e-6, band)
+    assert in_band(1.5 * (1 + BAND_FAR_SLACK) - 1e-6, band) and not in_band(1.5 * (1 + BAND_FAR_SLACK) + 1e-6, band)
+    assert not in_band(3.3, band) and not in_band(math.nan, band)
+    assert in_band(30.0, None) and not in_band(math.nan, None)
+
+
+def test_disparity_detector_returns_no_head_outside_the_band_given():
+    # A person 2 m away, the head plain in the disparity: found without a band and in a band
+    # that holds it; a desk band (0.4-1.2 m) never returns it, nor anything else here.
+    v, u = np.mgrid[0:RIG.height, 0:RIG.width].astype(np.float32)
+    cx, cy = 180.0, 80.0
+    dmap = _person_map([(_ellipse(cx, cy, 2.0) | ((np.abs(u - cx) <= 35) & (v >= cy + 22)), 2.0)])
+    frame = np.zeros((RIG.height, RIG.width), np.uint8)
+    assert DisparityHeadDetector(RIG).detect(frame, dmap).found
+    assert DisparityHeadDetector(RIG, band=(1.5, 2.5)).detect(frame, dmap).found
+    assert not DisparityHeadDetector(RIG, band=(0.4, 1.2)).detect(frame, dmap).found
+    # the band a user gives reaches the detector through the front end
+    assert FrontEnd(RIG, distance=(0.4, 1.2)).detector.band == (0.4, 1.2)
+    assert DisparityHeadDetector.band_options((0.4, 1.2))["band"] == (0.4, 1.2)
+    with pytest.raises(ValueError, match="0 <= lo < hi"):
+        DisparityHeadDetector(RIG, band=(2.0, 1.0))
+    with pytest.raises(ValueError, match="band must be"):
+        DisparityHeadDetector(RIG, band="near")
+
+
+def _near_map(surface: str, wall_depth: float = 1.6) -> tuple[DisparityMap, list[float]]:
+    """A head-sized thing 0.6 m away on an arm below it, before a wall, and its true box.
+
+    ``surface``: ``head`` (an ellipsoid 0.2 m deep) or ``board`` (flat, tilted, as a tablet held up).
+    """
+    v, u = np.mgrid[0:RIG.height, 0:RIG.width].astype(np.float64)
+    z0, cx, cy = 0.6, 160.0, 80.0
+    a, b = RIG.fx * MODEL.width_mean / 2 / z0, RIG.fy * MODEL.height_mean / 2 / z0
+    depth = np.full(u.shape, wall_depth)
+    r2 = ((u - cx) / a) ** 2 + ((v - cy) / b) ** 2
+    if surface == "head":
+        thing = r2 <= 1.0
+        depth[thing] = z0 - 0.1 * np.sqrt(1.0 - r2[thing])
+    else:
+        thing = (np.abs(u - cx) <= a) & (np.abs(v - cy) <= b)
+        depth[thing] = z0 + 0.0006 * (u[thing] - cx)  # turned about 10 deg
+    below = (np.abs(u - cx) <= 0.6 * a) & (v > cy + b)
+    depth[below] = z0 + 0.05
+    d = (RIG.disparity_focal * RIG.baseline / depth).astype(np.float32)
+    return DisparityMap(d, np.ones_like(d)), [cx - a, cy - b, cx + a + 1, cy + b + 1]
+
+
+def test_disparity_detector_rejects_a_flat_board_of_head_size_held_near():
+    frame = np.zeros((RIG.height, RIG.width), np.uint8)
+    head, truth = _near_map("head")
+    det = DisparityHeadDetector(RIG).detect(frame, head)
+    assert det.found and box_iou(det.box, truth) >= 0.6
+    board, _ = _near_map("board")
+    detector = DisparityHeadDetector(RIG)
+    candidates = [c for c in detector.candidates(board) if box_iou(c.box, truth) >= 0.6]
+    assert candidates and all(c.relief < detector.min_relief for c in candidates)
+    assert not detector.detect(frame, board).found
+    # it is the relief, and nothing else, that tells the board from a head
+    assert DisparityHeadDetector(RIG, min_relief=0.0).detect(frame, board).found
+
+
+def test_disparity_detector_finds_a_head_beside_something_nearer():
+    # A head 0.6 m away before a wall 0.8 m behind it, a board held up beside it nearer still,
+    # reaching above it: what is nearer hides the background, and tells nothing against the head.
+    dmap, truth = _near_map("head", wall_depth=1.4)
+    v, u = np.mgrid[0:RIG.height, 0:RIG.width]
+    x0, y0, x1, _ = truth
+    # an L of board: all of the head's left, and the band above it, so that most of the
+    # surroundings the detector looks at are nearer than the head
+    board = (((u >= x0 - 70) & (u < x0 - 4) & (v < 150))
+             | ((u >= x0 - 70) & (u < x1 + 10) & (v < y0 - 4)))
+    d = dmap.disparity.copy()
+    d[board] = RIG.disparity_focal * RIG.baseline / 0.45
+    frame = np.zeros((RIG.height, RIG.width), np.uint8)
+    det = DisparityHeadDetector(RIG).detect(frame, DisparityMap(d, dmap.confidence))
+    assert det.found and box_iou(det.box, truth) >= 0.6
+
+
+def test_disparity_detector_keeps_the_nearest_head_over_one_about_as_near_beside_it():
+    # A standing person 2.5 m away, and the top of a cupboard across the room, 2.7 m away,
+    # higher in the image, of head size and on a body of its own: the nearest is the head.
+    v, u = np.mgrid[0:RIG.height, 0:RIG.width].astype(np.float32)
+    person = _ellipse(120.0, 90.0, 2.5) | ((np.abs(u - 120.0) <= 28) & (v >= 90.0 + 17))
+    cupboard = _ellipse(260.0, 40.0, 2.7) | ((np.abs(u - 260.0) <= 26) & (v >= 40.0 + 16))
+    dmap = _person_map([(cupboard, 2.7), (person, 2.5)])
+    det = DisparityHeadDetector(RIG).detect(np.zeros((RIG.height, RIG.width), np.uint8), dmap)
+    assert det.found and det.depth == pytest.approx(2.5, rel=0.03)
+    assert abs((det.box[0] + det.box[2]) / 2 - 120.0) < 10
+
+
 def test_disparity_detector_rejects_implausible_sizes(scene):
     detector = DisparityHeadDetector(RIG)
     two_metres = float(RIG.depth_to_disparity(2.0))
@@ -469,3 +579,65 @@ def test_disparity_detector_on_rendered_robot_scenario(tmp_path_factory, mi):
     # has no disparity unless it is matched (the detector missed it before it was).
     band = [i for i in range(len(ds)) if ds[i].head_box[0] < StereoSettings().num_disparities]
     assert band and all(ious[i] >= 0.5 for i in band), (band, ious)
+
+
+# --------------------------------------------------------------------------- the face cue
+
+
+class _StubCascade:
+    """Stands in for OpenCV's cascade: the face boxes (x, y, w, h) of the full-size image, scaled as asked."""
+
+    def __init__(self, faces, full_width):
+        self.faces, self.full_width = np.asarray(faces, float).reshape(-1, 4), full_width
+
+    def detectMultiScale(self, gray, **kwargs):  # noqa: N802 - OpenCV's name
+        return self.faces * (gray.shape[1] / self.full_width)
+
+
+def _face_scene(face_depth: float, face_px: float = None):
+    """A wall 3 m away, a face-sized patch of disparity at ``face_depth``, and the face box on it."""
+    face_px = face_px if face_px is not None else RIG.fx * 0.14 / face_depth
+    d = np.full((RIG.height, RIG.width), float(RIG.depth_to_disparity(3.0)), np.float32)
+    x, y = 140.0, 60.0
+    d[int(y):int(y + face_px), int(x):int(x + face_px)] = RIG.depth_to_disparity(face_depth)
+    return DisparityMap(d, np.ones_like(d)), (x, y, face_px, face_px)
+
+
+def test_face_cue_takes_a_face_of_face_size_in_the_band(monkeypatch):
+    from stereohead.frontend.detect.face import HEAD_FROM_FACE, FaceCue
+
+    dmap, face = _face_scene(1.0)
+    cue = FaceCue(RIG)
+    monkeypatch.setattr(cue, "_cascade", _StubCascade([face], RIG.width))
+    frame = np.zeros((RIG.height, RIG.width), np.uint8)
+    (found,) = cue.faces(frame, dmap, (0.6, 1.5))
+    assert found.depth == pytest.approx(1.0, rel=0.02) and found.size_sigma < 1.0
+    x, y, w, _ = face
+    width, height = found.box[2] - found.box[0], found.box[3] - found.box[1]
+    assert width == pytest.approx(HEAD_FROM_FACE[0] * w, abs=2)
+    assert height == pytest.approx(HEAD_FROM_FACE[1] * w, abs=2)
+    assert found.box[0] < x and found.box[2] > x + w  # the head is wider than the face
+    # outside the band given, or of a size no face has at its depth (a face on a poster far
+    # behind, or a face-like pattern on a wall), it is no head
+    assert cue.faces(frame, dmap, (1.5, 3.0)) == []
+    far_dmap, far_face = _face_scene(2.5, face_px=RIG.fx * 0.14 / 1.0)  # 2.5 times a face's size
+    monkeypatch.setattr(cue, "_cascade", _StubCascade([far_face], RIG.width))
+    assert cue.faces(frame, far_dmap, None) == []
+    # without disparity on it, its depth is unknown: no head either
+    blank = DisparityMap(np.full((RIG.height, RIG.width), np.nan, np.float32), np.zeros((RIG.height, RIG.width),
+                                                                                       np.float32))
+    monkeypatch.setattr(cue, "_cascade", _StubCascade([face], RIG.width))
+    assert cue.faces(frame, blank, None) == []
+
+
+def test_disparity_detector_falls_back_to_a_face_where_no_mass_holds_a_head(monkeypatch):
+    dmap, face = _face_scene(1.0)  # a face-sized square: too small and flat for a head mass
+    frame = np.zeros((RIG.height, RIG.width), np.uint8)
+    without = DisparityHeadDetector(RIG, face_cue=False)
+    assert not without.detect(frame, dmap).found
+    detector = DisparityHeadDetector(RIG, band=(0.6, 1.5))
+    monkeypatch.setattr(detector.face_cue, "_cascade", _StubCascade([face], RIG.width))
+    det = detector.detect(frame, dmap)
+    assert det.found and det.depth == pytest.approx(1.0, rel=0.02)
+    x, y, w, h = face
+    assert box_iou(det.box, [x, y, x + w, y + h]) > 0.3 and det.mask[int(y + h / 2), int(x + w / 2)]

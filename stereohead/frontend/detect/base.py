@@ -17,9 +17,44 @@ import numpy as np
 from stereohead.frontend.stereo import DisparityMap
 from stereohead.rig import StereoRig
 
-__all__ = ["HeadSizeModel", "HeadDetection", "box_iou"]
+__all__ = ["HeadSizeModel", "HeadDetection", "box_iou", "in_band", "head_distance", "BAND_NEAR_SLACK_M",
+           "BAND_FAR_SLACK"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
+
+#: A band is of camera-to-head distances (to the head's centre, as renders place it); a head's depth
+#: is the median depth of what the detector saw of it: its surface, and a hand before it, nearer by
+#: this much at most, metres.
+BAND_NEAR_SLACK_M = 0.25
+#: ...and at the far end, where one step of disparity is a large step of depth, farther by this
+#: share of the band's far end at most.
+BAND_FAR_SLACK = 0.05
+
+
+def head_distance(depth: float, box, rig: StereoRig) -> float:
+    """Camera-to-head distance (m) of a head ``depth`` m deep whose box ``x0, y0, x1, y1`` is in ``rig``'s image.
+
+    Depth is along the optical axis; a head off the axis is farther than its depth, by the
+    length of its ray per unit depth through the box's centre.
+    """
+    x0, y0, x1, y1 = (float(v) for v in np.asarray(box).reshape(4))
+    u, v = (x0 + x1) / 2.0 - rig.cx, (y0 + y1) / 2.0 - rig.cy
+    return float(depth) * math.sqrt(1.0 + (u / rig.fx) ** 2 + (v / rig.fy) ** 2)
+
+
+def in_band(distance: float, band: tuple[float, float] | None) -> bool:
+    """Whether a head ``distance`` m away (:func:`head_distance`) belongs to the camera-to-head ``band`` (lo, hi).
+
+    True for any finite distance when ``band`` is None. The one test of "inside the band given"
+    for every detector and for the benches that score them (see :data:`BAND_NEAR_SLACK_M`,
+    :data:`BAND_FAR_SLACK`).
+    """
+    if not math.isfinite(distance):
+        return False
+    if band is None:
+        return True
+    lo, hi = band
+    return lo - BAND_NEAR_SLACK_M <= distance <= hi * (1.0 + BAND_FAR_SLACK)
 
 
 @dataclass(frozen=True)
@@ -140,6 +175,19 @@ def box_iou(a, b) -> float:
         return 0.0
     inter = iw * ih
     return float(inter / (area_a + area_b - inter))
+
+
+def check_band(band) -> tuple[float, float] | None:
+    """``band`` as ``(lo, hi)`` floats, or None; ValueError unless ``0 <= lo < hi``."""
+    if band is None:
+        return None
+    try:
+        lo, hi = (float(d) for d in band)
+    except (TypeError, ValueError):
+        raise ValueError(f"band must be (lo, hi) in metres, not {band!r}") from None
+    if not (0.0 <= lo < hi and math.isfinite(hi)):
+        raise ValueError(f"band must satisfy 0 <= lo < hi (metres), not {lo}:{hi}")
+    return lo, hi
 
 
 def check_inputs(left: np.ndarray, dmap: DisparityMap, rig: StereoRig, need_colour: bool) -> None:

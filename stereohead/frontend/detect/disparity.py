@@ -20,10 +20,14 @@ import numpy as np
 from stereohead.frontend.detect.base import (
     HeadDetection,
     HeadSizeModel,
+    check_band,
     check_inputs,
     clip_box,
+    head_distance,
+    in_band,
     median,
 )
+from stereohead.frontend.detect.face import FaceCue
 from stereohead.frontend.stereo import DisparityMap, morphological_feature
 from stereohead.rig import StereoRig
 
@@ -116,6 +120,11 @@ class HeadCandidate:
         disparity): the head may extend beyond it and cannot be measured.
     pixels : (N, 2) intp
         Row, column of the mass's pixels inside the box.
+    relief : float
+        Depth relief of the mass in the box about the plane that fits it best, metres
+        (the spread between the 10th and 90th percentile of the residuals): a head is round,
+        a board, a screen or a door is flat. NaN when not measured: the size or fill failed,
+        or a head this far spans too few disparity steps of relief to tell.
     """
 
     box: np.ndarray
@@ -128,6 +137,7 @@ class HeadCandidate:
     body: float
     cut: bool
     pixels: np.ndarray
+    relief: float = math.nan
 
 
 class DisparityHeadDetector:
@@ -207,6 +217,21 @@ class DisparityHeadDetector:
     max_depth : float
         Far end of the working space, metres: farther masses are not looked at
         (at 5 m a 9 cm baseline gives about 5 px of disparity).
+    min_relief : float
+        Depth relief (metres, see :attr:`HeadCandidate.relief`) a near head must have; a flat
+        thing of head size (a board or tablet held up, a monitor) has none. Tested only where
+        that relief spans at least ``relief_steps`` disparity pixels.
+    relief_steps : float
+        Disparity pixels that ``min_relief`` must span at a head's depth to be measured.
+    face_cue : bool
+        Where no disparity mass holds a plausible head, take the nearest frontal face that
+        OpenCV's cascade finds at a plausible depth (:class:`~stereohead.frontend.detect.face.FaceCue`):
+        a real face's smooth skin can leave the disparity with little more than its outline.
+    band : (lo, hi), optional
+        Camera-to-head band the user gave, metres: a head whose depth lies outside it
+        (:func:`~stereohead.frontend.detect.base.in_band`) is never returned, however
+        plausible; a person farther back, the room, or a board held nearer than the band.
+        None: any depth up to ``max_depth``.
     column_share : float
         The head's width is the run of columns of the head band in which the mass
         has at least this share of the pixels of its densest column (0: all its
@@ -223,7 +248,9 @@ class DisparityHeadDetector:
                  min_surround: int = 20, min_body: float = 0.15, height_factor: float = 1.0,
                  jump_window: int = 7, depth_tier: float = 0.1, max_depth: float = DEFAULT_MAX_DEPTH_M,
                  min_crown: float = 0.5, body_depth: float = 0.25, column_share: float = 0.2,
-                 clear_farther: float = 0.9, reach: float = 0.6, max_cut_crown: float = 0.95):
+                 clear_farther: float = 0.9, reach: float = 0.6, max_cut_crown: float = 0.95,
+                 min_relief: float = 0.025, relief_steps: float = 1.0, face_cue: bool = True,
+                 band: tuple[float, float] | None = None):
         if not isinstance(rig, StereoRig):
             raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")
         if not isinstance(size_model, HeadSizeModel):
@@ -235,6 +262,11 @@ class DisparityHeadDetector:
                             ("max_cut_crown", max_cut_crown)):
             if not (0.0 <= value <= 1.0):
                 raise ValueError(f"{name} must lie in [0, 1], not {value!r}")
+        for name, value in (("min_relief", min_relief), ("relief_steps", relief_steps)):
+            if not (value >= 0):
+                raise ValueError(f"{name} must be >= 0, not {value!r}")
+        self.min_relief, self.relief_steps = float(min_relief), float(relief_steps)
+        self.face_cue = FaceCue(rig, max_depth=max_depth) if face_cue else None
         for name, value in (("max_size_sigma", max_size_sigma), ("height_factor", height_factor),
                             ("max_depth", max_depth), ("body_depth", body_depth)):
             if not (value > 0):
@@ -269,6 +301,7 @@ class DisparityHeadDetector:
         self.reach = float(reach)
         self.max_cut_crown = float(max_cut_crown)
         self.max_depth = float(max_depth)
+        self.band = check_band(band)
         # Masses smaller than a third of the box of the smallest head at the far end of the
         # working space cannot hold one.
         w_far, h_far = size_model.expected_pixels(max_depth, rig)
@@ -278,11 +311,12 @@ class DisparityHeadDetector:
     def band_options(distance: tuple[float, float]) -> dict:
         """Constructor options for heads ``distance = (lo, hi)`` m from the camera.
 
-        The working space reaches 1 m beyond ``hi`` (at least :data:`DEFAULT_MAX_DEPTH_M`); a band
+        The working space reaches 1 m beyond ``hi`` (at least :data:`DEFAULT_MAX_DEPTH_M`), so that
+        what stands behind a head is seen as farther; heads are returned only inside the band; a band
         whose near end is under :data:`NEAR_BAND_M` takes :data:`NEAR_CONFIDENCE_THRESHOLD`.
         """
         lo, hi = (float(d) for d in distance)
-        options = {"max_depth": max(DEFAULT_MAX_DEPTH_M, hi + 1.0)}
+        options = {"max_depth": max(DEFAULT_MAX_DEPTH_M, hi + 1.0), "band": (lo, hi)}
         if lo < NEAR_BAND_M:
             options["confidence_threshold"] = NEAR_CONFIDENCE_THRESHOLD
         return options
@@ -440,20 +474,38 @@ class DisparityHeadDetector:
             # Already implausible: the costlier surroundings are not measured.
             return HeadCandidate(box, z, log_likelihood, size_sigma, fill, crown, math.nan, math.nan, cut, pixels)
         head_disparity = rig.disparity_focal * rig.baseline / z
+        relief = self._relief(pixels, disparity, head_disparity, z)
         farther = self._farther_share(labels, disparity, box, label, head_disparity)
         body = self._body_share(disparity if matched is None else matched, box, z)
         if math.isnan(body) and crown > self.max_cut_crown:
             # No shoulders to see: then the top must be round, as a head's is, not flat like a
             # torso's or a box's.
             body = 0.0
-        return HeadCandidate(box, z, log_likelihood, size_sigma, fill, crown, farther, body, cut, pixels)
+        return HeadCandidate(box, z, log_likelihood, size_sigma, fill, crown, farther, body, cut, pixels, relief)
+
+    def _relief(self, pixels: np.ndarray, disparity: np.ndarray, head_disparity: float, depth: float) -> float:
+        """Relief (m) of the mass's ``pixels`` about their best-fitting disparity plane; NaN where not measurable.
+
+        A plane in disparity is a plane in space. Residuals of disparity ``r`` are depths
+        ``depth * r / head_disparity``; the relief is the spread of their 10th to 90th percentile.
+        """
+        if self.min_relief <= 0 or head_disparity * self.min_relief / depth < self.relief_steps or len(pixels) < 30:
+            return math.nan
+        # A few hundred pixels fit a plane as well as all of them.
+        pick = pixels[:: max(1, len(pixels) // 400)]
+        rows, cols = pick[:, 0].astype(np.float64), pick[:, 1].astype(np.float64)
+        values = disparity[pick[:, 0], pick[:, 1]].astype(np.float64)
+        design = np.stack([cols - cols.mean(), rows - rows.mean(), np.ones_like(cols)], axis=1)
+        coeffs, *_ = np.linalg.lstsq(design, values, rcond=None)
+        lo, hi = np.percentile(values - design @ coeffs, [10, 90])
+        return float(depth * (hi - lo) / head_disparity)
 
     def _farther_share(self, labels: np.ndarray, disparity: np.ndarray, box: np.ndarray, label: int,
                        head_disparity: float) -> float:
-        """Share of the features left of, right of and above the box that lie farther than the head.
+        """Share of the features left of, right of and above the box, not nearer than it, that lie farther.
 
         A head stands in front of its background; the top of a wall, shelf or
-        floor patch does not.
+        floor patch does not. Features nearer than the head are left out: they hide the background.
         """
         x0, y0, x1, y1 = (int(v) for v in box)
         w, h = x1 - x0, y1 - y0
@@ -461,7 +513,10 @@ class DisparityHeadDetector:
         ox0, oy0 = max(0, x0 - w // 2), max(0, y0 - h // 3)
         ox1, oy1 = min(labels.shape[1], x1 + w // 2), y0 + (3 * h) // 5
         around_d = disparity[oy0:oy1, ox0:ox1]
-        around = (around_d > 0) & (labels[oy0:oy1, ox0:ox1] != label)
+        # Something nearer than the head beside it (a board or a hand held up, a door frame) hides
+        # the background there, and tells nothing of whether the head stands in front of it.
+        around = ((around_d > 0) & (around_d <= head_disparity * (1.0 + self.margin))
+                  & (labels[oy0:oy1, ox0:ox1] != label))
         around[y0 - oy0:, x0 - ox0:x1 - ox0] = False
         count = int(around.sum())
         if count < max(1, self.min_surround):
@@ -495,10 +550,13 @@ class DisparityHeadDetector:
     def plausible(self, c: HeadCandidate) -> bool:
         """Whether ``c`` passes the tests a head must pass.
 
-        Whole, in the working space, of head size, filled, in front of its surroundings, on a body.
+        Whole, in the working space and the band, of head size, round where its relief can be told, filled,
+        in front of its surroundings, on a body.
         """
-        return (not c.cut and c.depth <= self.max_depth and c.size_sigma <= self.max_size_sigma
-                and c.fill >= self.min_fill and c.crown >= self.min_crown
+        return (not c.cut and c.depth <= self.max_depth
+                and in_band(head_distance(c.depth, c.box, self.rig), self.band)
+                and c.size_sigma <= self.max_size_sigma
+                and c.fill >= self.min_fill and c.crown >= self.min_crown and not (c.relief < self.min_relief)
                 and not (c.farther < self.min_farther) and not (c.body < self.min_body))
 
     def _clear(self, c: HeadCandidate) -> bool:
@@ -553,12 +611,12 @@ class DisparityHeadDetector:
     def _competes(self, c: HeadCandidate, nearest: HeadCandidate) -> bool:
         """Whether ``c`` competes with the nearest plausible head for being the head.
 
-        Within ``depth_tier`` of it, or within ``reach`` behind it and above or below it
-        (its centre within one and a half box widths sideways): a hand or a knee held out in
-        front of a head stands in its columns, a wall corner just behind a near head beside it.
+        Within ``reach`` (or ``depth_tier``) behind it and above or below it (its centre within
+        one and a half box widths sideways): a hand or a knee held out in front of a head stands
+        in its columns. Something about as near but beside it (a cupboard's top across the room
+        from a standing person, a wall corner just behind a near head) is another thing, and the
+        nearest stays the head.
         """
-        if c.depth <= nearest.depth * (1.0 + self.depth_tier):
-            return True
         if c.depth > self._tier(nearest.depth):
             return False
         width = max(c.box[2] - c.box[0], nearest.box[2] - nearest.box[0])
@@ -598,6 +656,20 @@ class DisparityHeadDetector:
             stats = np.vstack([stats, row[None, :].astype(stats.dtype)])
             yield new, stats
 
+    def _from_face(self, left: np.ndarray, dmap: DisparityMap) -> HeadDetection:
+        """The head of the nearest plausible frontal face (see ``face_cue``), or "no head"."""
+        faces = self.face_cue.faces(left, dmap, self.band) if self.face_cue is not None else []
+        if not faces:
+            return HeadDetection.none(self.name)
+        face = faces[0]
+        x0, y0, x1, y1 = (int(v) for v in face.box)
+        # the head's pixels: those of the box at the face's depth, give or take a jump
+        head_d = self.rig.disparity_focal * self.rig.baseline / face.depth
+        near = np.zeros(dmap.disparity.shape, bool)
+        with np.errstate(invalid="ignore"):
+            near[y0:y1, x0:x1] = np.abs(dmap.disparity[y0:y1, x0:x1] - head_d) <= 2.0 * self.jump * head_d
+        return HeadDetection(True, face.box, near, face.depth, -face.size_sigma, self.name)
+
     def detect(self, left_rgb: np.ndarray, dmap: DisparityMap) -> HeadDetection:
         """Find the head in one frame.
 
@@ -616,7 +688,7 @@ class DisparityHeadDetector:
         check_inputs(left_rgb, dmap, self.rig, need_colour=False)
         heads = [c for c in self._scan(dmap, prune=True) if self.plausible(c)]
         if not heads:
-            return HeadDetection.none(self.name)
+            return self._from_face(left_rgb, dmap)
         # A head stands clearly in front of the room; a patch of a side wall or of matching
         # noise that passes the tests is at best half in front (the wall goes on nearer on
         # one side). Those come second.

@@ -24,6 +24,7 @@ from stereohead.frontend.detect.base import (
     clip_box,
     median,
 )
+from stereohead.frontend.detect.face import HAAR_FACE_MODEL
 from stereohead.frontend.stereo import DisparityMap
 from stereohead.rig import StereoRig
 
@@ -176,8 +177,6 @@ class SkinColourModel:
 #: Skin blobs (face with neck and ears, at times blond hair) measured like head boxes, metres:
 #: median and quartile spread of the blobs on Viola-Jones-initialised benchmark frames.
 FACE_BLOB_MODEL = HeadSizeModel(width_mean=0.19, width_std=0.065, height_mean=0.28, height_std=0.09)
-#: Viola-Jones boxes (brows to mouth) of a real face, metres.
-HAAR_FACE_MODEL = HeadSizeModel(width_mean=0.14, width_std=0.03, height_mean=0.14, height_std=0.03)
 
 
 @dataclass(frozen=True)
