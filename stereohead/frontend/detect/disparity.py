@@ -228,8 +228,8 @@ class DisparityHeadDetector:
         OpenCV's cascade finds at a plausible depth (:class:`~stereohead.frontend.detect.face.FaceCue`):
         a real face's smooth skin can leave the disparity with little more than its outline.
     band : (lo, hi), optional
-        Camera-to-head band the user gave, metres: a head whose depth lies outside it
-        (:func:`~stereohead.frontend.detect.base.in_band`) is never returned, however
+        Camera-to-head band the user gave, metres: a head whose distance along its ray lies
+        outside it (:func:`~stereohead.frontend.detect.base.in_band`) is never returned, however
         plausible; a person farther back, the room, or a board held nearer than the band.
         None: any depth up to ``max_depth``.
     column_share : float
