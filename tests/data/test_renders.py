@@ -73,7 +73,7 @@ def test_shard_ranges():
     assert shard_ranges(10, 4) == [(0, 4), (4, 8), (8, 10)]
     assert shard_ranges(8, 4) == [(0, 4), (4, 8)]
     assert shard_ranges(0, 4) == []
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="shard_size must be >= 1, got 0"):
         shard_ranges(5, 0)
 
 

@@ -62,7 +62,7 @@ def test_identities_differ_and_cover_the_ranges():
     # Shape weights come from several face regions, not just the macros.
     regions = {k.split("/")[0] for k in ids[0].shape}
     assert {"nose", "chin", "ears", "eyes", "mouth", "macrodetails"} <= regions
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="identity_id must be >= 0, got -1"):
         sample_identity(-1)
 
 
@@ -342,7 +342,7 @@ def test_vertex_normals_are_smooth_across_uv_seams(assets):
 
 
 def test_unknown_detail_rejected():
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"detail must be one of \['full', 'test'\], not 'huge'"):
         build_head(HeadIdentity(identity_id=0), "huge")
 
 

@@ -16,8 +16,11 @@ def test_cases_cover_the_splits_of_the_cores():
                                           BenchCase("local", 4, 1), BenchCase("ray", 4, 1)]
     assert parse_cases("1x2, 2x1,ray1,ray2", cores=2) == [BenchCase("local", 1, 2), BenchCase("local", 2, 1),
                                                            BenchCase("ray", 2, 1), BenchCase("ray", 1, 2)]
-    for bad in ("2by1", "0x2", "rayx", ""):
-        with pytest.raises(ValueError):
+    for bad, message in (("2by1", "bad configuration '2by1': expected WORKERSxTHREADS"),
+                         ("0x2", "bad configuration '0x2': workers and threads must be >= 1"),
+                         ("rayx", "bad configuration 'rayx': expected WORKERSxTHREADS"),
+                         ("", "no configuration to measure")):
+        with pytest.raises(ValueError, match=message):
             parse_cases(bad)
 
 

@@ -40,7 +40,7 @@ def test_rig_pose_yaw_tilt_convention():
     assert S.rig_pose([0, 0, 1], 30.0, 0.0)[0, 2] < 0          # yaw > 0 turns left (-x)
     yaw, tilt = S.yaw_tilt_from_forward(S.forward_from_yaw_tilt(-37.0, 12.0))
     assert np.isclose(yaw, -37.0) and np.isclose(tilt, 12.0)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"rig tilt 90\.0 deg must lie in \(-90, 90\)"):
         S.rig_pose([0, 0, 1], 0.0, 90.0)
 
 
@@ -79,7 +79,7 @@ def test_spectrum_normalisation(name):
     Y = colour.sd_to_XYZ(sd, cmfs, k=683.0, method="Integration")[1]
     assert abs(Y - 1.0) < 0.02
     assert S.spectrum_samples(name) is S.spectrum_samples(name)        # cached
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="read-only"):
         wl[0] = 1.0                                                       # read-only
 
 
