@@ -8,6 +8,8 @@ folder remembers them in its manifest and refuses to be extended with others.
 from __future__ import annotations
 
 import dataclasses
+import numbers
+import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -265,6 +267,62 @@ def parse_resolution(text: str) -> tuple[int, int]:
     return int(parts[0]), int(parts[1])
 
 
+def _is_int(value) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _items(is_item, count: int | None = None):
+    """A check of a list or tuple (of ``count`` items, if given) whose items all pass ``is_item``."""
+    def check(value) -> bool:
+        return (isinstance(value, (list, tuple)) and (count is None or len(value) == count)
+                and all(is_item(v) for v in value))
+    return check
+
+
+#: A field's annotated type -> a check of a value (after _coerce) and what the setting takes, in words.
+_KINDS = {
+    "int": (_is_int, "an integer"),
+    "float": (_is_number, "a number"),
+    "str": (lambda v: isinstance(v, str), "a string"),
+    "bool": (lambda v: isinstance(v, bool), "true or false"),
+    "list[str]": (_items(lambda v: isinstance(v, str)), "a name or a list of names"),
+    "list[float]": (_items(_is_number), "a number or a list of numbers"),
+    "tuple[int, int]": (_items(_is_int, 2), "a range lo:hi of integers or a list of two integers"),
+    "tuple[float, float]": (_items(_is_number, 2), "a range lo:hi or a list of two numbers"),
+    "tuple[float, float, float]": (_items(_is_number, 3), "three numbers, as a list or comma-separated"),
+}
+#: Settings whose words differ from their type's.
+_EXPECTED = {
+    "resolution": "a resolution WIDTHxHEIGHT such as 320x240 or a list of two integers",
+    "grid_steps": "three numbers pan,tilt,roll (degrees)",
+    "rig_file": "a file path",
+    "lighting_file": "a file path",
+}
+#: Settings that name a file: a path object does as well as a string.
+_PATH_FIELDS = ("rig_file", "lighting_file")
+
+
+def _is_path(value) -> bool:
+    return isinstance(value, (str, os.PathLike))
+
+
+def _kind(name: str):
+    """The check of the setting ``name``'s values and what it takes, in words (see _KINDS)."""
+    annotation = RenderConfig.__dataclass_fields__[name].type
+    optional = annotation.endswith(" | None")
+    is_kind, words = _KINDS[annotation.removesuffix(" | None")]
+    if name in _PATH_FIELDS:
+        is_kind = _is_path
+
+    def check(value) -> bool:
+        return (optional and value is None) or is_kind(value)
+    return check, _EXPECTED.get(name, words)
+
+
 def _coerce(name: str, value, current):
     """Turn a TOML or CLI value into the field's type."""
     if name == "resolution" and isinstance(value, str):
@@ -276,13 +334,30 @@ def _coerce(name: str, value, current):
     if name in ("lighting", "scenario") and isinstance(value, str):
         return parse_list(value)
     if name == "lux":
-        return (parse_list(value, float) if isinstance(value, str)
-                else [float(x) for x in (value if isinstance(value, list) else [value])])
+        items = parse_list(value, float) if isinstance(value, str) else (
+            value if isinstance(value, (list, tuple)) else [value])
+        return [float(x) if _is_number(x) else x for x in items]  # true is not a number of lux
     if name == "grid_steps" and isinstance(value, str):
         return tuple(parse_list(value, float))
     if isinstance(current, tuple) and isinstance(value, list):
         return tuple(value)
     return value
+
+
+def _setting(name: str, value, current):
+    """``value`` of the setting ``name`` in the field's type; a value of the wrong kind is a one-line ValueError.
+
+    The message names the setting, what it takes and the value given (``render setting lux: expected a
+    number or a list of numbers, got 'bright'``); whether the value is in bounds is RenderConfig.validate's.
+    """
+    is_kind, expected = _kind(name)
+    try:
+        coerced = _coerce(name, value, current)
+        if is_kind(coerced):
+            return coerced
+    except (ValueError, TypeError):  # float("bright"), int("x"), a span without its colon, ...
+        pass
+    raise ValueError(f"render setting {name}: expected {expected}, got {value!r}")
 
 
 def load_config(path: str | Path | None = None, **overrides) -> RenderConfig:
@@ -311,11 +386,5 @@ def load_config(path: str | Path | None = None, **overrides) -> RenderConfig:
             raise ValueError(f"the rig file {values['rig_file']} gives the camera geometry; drop the "
                              f"{', '.join(clash)} setting(s)")
     base = RenderConfig()
-    coerced = {k: _coerce(k, v, getattr(base, k)) for k, v in values.items()}
-    for k, v in coerced.items():  # a value of the wrong kind (spp = "many") is named, not a TypeError
-        default = getattr(base, k)
-        number = (int, float) if isinstance(default, float) else type(default)
-        if isinstance(default, (int, float, str)) and not isinstance(default, bool) and (
-                not isinstance(v, number) or isinstance(v, bool)):
-            raise ValueError(f"render setting {k} must be {type(default).__name__}, got {v!r}")
+    coerced = {k: _setting(k, v, getattr(base, k)) for k, v in values.items()}
     return RenderConfig(**{**dataclasses.asdict(base), **coerced})

@@ -1,0 +1,57 @@
+"""Render settings from a TOML file: a value of the wrong kind is one line naming the setting and the value."""
+
+import dataclasses
+
+import pytest
+
+from stereohead.cli import main
+from stereohead.render.config import RenderConfig, _kind, load_config
+
+
+def test_every_setting_has_a_kind_check():
+    for f in dataclasses.fields(RenderConfig):
+        _kind(f.name)  # a field of a type _KINDS lacks would raise KeyError here
+
+
+def test_wrong_kind_in_config_file_names_the_setting(tmp_path):
+    cfg = tmp_path / "render.toml"
+    cfg.write_text('[render]\nlux = "bright"\n')
+    with pytest.raises(ValueError, match=r"^render setting lux: expected a number or a list of numbers, "
+                                         r"got 'bright'$"):
+        load_config(cfg)
+
+
+@pytest.mark.parametrize("line, words", [
+    ('lux = ["230", true]', ["lux", "'230'"]),
+    ('spp = "many"', ["spp", "an integer", "'many'"]),
+    ("pan = 3", ["pan", "lo:hi", "3"]),
+    ('resolution = "320by240"', ["resolution", "WIDTHxHEIGHT", "'320by240'"]),
+    ('grid_steps = "15,10"', ["grid_steps", "three numbers", "'15,10'"]),
+    ('camera_height = "high"', ["camera_height", "a number", "'high'"]),
+    ('spectral = "yes"', ["spectral", "true or false", "'yes'"]),
+    ("lighting = 3", ["lighting", "names", "3"]),
+])
+def test_other_wrong_kinds_are_one_line_naming_setting_and_value(tmp_path, line, words):
+    cfg = tmp_path / "render.toml"
+    cfg.write_text(f"[render]\n{line}\n")
+    with pytest.raises(ValueError) as e:
+        load_config(cfg)
+    assert "\n" not in str(e.value) and str(e.value).startswith("render setting ")
+    for w in words:
+        assert w in str(e.value)
+
+
+def test_values_of_the_right_kind_are_taken_as_before():
+    c = load_config(None, lux="230,110", identities=(0, 3), resolution=[64, 48], distance=[0.5, 0.7],
+                    grid_steps="15,10,10", camera_height=1, spectral=False)
+    assert c.lux == [230.0, 110.0] and c.identities == (0, 3) and c.resolution == (64, 48)
+    assert c.distance == (0.5, 0.7) and c.grid_steps == (15.0, 10.0, 10.0) and c.camera_height == 1
+
+
+def test_cli_prints_the_bad_setting_as_a_user_error(tmp_path, capsys):
+    cfg = tmp_path / "render.toml"
+    cfg.write_text('[render]\nlux = "bright"\n')
+    assert main(["render", "--config", str(cfg), "--out", str(tmp_path / "x"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "render setting lux" in err and "'bright'" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()
