@@ -27,6 +27,7 @@ import hashlib
 import os
 import pickle
 import tempfile
+import warnings
 from functools import lru_cache
 from pathlib import Path
 
@@ -40,6 +41,8 @@ CACHE_ENV = "STEREOHEAD_HEAD_CACHE"
 _OFF = ("off", "none", "0", "")
 #: Packages whose versions can change a built head.
 _SHAPING_PACKAGES = ("anny", "numpy", "scipy")
+#: Cache folders this process found it cannot write and has warned about (one warning each, not one per head).
+_UNWRITABLE: set[Path] = set()
 
 
 @lru_cache(maxsize=1)
@@ -82,7 +85,8 @@ def cached_head(identity: int, detail: str = "full") -> HeadAsset:
     """``build_head(sample_identity(identity), detail)``, read from the disk cache when it holds it.
 
     A missing or unreadable entry is built and (re)written; a cache folder that
-    cannot be written (read-only, full disk) only costs the build.
+    cannot be written (read-only, full disk) only costs the build, and is named
+    in one warning per process.
     """
     root = head_cache_dir()
     if root is None:
@@ -106,6 +110,15 @@ def cached_head(identity: int, detail: str = "full") -> HeadAsset:
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise
-    except OSError:
-        pass
+    except OSError as exc:
+        _warn_unwritable(root, exc)
     return asset
+
+
+def _warn_unwritable(root: Path, exc: OSError) -> None:
+    """Warn, the first time in this process only, that the cache folder ``root`` cannot be written."""
+    if root in _UNWRITABLE:
+        return
+    _UNWRITABLE.add(root)
+    warnings.warn(f"head cache {root} cannot be written ({exc.strerror or exc}); renders still work, but heads are "
+                  f"rebuilt each run (set {CACHE_ENV} to a writable folder, or to off)", stacklevel=3)

@@ -1,6 +1,8 @@
 """The on-disk head cache: keyed by identity, detail and head-model version; it never changes the rendered bytes."""
 
 import hashlib
+import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -69,3 +71,17 @@ def test_rendered_bytes_do_not_depend_on_the_cache(tmp_path, monkeypatch, mi):
     assert any((tmp_path / "cache").rglob("*.pkl"))
     render_dataset(load_config(out=str(tmp_path / "warm"), **tiny), progress=False)  # reads them back
     assert _hashes(tmp_path / "off") == _hashes(tmp_path / "cold") == _hashes(tmp_path / "warm")
+
+
+def test_unwritable_cache_warns_once_and_still_builds(tmp_path, monkeypatch):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv(CACHE_ENV, str(blocker / "heads"))  # nothing can be made below a regular file
+    root = head_cache_dir()
+    with pytest.warns(UserWarning, match=rf"head cache {re.escape(str(root))} cannot be written.*renders still work, "
+                                         r"but heads are rebuilt each run"):
+        _assert_same_head(build_head(sample_identity(3), "test"), cached_head(3, "test"))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        cached_head(4, "test")  # the second write that fails says nothing more
+    assert not [w for w in caught if "head cache" in str(w.message)]
