@@ -33,11 +33,14 @@ PLACES = {
     "scenes": (2.85, 1.75), "heads": (3.3, 0.9),
 }
 
+#: The modules directly in stereohead/: the conventions and the distance band every command checks alike.
+CONVENTIONS = ("pose", "rig", "distance")
+
 
 def folder_of(module: str) -> str:
     """The layout folder of a module name: a subpackage of stereohead, a stage, or the conventions."""
     parts = module.split(".")
-    if len(parts) == 1 or parts[1] in ("pose", "rig", "_lazy"):
+    if len(parts) == 1 or parts[1] in (*CONVENTIONS, "_lazy"):
         return "conventions"
     return parts[1]
 
@@ -88,7 +91,7 @@ def draw(files: dict[str, Path], edges: set[tuple[str, str]], out: Path) -> None
         leaf = module.split(".")[-1]
         if leaf not in ("__init__", "__main__", "_lazy") and module.count(".") >= 1:
             members.setdefault(folder_of(module), []).append(leaf)
-    members["conventions"] = ["pose", "rig"]
+    members["conventions"] = list(CONVENTIONS)
     fig = Figure(figsize=(13, 9.5))
     ax = fig.add_axes((0, 0, 1, 1))
     ax.set_xlim(-0.55, 3.85)
@@ -105,7 +108,7 @@ def draw(files: dict[str, Path], edges: set[tuple[str, str]], out: Path) -> None
                     arrowprops={"arrowstyle": "->", "color": colour, "lw": 0.9, "shrinkA": 4, "shrinkB": 4,
                                 "connectionstyle": "arc3,rad=0.08"})
     for name, (x, y) in PLACES.items():
-        label = "stereohead/ (pose, rig)" if name == "conventions" else f"{name}/"
+        label = f"stereohead/ ({', '.join(CONVENTIONS)})" if name == "conventions" else f"{name}/"
         names = sorted(set(members.get(name, [])) - {name})
         lines = [", ".join(names[i:i + 4]) for i in range(0, len(names), 4)]
         ax.text(x, y, label + ("\n" + "\n".join(lines) if lines else ""), ha="center", va="center", fontsize=8.5,

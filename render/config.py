@@ -14,6 +14,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from stereohead.distance import check_distance
 from stereohead.rig import StereoRig
 
 if sys.version_info >= (3, 11):
@@ -23,7 +24,7 @@ else:  # pragma: no cover
 from stereohead.render.window import WINDOWS, WindowPlan
 from stereohead.scenes.lighting import load_presets
 from stereohead.scenes.poses import FPS, SAMPLERS, PoseRanges
-from stereohead.scenes.scenario import SCENARIOS, check_distance, distance_band
+from stereohead.scenes.scenario import SCENARIOS, distance_band
 
 #: What of a person is rendered: the whole figure, or the head-and-shoulders bust of earlier versions.
 BODIES = ("whole", "bust")
@@ -329,7 +330,7 @@ def _coerce(name: str, value, current):
         return parse_resolution(value)
     if name == "identities" and isinstance(value, str):
         return parse_span(value, int)
-    if name in ("pan", "tilt", "roll", "distance") and isinstance(value, str):
+    if name in ("pan", "tilt", "roll") and isinstance(value, str):
         return parse_span(value, float)
     if name in ("lighting", "scenario") and isinstance(value, str):
         return parse_list(value)
@@ -350,6 +351,8 @@ def _setting(name: str, value, current):
     The message names the setting, what it takes and the value given (``render setting lux: expected a
     number or a list of numbers, got 'bright'``); whether the value is in bounds is RenderConfig.validate's.
     """
+    if name == "distance":  # "LO:HI" or a pair: the one rule and message of `stereohead estimate --distance` too
+        return check_distance(value)
     is_kind, expected = _kind(name)
     try:
         coerced = _coerce(name, value, current)

@@ -15,6 +15,7 @@ scene. Conventions:
   functions of their generator / ``(seed, index)``.
 """
 
+from stereohead.distance import DISTANCE_LIMITS, check_distance  # the band a user may ask for (render and estimate)
 from stereohead.scenes.frames import (
     WORLD_UP,
     forward_from_yaw_tilt,
@@ -62,14 +63,12 @@ from stereohead.scenes.room import (
 )
 from stereohead.scenes.room_sampling import mesh_counts, nominal_room, person_zone_y, sample_room
 from stereohead.scenes.scenario import (
-    DISTANCE_LIMITS,
     DISTANCE_RANGES,
     HEAD_CENTER_ABOVE_PIVOT,
     HEAD_RADIUS,
     SCENARIOS,
     Placement,
     RigOptions,
-    check_distance,
     distance_band,
     head_in_image,
     sample_placement,

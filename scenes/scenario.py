@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stereohead.distance import check_distance
 from stereohead.pose import Pose
 from stereohead.rig import StereoRig
 from stereohead.scenes.frames import forward_from_yaw_tilt, rig_pose, rot_z, world_to_camera, yaw_tilt_from_forward
@@ -45,8 +46,8 @@ SCENARIOS = ("portrait", "robot", "studio", "desk")
 DISTANCE_RANGES = {"portrait": (1.7, 2.3), "robot": (2.5, 4.5), "studio": (1.5, 4.0), "desk": (0.4, 1.2)}
 #: Rooms :func:`sample_setup` draws before it gives up on placing the person.
 ROOM_TRIES = 5
-#: Bounds of a distance band a user may ask for, m.
-DISTANCE_LIMITS = (0.3, 20.0)
+# The bounds of a band a user may ask for (DISTANCE_LIMITS) and its check are stereohead.distance's,
+# one rule with `stereohead estimate --distance`.
 
 #: Eye level above the head pivot (the head's centre, roughly), m.
 HEAD_CENTER_ABOVE_PIVOT = 0.09
@@ -176,18 +177,6 @@ def _pivot_height(drawn: float, seated: bool, stature: tuple[float, float] | Non
     if stature is None:
         return drawn
     return SEAT_HEIGHT + stature[1] if seated else stature[0]
-
-
-def check_distance(distance) -> tuple[float, float]:
-    """``distance`` as a ``(lo, hi)`` band of floats, m; ValueError naming what is wrong with it."""
-    try:
-        lo, hi = (float(d) for d in distance)
-    except (TypeError, ValueError):
-        raise ValueError(f"distance must be a band lo:hi in metres, got {distance!r}") from None
-    a, b = DISTANCE_LIMITS
-    if not (np.isfinite(lo) and np.isfinite(hi) and a <= lo < hi <= b):
-        raise ValueError(f"distance band {lo}:{hi} m: need {a} <= lo < hi <= {b} m")
-    return lo, hi
 
 
 def distance_band(scenarios, distance=None) -> tuple[float, float]:

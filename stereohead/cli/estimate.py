@@ -55,11 +55,14 @@ def _add_estimate(sub) -> None:
 
 
 def _cmd_estimate(args) -> int:
+    from stereohead.distance import check_distance
     from stereohead.live.outputs import run_estimator
     from stereohead.live.select import InputChoice
     from stereohead.runtime.estimator import Estimator, as_rig, resolve_model_dir
     from stereohead.runtime.tracking import FilterSettings
 
+    # the band by the one rule of `stereohead render --distance`, before any file, camera or model is opened
+    band = None if args.distance is None else check_distance(args.distance)
     choice = InputChoice(dataset=args.source, left=args.left, right=args.right, camera=args.camera,
                          side_by_side=args.side_by_side, video_pair=tuple(args.video_pair) if args.video_pair else None,
                          side_by_side_video=args.side_by_side_video, rig=args.rig, rectified=args.rectified)
@@ -90,7 +93,7 @@ def _cmd_estimate(args) -> int:
         fps = args.fps or getattr(source, "fps", None) or 25.0
         filter_ = FilterSettings(fps=fps) if args.filter == "kalman" else False
         est = Estimator.load(model_dir, rig_source, method=args.method, filter=filter_, backend=args.backend,
-                             distance=_band(args.distance),
+                             distance=band,
                              report=lambda message: print(f"stereohead estimate: warning: {message}", file=sys.stderr))
         if args.view == "rerun":
             from stereohead.live.view import RerunView
@@ -116,20 +119,6 @@ def _cmd_estimate(args) -> int:
     print(f"{done}; head found in {stats['found']} ({stats['found'] / max(stats['frames'], 1):.1%}); "
           f"{rate:.1f} frames/s ({est.method}, {est.backend})", file=sys.stderr)
     return 0
-
-
-def _band(text: str | None) -> tuple[float, float] | None:
-    """``--distance LO:HI`` as a checked band (None when not given)."""
-    if text is None:
-        return None
-    parts = text.split(":")
-    try:
-        lo, hi = (float(p) for p in parts)
-    except ValueError:
-        raise ValueError(f"--distance must be LO:HI in metres, e.g. 0.4:0.9, not {text!r}") from None
-    if not 0 < lo < hi:
-        raise ValueError(f"--distance {text}: need 0 < LO < HI metres")
-    return lo, hi
 
 
 def _validation_gate(model_dir, rig, unvalidated: bool) -> None:

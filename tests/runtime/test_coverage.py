@@ -144,4 +144,4 @@ def test_estimate_command_says_once_what_the_model_does_not_cover(tmp_path, caps
     assert "no head found in the first 30 pairs" in warned[1]
     assert main(["estimate", "--left", f"{tmp_path}/L/*.png", "--right", f"{tmp_path}/R/*.png", "--rig",
                  str(rig_path), "--out", str(tmp_path / "p2.csv"), "--distance", "0.7:0.5"]) == 2
-    assert "need 0 < LO < HI" in capsys.readouterr().err
+    assert "distance band 0.7:0.5: need lo:hi in metres with 0.3 <= lo < hi <= 20.0" in capsys.readouterr().err
