@@ -342,9 +342,9 @@ def test_disparity_detector_returns_no_head_outside_the_band_given():
     # the band a user gives reaches the detector through the front end
     assert FrontEnd(RIG, distance=(0.4, 1.2)).detector.band == (0.4, 1.2)
     assert DisparityHeadDetector.band_options((0.4, 1.2))["band"] == (0.4, 1.2)
-    with pytest.raises(ValueError, match="0 <= lo < hi"):
+    with pytest.raises(ValueError, match="distance band 2.0:1.0: need lo:hi"):
         DisparityHeadDetector(RIG, band=(2.0, 1.0))
-    with pytest.raises(ValueError, match="band must be"):
+    with pytest.raises(ValueError, match="distance band near: need lo:hi"):
         DisparityHeadDetector(RIG, band="near")
 
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stereohead.distance import check_distance
 from stereohead.frontend.stereo import DisparityMap
 from stereohead.rig import StereoRig
 
@@ -178,16 +179,8 @@ def box_iou(a, b) -> float:
 
 
 def check_band(band) -> tuple[float, float] | None:
-    """``band`` as ``(lo, hi)`` floats, or None; ValueError unless ``0 <= lo < hi``."""
-    if band is None:
-        return None
-    try:
-        lo, hi = (float(d) for d in band)
-    except (TypeError, ValueError):
-        raise ValueError(f"band must be (lo, hi) in metres, not {band!r}") from None
-    if not (0.0 <= lo < hi and math.isfinite(hi)):
-        raise ValueError(f"band must satisfy 0 <= lo < hi (metres), not {lo}:{hi}")
-    return lo, hi
+    """``band`` as ``(lo, hi)`` floats, or None; the one rule: :func:`~stereohead.distance.check_distance`."""
+    return None if band is None else check_distance(band)
 
 
 def check_inputs(left: np.ndarray, dmap: DisparityMap, rig: StereoRig, need_colour: bool) -> None:
