@@ -386,7 +386,11 @@ class DisparityHeadDetector:
         # while the person standing on it is well inside: the depth test takes the mass's
         # nearest part.
         near_d = np.zeros(n)
-        np.maximum.at(near_d, grid_labels, grid_d)
+        # per-label maximum by one sort and a reduction (np.maximum.at is several times slower)
+        order = np.argsort(grid_labels, kind="stable")
+        sorted_labels = grid_labels[order]
+        starts = np.flatnonzero(np.r_[True, sorted_labels[1:] != sorted_labels[:-1]])
+        near_d[sorted_labels[starts]] = np.maximum.reduceat(grid_d[order], starts)
         rig, model, sig = self.rig, self.size_model, self.max_size_sigma
         # Head size (pixels) per pixel of disparity: f * size / z = f * size * d / (f_d * b).
         per_d = 1.0 / (rig.disparity_focal * rig.baseline)
