@@ -177,7 +177,8 @@ def summarise(frames: list[dict]) -> dict:
             "detection_ms": float(np.mean([f["detection_ms"] for f in frames])) if frames else math.nan}
 
 
-def sheet(name: str, folder: Path, result: dict, out: Path, boxes: dict, depth_maps: dict | None = None) -> Path:
+def sheet(name: str, folder: Path, result: dict, out: Path, boxes: dict, depth_maps: dict | None = None,
+          tile_width: int = 320) -> Path:
     """A contact sheet of one recording: drawn box green, the estimator's red (false) or blue (found).
 
     Drawn on the left images, or with ``depth_maps`` (frame stem -> depth, m) on the estimator's
@@ -206,8 +207,8 @@ def sheet(name: str, folder: Path, result: dict, out: Path, boxes: dict, depth_m
             colour = (0, 0, 255) if f["outcome"] == "false" else (255, 120, 0)
             x0, y0, x1, y1 = f["box"]
             cv2.rectangle(image, (x0, y0), (x1, y1), colour, 2)
-        scale = 320.0 / image.shape[1]
-        tile = cv2.resize(image, (320, round(image.shape[0] * scale)), interpolation=cv2.INTER_AREA)
+        scale = tile_width / image.shape[1]
+        tile = cv2.resize(image, (tile_width, round(image.shape[0] * scale)), interpolation=cv2.INTER_AREA)
         text = f"{f['frame']} {f['outcome']}"
         if f["box"] is not None:
             text += f" {f['depth']:.2f}m pan {f['pan']:+.0f} tilt {f['tilt']:+.0f}"
@@ -215,7 +216,7 @@ def sheet(name: str, folder: Path, result: dict, out: Path, boxes: dict, depth_m
         tiles.append(tile)
     height = max(t.shape[0] for t in tiles)
     tiles = [cv2.copyMakeBorder(t, 0, height - t.shape[0], 0, 0, cv2.BORDER_CONSTANT) for t in tiles]
-    columns = min(6, len(tiles))
+    columns = min(1920 // tile_width, len(tiles))
     tiles += [np.zeros_like(tiles[0])] * (-len(tiles) % columns)
     grid = np.vstack([np.hstack(tiles[i:i + columns]) for i in range(0, len(tiles), columns)])
     out.mkdir(parents=True, exist_ok=True)
@@ -260,7 +261,7 @@ def main(argv=None) -> int:
         if args.sheets is not None:
             sheet(name, args.real / name, result, args.sheets, load_boxes(name))
         if args.depth_sheets is not None:
-            sheet(name, args.real / name, result, args.depth_sheets, load_boxes(name), depth_maps)
+            sheet(name, args.real / name, result, args.depth_sheets, load_boxes(name), depth_maps, tile_width=240)
     every = [f for r in results for f in r["frames"]]
     results.append({"recording": "all", "band": None, "frames": [], **summarise(every)})
     print(_table(results))
