@@ -81,6 +81,11 @@ def test_import_stereohead_is_light():
     loaded = _run("import sys, stereohead; print(' '.join(sorted(sys.modules)))").split()
     for heavy in ("cv2", "torch", "mitsuba", "numpy", "stereohead.runtime"):
         assert heavy not in loaded
+    # the estimator needs the manifest's file name, not the dataset machinery (zip codec, package versions)
+    loaded = _run("import sys, stereohead.runtime.estimator; print(' '.join(sorted(sys.modules)))").split()
+    assert "stereohead.runtime.estimator" in loaded and "stereohead.data.files" in loaded
+    for heavy in ("zipfile", "importlib.metadata", "stereohead.data.storage", "stereohead.data.shards"):
+        assert heavy not in loaded
 
 
 def test_estimating_a_pair_loads_no_rendering_training_or_pattern_writing(model_dir):

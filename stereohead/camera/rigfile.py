@@ -27,7 +27,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from stereohead.data.storage import atomic_write
+from stereohead.data.files import atomic_write
 from stereohead.rig import StereoRig
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "StereoCalibration", "save_rig", "load_rig", "load_calibration",

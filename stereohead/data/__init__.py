@@ -2,6 +2,7 @@
 
 :mod:`~stereohead.data.storage` (sharded, resumable, byte-deterministic folders),
 :mod:`~stereohead.data.shards` (the bytes of one shard file),
+:mod:`~stereohead.data.files` (atomic writes, checksums, the folder lock),
 :mod:`~stereohead.data.errors`, and the two formats stored that way:
 :mod:`~stereohead.data.renders` (:func:`~stereohead.data.renders.open_dataset`) and
 :mod:`~stereohead.data.patterns` (:func:`~stereohead.data.patterns.open_patterns`). Reading needs no

@@ -4,7 +4,8 @@ Both the rendered stereo samples (:mod:`stereohead.data.renders`) and the pose
 patterns (:mod:`stereohead.data.patterns`) are stored this way; each of those
 modules defines its fields, its manifest and its format name, this one the rest
 (the bytes of one shard file: :mod:`stereohead.data.shards`; the errors:
-:mod:`stereohead.data.errors`).
+:mod:`stereohead.data.errors`; atomic writes, checksums and the folder lock:
+:mod:`stereohead.data.files`, whose names this module re-exports).
 
 On-disk layout
 --------------
@@ -42,13 +43,11 @@ Guarantees (of :class:`ShardedWriter` and :class:`ShardedReader`)
 from __future__ import annotations
 
 import bisect
-import errno
 import hashlib
 import json
 import numbers
 import os
 import platform
-import tempfile
 import warnings
 import zlib
 from collections import OrderedDict
@@ -59,11 +58,12 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from stereohead.data.errors import CorruptShardError, DatasetLockedError, DatasetMismatchError, NotADatasetError
+from stereohead.data.errors import CorruptShardError, DatasetMismatchError, NotADatasetError
+from stereohead.data.files import MANIFEST_NAME, atomic_write, fsync_dir, is_temp_artefact, lock_folder, sha256_file
 from stereohead.data.shards import decode_shard
 from stereohead.rig import StereoRig
 
-try:  # POSIX advisory locks; without them (Windows) the single-writer check is skipped
+try:  # POSIX advisory locks: without them (Windows) lock_folder gives None and a writer never counts as closed
     import fcntl
 except ImportError:  # pragma: no cover
     fcntl = None  # type: ignore[assignment]
@@ -77,7 +77,6 @@ __all__ = [
     "read_shard", "lock_folder", "ShardedWriter", "PoseAngles", "ShardedReader",
 ]
 
-MANIFEST_NAME = "manifest.json"
 SHARD_DIR = "shards"
 
 
@@ -184,53 +183,6 @@ def rig_entry(rig: StereoRig) -> dict[str, Any]:
         entry[key] = (np.asarray(cal[key], dtype=np.float64) + 0.0).tolist()  # + 0.0: no "-0.0"
     entry["image_size"] = list(cal["image_size"])
     return canonical(entry)
-
-
-def fsync_dir(path: Path) -> None:
-    """Make a rename in ``path`` durable (no-op where directories cannot be opened)."""
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:  # pragma: no cover - e.g. Windows
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(fd)
-
-
-def atomic_write(path: Path, data: bytes, prefix: str) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder + fsync + replace."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=prefix, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    fsync_dir(path.parent)
-
-
-def sha256_file(path: Path) -> str:
-    """Hex SHA-256 of a file, read in blocks."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def is_temp_artefact(name: str) -> bool:
-    """Names of the temporary files this module creates (safe to delete when stale)."""
-    return name.startswith(".") and name.endswith(".tmp")
 
 
 def read_manifest(path: Path, format: str, version: int) -> dict[str, Any]:
@@ -382,26 +334,6 @@ def read_shard(file: str | os.PathLike, sha256: str | None = None, *,
             raise CorruptShardError(f"shard {file} is corrupt: sha256 {actual[:12]}... does not match "
                                     f"the manifest's {sha256[:12]}...; {redo_hint}")
     return decode_shard(data, label=f"shard {file}", fields=fields)
-
-
-def lock_folder(path: Path) -> int | None:
-    """Exclusive non-blocking ``flock`` on a folder: the descriptor to close to release it.
-
-    Returns None where advisory locks do not exist. Raises :class:`DatasetLockedError`
-    if another process holds the folder.
-    """
-    if fcntl is None:  # pragma: no cover
-        return None
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError as exc:
-        os.close(fd)
-        if exc.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
-            raise DatasetLockedError(f"another writer is writing to {path}; "
-                                     "wait for it to finish or stop it") from exc
-        raise
-    return fd
 
 
 # --------------------------------------------------------------------------- writer

@@ -29,7 +29,7 @@ from typing import Callable
 
 import numpy as np
 
-from stereohead.data.storage import MANIFEST_NAME
+from stereohead.data.files import MANIFEST_NAME
 from stereohead.frontend.cog import COG_CONFIDENCE, cog_yaw
 from stereohead.frontend.detect import DEFAULT_DETECTOR
 from stereohead.frontend.pattern import DEFAULT_ANCHOR
