@@ -56,10 +56,8 @@ class Thresholds:
     @classmethod
     def from_toml(cls, path: str | os.PathLike, **overrides) -> "Thresholds":
         """Thresholds from a TOML file's ``[thresholds]`` table (or its top level); ``overrides`` win."""
-        try:
-            import tomllib
-        except ModuleNotFoundError:  # Python 3.10
-            import tomli as tomllib
+        from stereohead.toml import tomllib
+
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"no thresholds file {path}")

@@ -34,6 +34,7 @@ from typing import Sequence
 import numpy as np
 
 from stereohead.data import storage
+from stereohead.data.files import MANIFEST_NAME
 
 __all__ = ["content_key", "Step", "Store", "FrameSplit", "SCORE_VERSION"]
 
@@ -169,7 +170,7 @@ class Store:
         candidates = [direct] + sorted(p for p in (self.root / "renders").iterdir()
                                        if p != direct and p.is_dir() and not p.name.endswith(".staging"))
         for folder in candidates:
-            manifest = folder / "manifest.json"
+            manifest = folder / MANIFEST_NAME
             if not manifest.is_file():
                 continue
             try:
@@ -193,7 +194,7 @@ class Store:
         config = resolved_config(config)
         key = _dataset_key(config.settings(), config.n)
         folder = self.find_dataset(key) or self.root / "renders" / key
-        if (folder / "manifest.json").is_file() and open_dataset(folder).manifest.get("complete"):
+        if (folder / MANIFEST_NAME).is_file() and open_dataset(folder).manifest.get("complete"):
             self._record(Step("render", key, str(folder), True))
             return folder
         if not folder.exists():
@@ -213,7 +214,7 @@ class Store:
 
         wanted = storage.canonical(settings)
         best, best_n = None, 0
-        for manifest in (self.root / "renders").glob("*/manifest.json"):
+        for manifest in (self.root / "renders").glob(f"*/{MANIFEST_NAME}"):
             if manifest.parent.name.endswith(".staging"):
                 continue
             try:
@@ -229,12 +230,12 @@ class Store:
         (staging / "shards").mkdir(parents=True)
         for shard in (best / "shards").iterdir():
             os.link(shard, staging / "shards" / shard.name)
-        shutil.copy2(best / "manifest.json", staging / "manifest.json")
+        shutil.copy2(best / MANIFEST_NAME, staging / MANIFEST_NAME)
         os.replace(staging, folder)
 
     def dataset_key(self, folder: str | os.PathLike) -> str:
         """The key of a rendered dataset folder, from its manifest."""
-        m = json.loads((Path(folder) / "manifest.json").read_text())
+        m = json.loads((Path(folder) / MANIFEST_NAME).read_text())
         return _dataset_key(m["settings"], m["n"])
 
     # ------------------------------------------------------------------ patterns
@@ -261,7 +262,7 @@ class Store:
             request["depth"] = depth
         key = content_key(request)
         folder = self.root / "patterns" / key
-        manifest = folder / "manifest.json"
+        manifest = folder / MANIFEST_NAME
         if manifest.is_file() and json.loads(manifest.read_text()).get("complete"):
             self._record(Step("patterns", key, str(folder), True))
             return folder

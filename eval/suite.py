@@ -49,6 +49,7 @@ def render_suite(folder: str | os.PathLike | None = None, *, progress: bool = Tr
     dataset's settings; a folder rendered with other settings is refused by the
     renderer, so use another ``folder`` for them.
     """
+    from stereohead.data.files import MANIFEST_NAME
     from stereohead.data.renders import open_dataset
     from stereohead.render.config import load_config
     from stereohead.render.runner import render_dataset
@@ -58,7 +59,7 @@ def render_suite(folder: str | os.PathLike | None = None, *, progress: bool = Tr
     for name, settings in SUITE.items():
         path = root / name
         config = load_config(None, **{**settings, **overrides, "out": str(path)})
-        if not (path / "manifest.json").is_file() or len(open_dataset(path)) < config.n:
+        if not (path / MANIFEST_NAME).is_file() or len(open_dataset(path)) < config.n:
             render_dataset(config, progress=progress)
         out.append(path)
     return out

@@ -42,18 +42,13 @@ import itertools
 import json
 import math
 import os
-import sys
 import time
 from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 from stereohead.data import storage
 from stereohead.eval.sweep_results import COG, METRIC_COLUMNS, RESULT_COLUMNS, changed_lighting, write_results
+from stereohead.toml import tomllib
 from stereohead.train.config import train_config_from
 
 __all__ = ["SweepConfig", "SweepCell", "load_sweep", "list_presets", "plan_sweep", "run_sweep", "RESULT_COLUMNS",

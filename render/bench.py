@@ -54,6 +54,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from stereohead.data.files import MANIFEST_NAME
 from stereohead.render.config import RenderConfig
 
 __all__ = ["BenchCase", "default_cases", "parse_cases", "bench_render", "format_table"]
@@ -204,7 +205,7 @@ def _measure(case: BenchCase, config: RenderConfig) -> dict:
         peak, cpu_s = sampler.stop()
     if status != "ok":
         raise RuntimeError(f"{case.name}: {payload}")
-    manifest = json.loads((Path(config.out) / "manifest.json").read_text())
+    manifest = json.loads((Path(config.out) / MANIFEST_NAME).read_text())
     n = payload["rendered"]
     wall = payload["wall_seconds"]
     rendering = wall - payload.get("cluster_seconds", 0.0)

@@ -10,21 +10,16 @@ from __future__ import annotations
 import dataclasses
 import numbers
 import os
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from stereohead.distance import check_distance
-from stereohead.rig import StereoRig
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 from stereohead.render.window import WINDOWS, WindowPlan
+from stereohead.rig import StereoRig
 from stereohead.scenes.lighting import load_presets
 from stereohead.scenes.poses import FPS, SAMPLERS, PoseRanges
 from stereohead.scenes.scenario import SCENARIOS, distance_band
+from stereohead.toml import tomllib
 
 #: What of a person is rendered: the whole figure, or the head-and-shoulders bust of earlier versions.
 BODIES = ("whole", "bust")

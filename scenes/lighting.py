@@ -38,7 +38,6 @@ lux``; :func:`direct_illuminance` evaluates that quantity for any lights.
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
@@ -48,11 +47,7 @@ import numpy as np
 
 from stereohead.scenes.frames import translation
 from stereohead.scenes.room import Room
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from stereohead.toml import tomllib
 
 #: Default target illuminance at the face (the second paper's bright condition), lux.
 DEFAULT_LUX = 230.0

@@ -27,10 +27,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
+from stereohead.toml import tomllib
 
 HERE = Path(__file__).resolve().parent
 RECORDINGS = HERE / "recordings.toml"

@@ -21,6 +21,7 @@ import pytest
 
 from stereohead.cli import main
 from stereohead.data.errors import DatasetMismatchError, NotADatasetError
+from stereohead.data.files import MANIFEST_NAME
 from stereohead.data.patterns import PatternWriter, open_patterns
 from stereohead.data.renders import DatasetWriter, open_dataset, write_shard
 from stereohead.frontend.detect.base import box_iou
@@ -128,7 +129,7 @@ def write_source(path: Path, shards=None, seed: int = SETTINGS["seed"]) -> Path:
 
 def snapshot(path: Path) -> dict[str, str]:
     """sha256 of the manifest and of every shard file."""
-    files = [path / "manifest.json", *sorted((path / "shards").iterdir())]
+    files = [path / MANIFEST_NAME, *sorted((path / "shards").iterdir())]
     return {str(p.relative_to(path)): hashlib.sha256(p.read_bytes()).hexdigest() for p in files}
 
 
@@ -162,7 +163,7 @@ def test_truth_patterns_come_from_stereo_and_carry_the_labels(source, reference)
     assert m["settings"]["stereo"] == STEREO.to_dict()
     assert m["settings"]["pattern"]["channels"] == list(CHANNELS)
     assert ds.source["n"] == N and ds.source["path"] == str(source.resolve())
-    assert ds.source["manifest_sha256"] == hashlib.sha256((source / "manifest.json").read_bytes()).hexdigest()
+    assert ds.source["manifest_sha256"] == hashlib.sha256((source / MANIFEST_NAME).read_bytes()).hexdigest()
     for i in range(N):
         p, s = ds[i], src[i]
         assert p.pattern.shape == (2, PATTERN_HEIGHT, PATTERN_WIDTH) and p.pattern.dtype == np.float32
@@ -265,9 +266,9 @@ def test_resume_after_interrupt_and_lost_records(source, reference, tmp_path, mo
     assert snapshot(out) == snapshot(reference)
 
     # a lost record, a deleted shard file and a stray temporary file: only those shards are redone
-    manifest = json.loads((out / "manifest.json").read_text())
+    manifest = json.loads((out / MANIFEST_NAME).read_text())
     del manifest["shards"]["1"]
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    (out / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n")
     (out / "shards" / "shard-000002.npz").unlink()
     (out / "shards" / ".shard-000002.npz.k2j4.tmp").write_bytes(b"half a shard")
     stats = build(source, out)
@@ -307,9 +308,9 @@ def test_patterns_of_another_depth_anchor_are_refused(source, reference, tmp_pat
     # A folder built before the anchor was recorded (or with another one) is not extended.
     out = tmp_path / "patterns"
     shutil.copytree(reference, out)
-    manifest = json.loads((out / "manifest.json").read_text())
+    manifest = json.loads((out / MANIFEST_NAME).read_text())
     manifest["settings"]["pattern"]["anchor"] = "percentile"
-    (out / "manifest.json").write_text(json.dumps(manifest))
+    (out / MANIFEST_NAME).write_text(json.dumps(manifest))
     before = snapshot(out)
     with pytest.raises(DatasetMismatchError, match=r"settings\.pattern\.anchor"):
         build(source, out)
