@@ -35,7 +35,7 @@ import argparse
 import json
 from pathlib import Path
 
-from stereohead.cli.experiments import _settings as settings  # the CLI's KEY=VALUE parsing
+from stereohead.cli.experiments import settings  # the CLI's KEY=VALUE parsing
 from stereohead.eval.paper import PAPER
 from stereohead.eval.protocol import run_protocol
 

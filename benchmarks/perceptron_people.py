@@ -34,7 +34,7 @@ import argparse
 import json
 from pathlib import Path
 
-from stereohead.cli.experiments import _settings as settings  # the CLI's KEY=VALUE parsing
+from stereohead.cli.experiments import settings  # the CLI's KEY=VALUE parsing
 from stereohead.eval.protocol import COLLECTIONS
 from stereohead.eval.store import Store
 from stereohead.eval.sweep_results import pool_figures

@@ -35,7 +35,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from stereohead.data.renders import _read_manifest, package_versions
+from stereohead.data.renders import package_versions, read_manifest
 from stereohead.data.storage import MANIFEST_NAME
 from stereohead.render import shard
 from stereohead.render.config import RenderConfig
@@ -79,7 +79,7 @@ def _check_node(config: RenderConfig) -> None:
     if not (root / MANIFEST_NAME).is_file():
         raise ValueError(f"node {host} does not see the dataset folder {root}; the Ray backend needs the "
                          "output folder on a file system shared by every node, mounted at the same path")
-    recorded, here = _read_manifest(root)["versions"], package_versions()
+    recorded, here = read_manifest(root)["versions"], package_versions()
     if recorded != here:
         diff = ", ".join(f"{k} {recorded.get(k)} vs {here.get(k)}" for k in sorted(set(recorded) | set(here))
                          if recorded.get(k) != here.get(k))

@@ -107,8 +107,31 @@ def _add_protocol(sub) -> None:
     p.set_defaults(func=_cmd_protocol)
 
 
-def _settings(items: list[str], flag: str) -> dict:
-    """``KEY=VALUE`` strings as a dict: whole numbers, numbers, true / false, else text."""
+def settings(items: list[str], flag: str) -> dict:
+    """``KEY=VALUE`` strings as a dict: whole numbers, numbers, true / false, else text.
+
+    The parsing of the ``--render`` and ``--train`` flags of ``stereohead protocol``
+    (and of the benchmarks that take the same flags).
+
+    Parameters
+    ----------
+    items : list of str
+        ``KEY=VALUE`` strings; dashes in a key become underscores (``head-detail=test``
+        sets ``head_detail``), a later key wins.
+    flag : str
+        The flag the strings came from, named in the error.
+
+    Returns
+    -------
+    dict
+        Key to value: ``true`` / ``false`` (any case) a bool, else an int if the value
+        is a whole number, a float if it is a number, else the text.
+
+    Raises
+    ------
+    ValueError
+        An item without ``=`` or without a key.
+    """
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
@@ -140,8 +163,8 @@ def _cmd_protocol(args) -> int:
         raise ValueError("--out is required (the results folder)")
     if args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
-    doc = run_protocol(args.name, args.out, fraction=args.fraction, render=_settings(args.render, "--render"),
-                       train=_settings(args.train, "--train"), detector=args.detector, depth=args.depth,
+    doc = run_protocol(args.name, args.out, fraction=args.fraction, render=settings(args.render, "--render"),
+                       train=settings(args.train, "--train"), detector=args.detector, depth=args.depth,
                        scoring=args.scoring,
                        recipes=tuple(r for r in args.recipe.split(",") if r),
                        inputs=tuple(k for k in args.inputs.split(",") if k), anchor=args.anchor,

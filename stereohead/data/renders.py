@@ -80,7 +80,7 @@ from stereohead.rig import StereoRig
 __all__ = [
     "FORMAT", "FORMAT_VERSION", "SAMPLE_FIELDS", "ENCODINGS",
     "head_box_from_mask", "classes_from_mask", "CLASS_BACKGROUND", "CLASS_HEAD", "CLASS_BODY",
-    "CLASS_UNLABELLED", "write_shard", "read_shard", "stored_image_size", "window_pixels",
+    "CLASS_UNLABELLED", "write_shard", "read_shard", "read_manifest", "stored_image_size", "window_pixels",
     "DatasetWriter", "open_dataset", "RenderDataset", "Sample",
 ]
 
@@ -186,9 +186,29 @@ def package_versions() -> dict[str, str | None]:
     return storage.package_versions("mitsuba", "drjit")
 
 
-def _read_manifest(path: Path) -> dict[str, Any]:
-    """Load and sanity-check ``path/manifest.json``."""
-    return storage.read_manifest(path, FORMAT, FORMAT_VERSION)
+def read_manifest(path: str | os.PathLike) -> dict[str, Any]:
+    """The manifest of a rendered dataset folder: :func:`stereohead.data.storage.read_manifest` for this format.
+
+    Reads the folder's manifest without opening the dataset (no shard records are
+    checked), e.g. to compare the package versions it records with this process's.
+
+    Parameters
+    ----------
+    path : path-like
+        The dataset folder.
+
+    Returns
+    -------
+    dict
+        The parsed manifest (``format``, ``format_version``, ``settings``, ``rig``,
+        ``versions``, ``shards``, ...).
+
+    Raises
+    ------
+    NotADatasetError
+        An unreadable manifest, or one of another format or format version.
+    """
+    return storage.read_manifest(Path(path), FORMAT, FORMAT_VERSION)
 
 
 # --------------------------------------------------------------------------- shard encoding
@@ -311,7 +331,7 @@ def write_shard(path: str | os.PathLike, shard_index: int, start: int, stop: int
         ``{'index', 'start', 'stop', 'file', 'sha256', 'bytes'}`` for ``record_shard``.
     """
     root = Path(path)
-    manifest = _read_manifest(root)
+    manifest = read_manifest(root)
     shard_index, start, stop = int(shard_index), int(start), int(stop)
     storage.check_shard_range(shard_index, start, stop, int(manifest["shard_size"]), len(samples))
     width, height = stored_image_size(manifest)

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from stereohead.data.errors import CorruptShardError, DatasetLockedError, DatasetMismatchError, NotADatasetError
-from stereohead.data.renders import SAMPLE_FIELDS, DatasetWriter, open_dataset, read_shard, write_shard
+from stereohead.data.files import MANIFEST_NAME
+from stereohead.data.renders import SAMPLE_FIELDS, DatasetWriter, open_dataset, read_manifest, read_shard, write_shard
 from stereohead.data.storage import shard_ranges
 from stereohead.rig import StereoRig
 
@@ -221,6 +222,23 @@ def test_not_a_dataset(tmp_path):
     empty.mkdir()
     DatasetWriter(empty, SETTINGS, RIG, n=4, shard_size=SHARD, extra_meta=EXTRA).close()  # empty is fine
     assert (empty / "manifest.json").is_file()
+
+
+def test_read_manifest_reads_a_folder_being_written_and_refuses_other_formats(tmp_path):
+    path = tmp_path / "ds"
+    writer = render(path, 10, shards={0})  # shards 1 and 2 still to come
+    manifest = read_manifest(str(path))
+    assert manifest == open_dataset(path).manifest
+    assert manifest["settings"]["seed"] == SETTINGS["seed"] and list(manifest["shards"]) == ["0"]
+    assert not manifest["complete"] and set(manifest["versions"]) >= {"python", "numpy", "mitsuba", "drjit"}
+    writer.close()
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / MANIFEST_NAME).write_text(json.dumps({"format": "stereohead-patterns", "format_version": 1}))
+    with pytest.raises(NotADatasetError, match="stereohead-dataset"):
+        read_manifest(other)
+    with pytest.raises(NotADatasetError):
+        read_manifest(tmp_path / "missing")
 
 
 def test_corrupt_shard_is_named(tmp_path):

@@ -131,3 +131,15 @@ def test_the_command_lists_protocols_and_names_bad_input(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "spp" in err and "\n" not in err
     assert not (tmp_path / "o").exists()
+
+
+def test_key_value_flags_become_typed_settings():
+    from stereohead.cli.experiments import settings
+
+    parsed = settings(["spp=4", "lux=35.5", "head-detail=test", "denoise=False", "seed=1", "seed=2"], "--render")
+    assert parsed == {"spp": 4, "lux": 35.5, "head_detail": "test", "denoise": False, "seed": 2}
+    assert [type(parsed[k]) for k in ("spp", "lux", "head_detail", "denoise")] == [int, float, str, bool]
+    assert settings([], "--train") == {}
+    for bad in ("spp", "=4"):
+        with pytest.raises(ValueError, match=r"--train takes KEY=VALUE"):
+            settings([bad], "--train")
