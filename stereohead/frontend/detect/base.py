@@ -1,7 +1,7 @@
 """What the two head detectors share (robot side).
 
-The head-size model, the detection record, box overlap, and the input checks and small
-helpers both use.
+The head-size model, the detection record, box overlap, the distance band's test
+(:func:`in_band`), and the input checks and small helpers both use.
 
 The detectors themselves live in :mod:`stereohead.frontend.detect.disparity` and
 :mod:`stereohead.frontend.detect.skin`; :mod:`stereohead.frontend.detect` is the public face of all three.
