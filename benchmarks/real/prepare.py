@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import fnmatch
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -71,8 +72,6 @@ def _files(kind: str, where: Path, pattern: str) -> list[str]:
 
 
 def _natural(text: str):
-    import re
-
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", text)]
 
 

@@ -209,6 +209,18 @@ def median(values: np.ndarray) -> float:
     return float(np.partition(values, k)[k])
 
 
+def central_disparity(dmap: DisparityMap, box) -> tuple[float, float]:
+    """Median disparity of the central half of ``box`` (a face's), and the share of its pixels that have one.
+
+    The median is NaN where none has; a face's edges mix it with the background, its centre does not.
+    """
+    x0, y0, x1, y1 = (int(v) for v in np.asarray(box).reshape(4))
+    qw, qh = (x1 - x0) // 4, (y1 - y0) // 4
+    centre = dmap.disparity[y0 + qh:y1 - qh, x0 + qw:x1 - qw]
+    values = centre[centre > 0]  # NaN compares False: dropped
+    return median(values), values.size / max(centre.size, 1)
+
+
 def clip_box(x0: float, y0: float, x1: float, y1: float, width: int, height: int) -> np.ndarray:
     box = np.array([round(x0), round(y0), round(x1), round(y1)], dtype=np.int64)
     box[[0, 2]] = np.clip(box[[0, 2]], 0, width)

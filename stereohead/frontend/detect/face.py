@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from stereohead.frontend.detect.base import HeadSizeModel, clip_box, head_distance, in_band, median
+from stereohead.frontend.detect.base import HeadSizeModel, central_disparity, clip_box, head_distance, in_band
 from stereohead.frontend.stereo import DisparityMap
 from stereohead.rig import StereoRig
 
@@ -110,12 +110,10 @@ class FaceCue:
         heads = []
         for x, y, w, h in np.asarray(found, dtype=np.float64).reshape(-1, 4) / scale:
             face = clip_box(x, y, x + w, y + h, rig.width, rig.height)
-            qw, qh = int(w) // 4, int(h) // 4
-            centre = dmap.disparity[face[1] + qh:face[3] - qh, face[0] + qw:face[2] - qw]
-            values = centre[centre > 0]  # NaN compares False: dropped
-            if values.size < 0.2 * centre.size:
+            disparity, matched = central_disparity(dmap, face)
+            if matched < 0.2:
                 continue
-            depth = rig.disparity_to_depth(median(values))
+            depth = rig.disparity_to_depth(disparity)
             if not math.isfinite(depth) or not in_band(head_distance(depth, face, rig), band):
                 continue
             size_sigma = model.distance(w * depth / rig.fx, h * depth / rig.fy)

@@ -20,6 +20,7 @@ from stereohead.frontend.detect.base import (
     HeadDetection,
     HeadSizeModel,
     box_iou,
+    central_disparity,
     check_inputs,
     clip_box,
     median,
@@ -306,10 +307,6 @@ class SkinHeadDetector:
         self.model = None
         self.misses = 0
 
-    def _median_disparity(self, dmap: DisparityMap, region) -> float:
-        values = dmap.disparity[region]
-        return median(values[values > 0])  # NaN compares False: dropped
-
     def find_face(self, left_rgb: np.ndarray, dmap: DisparityMap) -> np.ndarray | None:
         """The Viola-Jones frontal face ``x0, y0, x1, y1`` whose real size fits best, or None.
 
@@ -325,9 +322,7 @@ class SkinHeadDetector:
         best, best_sigma = None, self.max_size_sigma
         for fx, fy, fw, fh in np.asarray(faces, dtype=np.float64).reshape(-1, 4) / s:
             box = clip_box(fx, fy, fx + fw, fy + fh, self.rig.width, self.rig.height)
-            qw, qh = (box[2] - box[0]) // 4, (box[3] - box[1]) // 4
-            d = self._median_disparity(dmap, (slice(box[1] + qh, box[3] - qh), slice(box[0] + qw, box[2] - qw)))
-            z = self.rig.disparity_to_depth(d)
+            z = self.rig.disparity_to_depth(central_disparity(dmap, box)[0])
             if not math.isfinite(z):
                 continue
             model = self.face_model.with_pixel_error(z, self.rig, self.pixel_error)
