@@ -1,20 +1,55 @@
-"""Speed of the whole estimator (disparity, detection, pattern, network, filter), one process.
+"""Speed of the whole estimator (disparity, detection, pattern, network, filter), on one core.
 
-For each rendered dataset (its rig: 320x240, 640x480, ...) the estimator runs
-over its pairs after a few warm-up frames, with each backend asked for; prints
-frames/s, ms a frame and the share of time per stage. Images are decoded before
-the clock starts (a camera delivers them decoded).
+For each rendered dataset (its rig: 320x240, 640x480, ...) the estimator runs over
+its pairs in order after a few warm-up frames, once with a full detection in every
+frame (``full``) and once following the head between full detections (``track``,
+the estimator's default for frames of one camera), with each backend asked for. It
+starts a new track at each new sequence of the dataset. Prints frames/s (wall
+clock), the CPU milliseconds a frame (what counts when other work shares the
+machine), the share of time per stage, the share of frames found in a window about
+the last head, and the heads found (IoU >= 0.5 with the rendered box). Images are
+decoded before the clock starts (a camera delivers them decoded). The process is
+pinned to one core and OpenCV and the network run on one thread.
 
-    python benchmarks/estimator_speed.py DATA320 DATA640 [--model M] [--backends onnx,torch] [--frames 100]
+    python benchmarks/estimator_speed.py DATA320 DATA640 [--model M] [--backends onnx,torch]
+        [--frames 100] [--distance 0.4:4.5] [--modes full,track]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
+
+import cv2
+import numpy as np
 
 from stereohead import Estimator
 from stereohead.data.renders import open_dataset
+from stereohead.frontend.detect import box_iou
+
+MODES = {"full": False, "track": True}
+
+
+def run(est: Estimator, frames: list, warmup: int) -> dict:
+    """Time ``est`` over ``frames`` (left, right, sequence, head box), a new track at each new sequence."""
+    for left, right, _, _ in frames[:warmup]:
+        est.process(left, right)
+    stages: dict[str, float] = {}
+    tracked = found = 0
+    last = None
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    for left, right, sequence, head_box in frames:
+        if sequence != last:
+            est.reset()
+            last = sequence
+        r = est.process(left, right)
+        for k, v in r.timings.items():
+            stages[k] = stages.get(k, 0.0) + v
+        tracked += bool(r.frontend is not None and r.frontend.tracked)
+        found += bool(r.found and box_iou(r.box, head_box) >= 0.5)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    return {"wall": wall, "cpu": cpu, "stages": stages, "tracked": tracked, "found": found}
 
 
 def main() -> None:
@@ -24,29 +59,34 @@ def main() -> None:
     ap.add_argument("--backends", default="onnx,torch")
     ap.add_argument("--frames", type=int, default=100, help="timed frames per dataset")
     ap.add_argument("--warmup", type=int, default=5)
-    ap.add_argument("--threads", type=int, default=1, help="network threads")
+    ap.add_argument("--distance", default=None, metavar="LO:HI",
+                    help="camera-to-head band, metres (default: the model's)")
+    ap.add_argument("--modes", default="full,track", help=f"comma-separated, of {', '.join(MODES)}")
     args = ap.parse_args()
-    print(f"{'dataset':<28}{'size':>9}{'backend':>8}{'frames/s':>10}{'ms':>8}   share of time")
+    band = None if args.distance is None else tuple(float(v) for v in args.distance.split(":"))
+    modes = args.modes.split(",")
+    unknown = sorted(set(modes) - set(MODES))
+    if unknown:
+        ap.error(f"unknown modes {unknown}; choose from {', '.join(MODES)}")
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    cv2.setNumThreads(1)
+    print(f"{'dataset':<24}{'size':>9}{'backend':>8}{'mode':>6}{'frames/s':>10}{'ms':>7}{'cpu ms':>8}"
+          f"{'tracked':>9}{'found':>7}   share of time")
     for path in args.datasets:
         ds = open_dataset(path)
         n = min(args.frames, len(ds))
-        pairs = [(ds[i].left, ds[i].right) for i in range(n)]
+        frames = [(s.left, s.right, s.sequence, np.asarray(s.head_box)) for s in (ds[i] for i in range(n))]
         for backend in args.backends.split(","):
-            est = Estimator.load(args.model, ds, backend=backend, threads=args.threads)
-            for left, right in pairs[:args.warmup]:
-                est.process(left, right)
-            est.reset()
-            stages: dict[str, float] = {}
-            t0 = time.perf_counter()
-            for left, right in pairs:
-                r = est.process(left, right)
-                for k, v in r.timings.items():
-                    stages[k] = stages.get(k, 0.0) + v
-            wall = time.perf_counter() - t0
-            total = sum(stages.values())
-            share = ", ".join(f"{k} {v / total:.0%}" for k, v in stages.items())
-            print(f"{str(path)[-28:]:<28}{f'{ds.rig.width}x{ds.rig.height}':>9}{est.backend:>8}"
-                  f"{n / wall:>10.1f}{1e3 * wall / n:>8.1f}   {share}")
+            for mode in modes:
+                est = Estimator.load(args.model, ds, backend=backend, threads=1, distance=band, track=MODES[mode])
+                r = run(est, frames, args.warmup)
+                total = sum(r["stages"].values())
+                share = ", ".join(f"{k} {v / total:.0%}" for k, v in r["stages"].items())
+                found = f"{r['found']}/{n}"
+                print(f"{str(path)[-24:]:<24}{f'{ds.rig.width}x{ds.rig.height}':>9}{est.backend:>8}{mode:>6}"
+                      f"{n / r['wall']:>10.1f}{1e3 * r['wall'] / n:>7.1f}{1e3 * r['cpu'] / n:>8.1f}"
+                      f"{r['tracked'] / n:>9.0%}{found:>7}   {share}", flush=True)
 
 
 if __name__ == "__main__":

@@ -24,7 +24,9 @@ from stereohead.frontend.stereo import (
     compute_disparity,
     depth_from_disparity,
     nearest_depth,
+    window_disparity,
 )
+from stereohead.frontend.track import TrackSettings, head_window
 from stereohead.rig import StereoRig
 
 __all__ = ["FrontEnd", "FrontEndResult"]
@@ -45,12 +47,16 @@ class FrontEndResult:
         The head found (or ``found=False``).
     pattern : (C, 32, 24) float32 or None
         The network input of the detected head; None when no head was found.
+    tracked : bool
+        The head was found in a window about the last frame's head (``track``), not by a
+        full detection; ``dmap`` then holds disparity in that window only.
     """
 
     dmap: DisparityMap
     depth: np.ndarray
     detection: HeadDetection
     pattern: np.ndarray | None
+    tracked: bool = False
 
 
 class FrontEnd:
@@ -81,19 +87,26 @@ class FrontEnd:
         detector takes the band's options (``band_options``, for the disparity method: it
         looks beyond the far end, and a near band lowers its texture threshold). None: heads
         1.4 m or farther, up to 5 m.
+    track : bool or TrackSettings
+        Follow a found head between full detections (:mod:`stereohead.frontend.track`):
+        the next frames match and search only a window about it, which costs a
+        fraction of a full frame. False (default): every frame is a full detection, as
+        for random poses. True takes :class:`TrackSettings`' defaults. Needs a detector
+        that can search a window of the frame (``searches_windows``: the disparity method).
     **detector_options
         Passed to the detector's constructor.
 
     Notes
     -----
-    The detector may adapt over a sequence (the skin colour model does), and so does
-    the depth fusion; call :meth:`reset` when a new sequence or person starts. A frame
-    without a head restarts the fusion.
+    The detector may adapt over a sequence (the skin colour model does), and so do
+    the depth fusion and the tracking; call :meth:`reset` when a new sequence or person
+    starts. A frame without a head restarts the fusion.
     """
 
     def __init__(self, rig: StereoRig, stereo: StereoSettings | None = None,
                  detector: str = DEFAULT_DETECTOR, kind: str = "depth+gray", anchor: str = DEFAULT_ANCHOR,
-                 fuse: int = 1, distance: tuple[float, float] | None = None, **detector_options):
+                 fuse: int = 1, distance: tuple[float, float] | None = None,
+                 track: bool | TrackSettings = False, **detector_options):
         if not isinstance(rig, StereoRig):
             raise TypeError(f"rig must be a StereoRig, got {type(rig).__name__}")
         self.rig = rig
@@ -108,20 +121,38 @@ class FrontEnd:
         channels = check_kind(kind)
         self.fusion = PatternFusion(fuse, depth_channel=channels.index("depth")) if "depth" in channels else None
         self.detector = make_detector(detector, rig, **detector_options)
+        if track is True:
+            track = TrackSettings()
+        if track is not False and not isinstance(track, TrackSettings):
+            raise ValueError(f"track must be a bool or a TrackSettings, not {track!r}")
+        if track and not getattr(self.detector, "searches_windows", False):
+            raise ValueError(f"the {detector!r} detector cannot search a window of the frame; track needs "
+                             "the disparity detector")
+        self.track = track or None
+        self._detector_name = detector
+        # A window holds the head last seen; the face cue is for frames where no mass holds one,
+        # and those get a full detection.
+        self._window_options = {**detector_options, "face_cue": False}
+        self._last: tuple[np.ndarray, float] | None = None
+        self._tracked_frames = 0
 
     def reset(self) -> None:
         """Forget what the detector and the depth fusion adapted to (start of a new sequence)."""
         self.detector.reset()
         if self.fusion is not None:
             self.fusion.reset()
+        self._last, self._tracked_frames = None, 0
 
-    def disparity(self, left: np.ndarray, right: np.ndarray) -> DisparityMap:
-        """Disparity of a pair from this rig, checked against its image size."""
+    def _check_size(self, left: np.ndarray, right: np.ndarray) -> None:
         expected = (self.rig.height, self.rig.width)
         for name, image in (("left", left), ("right", right)):
             if np.shape(image)[:2] != expected:
                 raise ValueError(f"{name} image is {np.shape(image)[1]}x{np.shape(image)[0]}, the rig's "
                                  f"calibration is for {self.rig.width}x{self.rig.height}")
+
+    def disparity(self, left: np.ndarray, right: np.ndarray) -> DisparityMap:
+        """Disparity of a pair from this rig, checked against its image size."""
+        self._check_size(left, right)
         return compute_disparity(left, right, settings=self.stereo, orientation=self.rig.orientation)
 
     def process(self, left: np.ndarray, right: np.ndarray, timings: dict | None = None) -> FrontEndResult:
@@ -129,7 +160,19 @@ class FrontEnd:
 
         ``timings``, if given, receives the milliseconds spent in ``disparity``
         (matching), ``detection`` and ``pattern`` (refinement, depth and pattern).
+        With ``track``, a frame after one with a head searches a window about it first.
         """
+        if self.track is not None and self._last is not None and self._tracked_frames < self.track.redetect_every:
+            result = self._process_window(left, right, timings)
+            if result is not None:
+                self._tracked_frames += 1
+                return result
+        result = self._process_frame(left, right, timings)
+        self._tracked_frames = 0
+        return result
+
+    def _process_frame(self, left: np.ndarray, right: np.ndarray, timings: dict | None) -> FrontEndResult:
+        """A full detection: the whole frame matched and searched."""
         t0 = time.perf_counter()
         dmap = self.disparity(left, right)
         t1 = time.perf_counter()
@@ -147,7 +190,36 @@ class FrontEnd:
         if timings is not None:
             timings.update(disparity=1e3 * (t1 - t0), detection=1e3 * (t2 - t1),
                            pattern=1e3 * (time.perf_counter() - t2))
+        self._last = (detection.box, detection.depth) if detection.found else None
         return FrontEndResult(dmap, depth, detection, pattern)
+
+    def _process_window(self, left: np.ndarray, right: np.ndarray, timings: dict | None) -> FrontEndResult | None:
+        """The head searched in a window about the last one; None where the window holds none."""
+        self._check_size(left, right)
+        t0 = time.perf_counter()
+        window, reach, scale = head_window(*self._last, self.rig, self.track, self.stereo.num_disparities)
+        dmap = window_disparity(left, right, window, reach, scale=scale, settings=self.stereo,
+                                orientation=self.rig.orientation)
+        t1 = time.perf_counter()
+        x0, y0, x1, y1 = window
+        detector = make_detector(self._detector_name, self.rig.cropped(window), **self._window_options)
+        inside = detector.detect(left[y0:y1, x0:x1], DisparityMap(dmap.disparity[y0:y1, x0:x1],
+                                                                 dmap.confidence[y0:y1, x0:x1]))
+        if not inside.found:
+            return None
+        box = (inside.box + np.array([x0, y0, x0, y0], dtype=inside.box.dtype)).astype(inside.box.dtype)
+        mask = np.zeros(dmap.disparity.shape, bool)
+        mask[y0:y1, x0:x1] = inside.mask
+        detection = HeadDetection(True, box, mask, inside.depth, inside.score, inside.method)
+        t2 = time.perf_counter()
+        depth, pattern = self.pattern_at(left, right, dmap, box)
+        if self.fusion is not None:
+            pattern = self.fusion.update(pattern)
+        if timings is not None:
+            timings.update(disparity=1e3 * (t1 - t0), detection=1e3 * (t2 - t1),
+                           pattern=1e3 * (time.perf_counter() - t2))
+        self._last = (box, detection.depth)
+        return FrontEndResult(dmap, depth, detection, pattern, tracked=True)
 
     def pattern_at(self, left: np.ndarray, right: np.ndarray, dmap: DisparityMap,
                    box: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -28,14 +28,25 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
+from stereohead.frontend.stereo_settings import (
+    FACE_AHEAD_OF_PIVOT_M,
+    NEAREST_DEPTH_M,
+    REFINE_METHODS,
+    SGBM_MODES,
+    StereoSettings,
+    nearest_depth,
+    search_range,
+)
 from stereohead.rig import StereoRig
 
 __all__ = [
+    "FACE_AHEAD_OF_PIVOT_M",
+    "REFINE_METHODS",
     "NEAREST_DEPTH_M",
     "nearest_depth",
     "blank_regions",
@@ -43,6 +54,7 @@ __all__ = [
     "DisparityMap",
     "search_range",
     "compute_disparity",
+    "window_disparity",
     "matching_confidence",
     "constrained_disparity",
     "morphological_feature",
@@ -50,256 +62,13 @@ __all__ = [
     "bad_pixel_rate",
 ]
 
-_METHODS = ("sgbm", "bm")
-_SGBM_MODES = {
-    "3way": cv2.STEREO_SGBM_MODE_SGBM_3WAY,
-    "sgbm": cv2.STEREO_SGBM_MODE_SGBM,
-    "hh": cv2.STEREO_SGBM_MODE_HH,
-    "hh4": cv2.STEREO_SGBM_MODE_HH4,
-}
 _ORIENTATIONS = ("horizontal", "vertical")
-# OpenCV's limits: StereoBM blocks are 5..255 px, SGBM's 1..255 px (it needs odd sizes too).
-_MAX_BLOCK = 255
-_BM_MIN_BLOCK = 5
-# A search range beyond this is no longer a stereo rig, it is a typo.
-_MAX_SEARCH_RANGE = 1024
 _MATCHER_CACHE_SIZE = 8
-_MAX_REFINE_WINDOW = 31
-#: Sub-pixel refinement methods (see :mod:`stereohead.frontend.refine`).
-REFINE_METHODS = ("plane", "step")
-#: What settings recorded before a field existed (a model's or a pattern dataset's) were made
-#: with: the field's value that reproduces them, not today's default.
-_BEFORE_RECORDED = {"match_border": False, "refine_window": 0, "refine_method": "step"}
-#: Nearest depth (m) the rig-derived search range of :meth:`StereoSettings.for_rig` reaches
-#: when no working distance is given: the portrait, robot and studio scenarios put the head
-#: 1.4 m or farther from the camera.
-NEAREST_DEPTH_M = 1.2
-#: The face and hair stand this far in front of the head pivot whose distance a band gives, m.
-FACE_AHEAD_OF_PIVOT_M = 0.15
-
-
-def nearest_depth(distance: tuple[float, float] | None) -> float:
-    """Nearest depth (m) the matcher must reach for heads ``distance = (lo, hi)`` m from the camera.
-
-    The face stands :data:`FACE_AHEAD_OF_PIVOT_M` in front of the nearest head; never
-    farther than :data:`NEAREST_DEPTH_M` (what the front end searched before bands existed),
-    never nearer than 0.2 m. None: :data:`NEAREST_DEPTH_M`.
-    """
-    if distance is None:
-        return NEAREST_DEPTH_M
-    lo, hi = (float(d) for d in distance)
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-        raise ValueError(f"a distance band needs 0 < lo < hi metres, got {lo}:{hi}")
-    return max(0.2, min(NEAREST_DEPTH_M, lo - FACE_AHEAD_OF_PIVOT_M))
-
-
-def _is_int(value) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-
-
-def _round_up_16(value: int) -> int:
-    return 16 * math.ceil(value / 16)
-
-
-@dataclass(frozen=True)
-class StereoSettings:
-    """Matcher and post-processing choices for :func:`compute_disparity`.
-
-    Parameters
-    ----------
-    method : {"sgbm", "bm"}
-        ``cv2.StereoSGBM`` (semi-global matching) or ``cv2.StereoBM`` (block matching).
-    max_disparity : int
-        Disparities ``[0, max_disparity)`` are searched; rounded up to a multiple of 16
-        (:attr:`num_disparities`), as OpenCV requires.
-    block_size : int
-        Odd matching block size in pixels; StereoBM needs at least 5.
-    sgbm_mode : {"3way", "sgbm", "hh", "hh4"}
-        ``cv2.STEREO_SGBM_MODE_*``: 5 paths (3-way, fastest), 5 paths, 8 paths, 4 paths.
-    p1, p2 : int or None
-        SGBM smoothness penalties for disparity steps of 1 and of more than 1;
-        None means ``8 * channels * block_size**2`` and ``32 * channels * block_size**2``.
-        ``p2`` must exceed ``p1``. Ignored by StereoBM.
-    uniqueness : int
-        ``uniquenessRatio`` in percent: the best cost must beat the runner-up by this margin.
-    speckle_window, speckle_range : int
-        Connected disparity blobs smaller than ``speckle_window`` pixels, with internal
-        steps of at most ``speckle_range`` px, are invalidated; ``speckle_window = 0`` turns
-        the filter off.
-    lr_tolerance : int or None
-        Left-right consistency tolerance in pixels (``disp12MaxDiff``); None turns it off.
-        OpenCV's SGBM always checks with a tolerance of at least 1 px (0 acts as 1), so for
-        SGBM None is realised as a tolerance as wide as the search range, which never rejects.
-    use_colour : bool
-        Match RGB instead of gray (SGBM only).
-    fill_invalid : bool
-        Fill invalid pixels along each scanline (epipolar line: rows, or columns for a
-        vertical rig) from the farther (smaller-disparity)
-        valid neighbour, the usual practice for Middlebury's dense evaluation. The
-        filled pixels get confidence 0. Off for the estimator, which must not invent depth.
-    texture_sigma : float
-        Local gray-level standard deviation (0..255 scale) at which the texture
-        confidence is 0.5.
-    match_border : bool
-        Also match the band of ``num_disparities`` columns along the left border
-        (top border for a vertical rig), where the full search range does not fit
-        and OpenCV gives no disparity: the pair is widened by that many columns
-        copied from its border column before matching. A point the second camera
-        sees gets its disparity however near the border it lies; one it cannot
-        see (nearer the border than its disparity) meets only the copied
-        columns, all alike: the uniqueness test rejects such matches, and any
-        disparity pointing into the copies is dropped. Costs the matching of
-        ``num_disparities`` more columns. Off: the band is left without
-        disparity (NaN).
-    refine_window : int
-        Window (odd, pixels) of the sub-pixel refinement of the head's disparity
-        (:func:`stereohead.frontend.refine.refine_disparity`, which the front end and pattern
-        building run in the head box after :func:`compute_disparity`); 0 turns it off.
-        11 px scored best of 5-15 px on renders of unseen people at 640x480 (see
-        docs/benchmarks.md, "Depth quality").
-        :func:`compute_disparity` itself does not refine.
-    refine_method : {"plane", "step"}
-        ``plane``: iterated Gauss-Newton with a plane fit per window (the default);
-        ``step``: one plain Gauss-Newton step, the earlier default (see
-        :mod:`stereohead.frontend.refine` and docs/benchmarks.md).
-    """
-
-    method: str = "sgbm"
-    max_disparity: int = 64
-    block_size: int = 5
-    sgbm_mode: str = "3way"
-    p1: int | None = None
-    p2: int | None = None
-    uniqueness: int = 10
-    speckle_window: int = 100
-    speckle_range: int = 2
-    lr_tolerance: int | None = 1
-    use_colour: bool = False
-    fill_invalid: bool = False
-    texture_sigma: float = 4.0
-    match_border: bool = True
-    refine_window: int = 11
-    refine_method: str = "plane"
-
-    def __post_init__(self) -> None:
-        if self.method not in _METHODS:
-            raise ValueError(f"method must be one of {_METHODS}, not {self.method!r}")
-        if not _is_int(self.max_disparity) or not (1 <= self.max_disparity <= _MAX_SEARCH_RANGE):
-            raise ValueError(f"max_disparity must be an int in [1, {_MAX_SEARCH_RANGE}], not {self.max_disparity!r}")
-        min_block = _BM_MIN_BLOCK if self.method == "bm" else 1
-        if (not _is_int(self.block_size) or self.block_size % 2 == 0
-                or not (min_block <= self.block_size <= _MAX_BLOCK)):
-            raise ValueError(f"block_size must be an odd int in [{min_block}, {_MAX_BLOCK}] for method "
-                             f"{self.method!r}, not {self.block_size!r}")
-        if self.sgbm_mode not in _SGBM_MODES:
-            raise ValueError(f"sgbm_mode must be one of {tuple(_SGBM_MODES)}, not {self.sgbm_mode!r}")
-        for name in ("p1", "p2"):
-            value = getattr(self, name)
-            if value is not None and (not _is_int(value) or value < 0):
-                raise ValueError(f"{name} must be None or a non-negative int, not {value!r}")
-        p1, p2 = self.penalties(3 if self.use_colour else 1)
-        if p2 <= p1:
-            raise ValueError(f"p2 ({p2}) must be larger than p1 ({p1})")
-        if not _is_int(self.uniqueness) or not (0 <= self.uniqueness <= 100):
-            raise ValueError(f"uniqueness must be an int percentage in [0, 100], not {self.uniqueness!r}")
-        if not _is_int(self.speckle_window) or self.speckle_window < 0:
-            raise ValueError(f"speckle_window must be a non-negative int, not {self.speckle_window!r}")
-        if not _is_int(self.speckle_range) or self.speckle_range < 0:
-            raise ValueError(f"speckle_range must be a non-negative int, not {self.speckle_range!r}")
-        if self.speckle_window > 0 and self.speckle_range == 0:
-            raise ValueError("speckle_range must be positive when speckle_window is on "
-                             f"(speckle_window={self.speckle_window}, speckle_range=0)")
-        if self.lr_tolerance is not None and (not _is_int(self.lr_tolerance) or self.lr_tolerance < 0):
-            raise ValueError(f"lr_tolerance must be None or a non-negative int, not {self.lr_tolerance!r}")
-        for name in ("use_colour", "fill_invalid", "match_border"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise ValueError(f"{name} must be a bool, not {getattr(self, name)!r}")
-        if self.use_colour and self.method == "bm":
-            raise ValueError("use_colour=True needs method='sgbm': StereoBM matches gray images only")
-        if not _is_int(self.refine_window) or not (self.refine_window == 0 or (
-                self.refine_window % 2 == 1 and 3 <= self.refine_window <= _MAX_REFINE_WINDOW)):
-            raise ValueError(f"refine_window must be 0 (off) or an odd int in [3, {_MAX_REFINE_WINDOW}], "
-                             f"not {self.refine_window!r}")
-        if self.refine_method not in REFINE_METHODS:
-            raise ValueError(f"refine_method must be one of {REFINE_METHODS}, not {self.refine_method!r}")
-        sigma = self.texture_sigma
-        if (not isinstance(sigma, (int, float, np.floating)) or isinstance(sigma, bool)
-                or not math.isfinite(sigma) or sigma <= 0):
-            raise ValueError(f"texture_sigma must be a positive finite number, not {sigma!r}")
-
-    @classmethod
-    def for_rig(cls, rig: StereoRig, nearest_m: float = NEAREST_DEPTH_M, **overrides) -> "StereoSettings":
-        """Settings whose search range reaches depth ``nearest_m`` for ``rig`` and no nearer.
-
-        The matcher's time grows with the search range, while the disparity of a depth
-        grows with the image width: 64 px searches down to 0.4 m at 320x240 and 0.8 m at
-        640x480 with the default rig, far nearer than a head is. This gives
-        ``max_disparity = ceil(disparity(nearest_m))`` rounded up to a multiple of 16
-        (at least 16), e.g. 32 at 320x240 and 48 at 640x480; ``overrides`` set any
-        field, ``max_disparity`` included. :class:`~stereohead.frontend.pipeline.FrontEnd` and
-        :func:`~stereohead.patterns.build.build_patterns` use it for their defaults.
-        """
-        if not isinstance(rig, StereoRig):
-            raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")
-        if not (isinstance(nearest_m, (int, float)) and math.isfinite(nearest_m) and nearest_m > 0):
-            raise ValueError(f"nearest_m must be a positive number of metres, not {nearest_m!r}")
-        reach = _round_up_16(search_range(rig, nearest_m))
-        return cls(**{"max_disparity": reach, **overrides})
-
-    @property
-    def num_disparities(self) -> int:
-        """The search range OpenCV gets: ``max_disparity`` rounded up to a multiple of 16."""
-        return _round_up_16(self.max_disparity)
-
-    @property
-    def channels(self) -> int:
-        """Channels the matcher sees: 3 for colour SGBM, else 1."""
-        return 3 if self.use_colour else 1
-
-    def penalties(self, channels: int | None = None) -> tuple[int, int]:
-        """SGBM penalties (P1, P2), the defaults resolved for ``channels`` (default: :attr:`channels`)."""
-        c = self.channels if channels is None else channels
-        area = self.block_size * self.block_size
-        p1 = 8 * c * area if self.p1 is None else int(self.p1)
-        p2 = 32 * c * area if self.p2 is None else int(self.p2)
-        return p1, p2
-
-    def to_dict(self) -> dict:
-        """Plain-Python dict of all fields (JSON-serialisable)."""
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "StereoSettings":
-        """Settings from :meth:`to_dict` output, as recorded with a model or pattern dataset.
-
-        A key recorded before its field existed takes the value that reproduces what was
-        done then (``match_border`` False, ``refine_window`` 0, ``refine_method``
-        ``"step"``); other missing keys take their defaults.
-        """
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError(f"unknown StereoSettings keys: {unknown}")
-        return cls(**{**_BEFORE_RECORDED, **d})
-
-
-def search_range(rig: StereoRig, min_depth: float) -> int:
-    """The ``max_disparity`` that holds every point at least ``min_depth`` metres from ``rig``.
-
-    The search costs time in proportion to its range, so it should end at the
-    nearest distance the scene holds (the robot scenario's people stand 2.5 m or
-    more away): ``floor(f * baseline / min_depth) + 1`` pixels, at least 1 (OpenCV
-    then rounds it up to a multiple of 16).
-    """
-    if not isinstance(rig, StereoRig):
-        raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")
-    if not (isinstance(min_depth, (int, float, np.floating)) and math.isfinite(min_depth) and min_depth > 0):
-        raise ValueError(f"min_depth must be a positive number of metres, not {min_depth!r}")
-    needed = math.floor(rig.disparity_focal * rig.baseline / min_depth) + 1
-    if needed > _MAX_SEARCH_RANGE:
-        raise ValueError(f"min_depth {min_depth} m needs a search range of {needed} px, more than "
-                         f"{_MAX_SEARCH_RANGE}")
-    return int(needed)
+# Two-size matching: disparities this close below the full-size part's end count as near, so that
+# a surface at the split is not left to the full-size match's clipped top end.
+_SPLIT_GUARD_PX = 2.0
+#: Sizes (1 / scale) a window of the pair may be matched at: pyramid levels of cv2.pyrDown.
+_WINDOW_SCALES = (1, 2, 4)
 
 
 @dataclass(frozen=True)
@@ -353,7 +122,7 @@ def _matcher(settings: StereoSettings, shape: tuple[int, ...]) -> cv2.StereoMatc
             minDisparity=0, numDisparities=nd, blockSize=settings.block_size, P1=p1, P2=p2,
             disp12MaxDiff=lr, uniquenessRatio=settings.uniqueness,
             speckleWindowSize=settings.speckle_window, speckleRange=settings.speckle_range,
-            mode=_SGBM_MODES[settings.sgbm_mode],
+            mode=SGBM_MODES[settings.sgbm_mode],
         )
     else:
         matcher = cv2.StereoBM_create(numDisparities=nd, blockSize=settings.block_size)
@@ -435,7 +204,9 @@ def compute_disparity(
         ``match_border``, in the band of ``num_disparities`` pixels along the left
         border (top border for a vertical rig), where the full search range does not
         fit; confidence from
-        :func:`matching_confidence`.
+        :func:`matching_confidence`. With ``settings.full_size_range`` splitting the
+        range, disparities beyond its full-size part come from a match at half size, in
+        steps of 1/8 px.
     """
     base = StereoSettings() if settings is None else settings
     if not isinstance(base, StereoSettings):
@@ -471,6 +242,23 @@ def compute_disparity(
     if min(rows, cols) < settings.block_size:
         raise ValueError(f"image {rows}x{cols} is smaller than block_size={settings.block_size}")
 
+    if settings.full_size_disparities < nd:
+        disparity = _match_two_sizes(pair, settings)
+    else:
+        disparity = _match(pair, settings)
+    # Fill along the epipolar lines, i.e. before a vertical rig's disparity is turned back.
+    dense = _fill_from_farther_neighbour(disparity) if settings.fill_invalid else disparity
+    if orientation == "vertical":
+        disparity = cv2.rotate(disparity, cv2.ROTATE_90_CLOCKWISE)
+        dense = cv2.rotate(dense, cv2.ROTATE_90_CLOCKWISE) if settings.fill_invalid else disparity
+    # Confidence of the matches alone: filled pixels get 0.
+    confidence = matching_confidence(gray_left, disparity, settings)
+    return DisparityMap(dense, confidence)
+
+
+def _match(pair: tuple[np.ndarray, np.ndarray], settings: StereoSettings) -> np.ndarray:
+    """Float32 disparity (NaN: none) of a pair turned so that its epipolar lines are rows."""
+    nd = settings.num_disparities
     blank = [blank_regions(image, settings.block_size) for image in pair]
     if settings.match_border:
         # Widen by the band OpenCV cannot match, then cut it off again: the image's own left
@@ -490,14 +278,139 @@ def compute_disparity(
         # OpenCV 4.x already leaves this band invalid in every mode; the contract should not hang on that.
         disparity[:, :nd] = np.nan
     _drop_blank_matches(disparity, *blank)
-    # Fill along the epipolar lines, i.e. before a vertical rig's disparity is turned back.
-    dense = _fill_from_farther_neighbour(disparity) if settings.fill_invalid else disparity
+    return disparity
+
+
+def _match_two_sizes(pair: tuple[np.ndarray, np.ndarray], settings: StereoSettings) -> np.ndarray:
+    """:func:`_match` of the full-size part of the range at full size, of the whole range at half size.
+
+    Where the half-size match finds a surface nearer than the full-size part reaches, its
+    disparity (doubled, each pixel taken to the 2x2 full-size pixels it covers) stands;
+    elsewhere the full-size match does. A full-size match at the top of its range that the
+    half-size match does not confirm is what a nearer surface leaves when its true disparity
+    lies beyond the range, and is dropped.
+    """
+    split = settings.full_size_disparities
+    full = _match(pair, replace(settings, max_disparity=split, full_size_range=0))
+    half_pair = tuple(cv2.pyrDown(image) for image in pair)
+    # A speckle is an area: a quarter of the pixels at half size; its disparity steps halve too.
+    half_settings = replace(settings, max_disparity=math.ceil(settings.num_disparities / 2), full_size_range=0,
+                            speckle_window=settings.speckle_window // 4,
+                            speckle_range=max(1, settings.speckle_range // 2))
+    half = _match(half_pair, half_settings)
+    rows, cols = full.shape
+    half = cv2.resize(half, (cols, rows), interpolation=cv2.INTER_NEAREST)
+    half *= 2.0
+    guard = np.float32(_SPLIT_GUARD_PX)
+    near = half >= split - guard  # False where the half-size match has none (NaN)
+    unconfirmed = (full >= split - guard) & ~(np.abs(full - half) <= 2 * guard)
+    full[unconfirmed] = np.nan
+    full[near] = half[near]
+    return full
+
+
+def window_disparity(
+    left: np.ndarray,
+    right: np.ndarray,
+    window: tuple[int, int, int, int],
+    reach: float,
+    *,
+    scale: int = 1,
+    settings: StereoSettings | None = None,
+    orientation: str = "horizontal",
+) -> DisparityMap:
+    """Disparity of a rectified pair inside ``window`` only, searched over ``[0, reach)`` px.
+
+    What a tracked head needs between full detections: the pixels about the head and
+    the disparities up to the nearest it can come. The matcher sees only the window's
+    rows and columns, the second image's columns its search reaches, and ``reach``
+    disparities (rounded up to a multiple of 16) instead of the full search range. The
+    search starts at 0, so that the room behind the head gets its own disparity rather
+    than the one in the search nearest to it. A surface nearer than the search reaches is
+    mostly matched to its top end, and matches there are dropped; the rest of it gets a
+    wrong disparity, as beyond the whole frame's search in :func:`compute_disparity`.
+
+    Parameters
+    ----------
+    left, right : (H, W) or (H, W, 3) uint8
+        Rectified pair, as for :func:`compute_disparity`.
+    window : (x0, y0, x1, y1)
+        Exclusive-end pixel box in the left image; clipped to it.
+    reach : float
+        Largest disparity searched, full-size pixels.
+    scale : {1, 2, 4}
+        Match the pair at ``1 / scale`` of its size (:func:`cv2.pyrDown`): a large head
+        keeps enough pixels, and the match costs about ``scale**3`` times less. Each
+        disparity then stands for the ``scale x scale`` full-size pixels it covers.
+    settings : StereoSettings, optional
+        Matcher settings (``max_disparity`` and ``full_size_range`` are replaced by the search).
+    orientation : {"horizontal", "vertical"}
+
+    Returns
+    -------
+    DisparityMap
+        Of the full image size; NaN disparity and 0 confidence outside the window.
+    """
+    settings = StereoSettings() if settings is None else settings
+    if not isinstance(settings, StereoSettings):
+        raise ValueError(f"settings must be a StereoSettings, not {type(settings).__name__}")
+    if orientation not in _ORIENTATIONS:
+        raise ValueError(f"orientation must be one of {_ORIENTATIONS}, not {orientation!r}")
+    if scale not in _WINDOW_SCALES:
+        raise ValueError(f"scale must be one of {_WINDOW_SCALES}, not {scale!r}")
+    _check_pair(left, right)
+    if not (math.isfinite(reach) and reach > 0):
+        raise ValueError(f"reach must be a positive number of pixels, not {reach!r}")
+    rows, cols = left.shape[:2]
+    x0, y0, x1, y1 = (int(v) for v in window)
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, cols), min(y1, rows)
+    if min(x1 - x0, y1 - y0) < settings.block_size * scale:
+        raise ValueError(f"window {x0},{y0},{x1},{y1} holds less than a {settings.block_size} px matching "
+                         f"block at 1/{scale} size")
+    gray_left = _to_gray(left)
+    pair = (left, right) if settings.use_colour else (gray_left, _to_gray(right))
+    if orientation == "vertical":  # epipolar lines become rows, as in compute_disparity
+        pair = tuple(cv2.rotate(image, cv2.ROTATE_90_COUNTERCLOCKWISE) for image in pair)
+        x0, y0, x1, y1 = y0, cols - x1, y1, cols - x0
+    shape = pair[0].shape[:2]
+    count = 16 * math.ceil(math.ceil(reach / scale) / 16)
+    # The window's rows (whole pyramid cells), at the matching size.
+    sy0, sy1 = y0 // scale, -(-y1 // scale)
+    strips = [np.ascontiguousarray(image[sy0 * scale: sy1 * scale]) for image in pair]
+    short = (sy1 - sy0) * scale - strips[0].shape[0]  # the image ends inside the last cell
+    if short:
+        strips = [cv2.copyMakeBorder(image, 0, short, 0, 0, cv2.BORDER_REPLICATE) for image in strips]
+    for _ in range(scale.bit_length() - 1):
+        strips = [cv2.pyrDown(image) for image in strips]
+    sx0, sx1 = x0 // scale, min(-(-x1 // scale), strips[0].shape[1])
+    # Widened on the left so that every window column has the whole search in front of it
+    # (copies of the border column where the image ends, as match_border does).
+    start = sx0 - count
+    if start < 0:
+        strips = [cv2.copyMakeBorder(image, 0, 0, -start, 0, cv2.BORDER_REPLICATE) for image in strips]
+        sx0, sx1, start = sx0 - start, sx1 - start, 0
+    crops = tuple(np.ascontiguousarray(image[:, start: sx1]) for image in strips)
+    window_settings = replace(settings, max_disparity=count, full_size_range=0, match_border=False,
+                              speckle_window=settings.speckle_window // (scale * scale),
+                              speckle_range=max(1, settings.speckle_range // scale))
+    found = _match(crops, window_settings)[:, count:]
+    # A match into the copied columns (x - d < 0) sees nothing the second camera saw.
+    columns = np.arange(x0 // scale, x0 // scale + found.shape[1], dtype=np.float32)
+    found[(found >= count - 1.5) | (found > columns)] = np.nan
+    if scale > 1:
+        found = cv2.resize(found, (found.shape[1] * scale, found.shape[0] * scale),
+                           interpolation=cv2.INTER_NEAREST)
+        found *= np.float32(scale)
+    oy, ox = y0 - sy0 * scale, x0 - (x0 // scale) * scale
+    disparity = np.full(shape, np.nan, np.float32)
+    disparity[y0:y1, x0:x1] = found[oy: oy + y1 - y0, ox: ox + x1 - x0]
     if orientation == "vertical":
         disparity = cv2.rotate(disparity, cv2.ROTATE_90_CLOCKWISE)
-        dense = cv2.rotate(dense, cv2.ROTATE_90_CLOCKWISE) if settings.fill_invalid else disparity
-    # Confidence of the matches alone: filled pixels get 0.
-    confidence = matching_confidence(gray_left, disparity, settings)
-    return DisparityMap(dense, confidence)
+    confidence = np.zeros_like(disparity)
+    wx0, wy0, wx1, wy1 = (int(v) for v in np.clip(window, 0, [cols, rows, cols, rows]))
+    confidence[wy0:wy1, wx0:wx1] = matching_confidence(np.ascontiguousarray(gray_left[wy0:wy1, wx0:wx1]),
+                                                        disparity[wy0:wy1, wx0:wx1], settings)
+    return DisparityMap(disparity, confidence)
 
 
 def blank_regions(image: np.ndarray, block_size: int = 5) -> np.ndarray | None:

@@ -31,10 +31,11 @@ import numpy as np
 
 from stereohead.data.files import MANIFEST_NAME
 from stereohead.frontend.cog import COG_CONFIDENCE, cog_yaw
-from stereohead.frontend.detect import DEFAULT_DETECTOR
+from stereohead.frontend.detect import DEFAULT_DETECTOR, DETECTORS
 from stereohead.frontend.pattern import DEFAULT_ANCHOR
 from stereohead.frontend.pipeline import FrontEnd, FrontEndResult
 from stereohead.frontend.stereo import StereoSettings, morphological_feature, nearest_depth
+from stereohead.frontend.track import TrackSettings
 from stereohead.rig import StereoRig
 from stereohead.runtime.coverage import CoverageMonitor, TrainedCamera
 from stereohead.runtime.tracking import FilterSettings, PoseFilter
@@ -217,7 +218,13 @@ class Estimator:
         (:func:`~stereohead.frontend.stereo.nearest_depth`). Default: the band the model
         was trained for (:class:`~stereohead.runtime.coverage.TrainedCamera`), else
         heads 1.4 m or farther. A search range recorded with the model that falls short of
-        that on this rig is widened.
+        that on this rig is widened; the part it recorded stays matched at full size
+        (``StereoSettings.full_size_range``).
+    track : bool or TrackSettings, optional
+        Follow the head between full detections, matching only a window about it
+        (:mod:`stereohead.frontend.track`). Default: on with the filter (frames of one
+        camera in order) where the detector can search a window, off without it (each
+        frame alone).
     report : callable, optional
         Receives each message of the coverage check, once each: the rig is not the one the
         model was trained for, heads turn up outside its band, none is found at all in the
@@ -227,7 +234,7 @@ class Estimator:
     def __init__(self, rig, model=None, *, method: str = "network", filter: bool | FilterSettings = True,
                  stereo: StereoSettings | None = None, detector: str = DEFAULT_DETECTOR, backend: str = "auto",
                  threads: int = 1, distance: tuple[float, float] | None = None,
-                 report: Callable[[str], None] | None = None):
+                 track: bool | TrackSettings | None = None, report: Callable[[str], None] | None = None):
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
         if backend not in BACKENDS:
@@ -247,11 +254,17 @@ class Estimator:
             stereo = model_stereo_settings(self.model.metadata)
             needed = StereoSettings.for_rig(self.rig, nearest_depth(band)).max_disparity
             if stereo is not None and stereo.max_disparity < needed:  # recorded for another rig or band
-                stereo = StereoSettings.from_dict({**stereo.to_dict(), "max_disparity": needed})
+                # The range the model's patterns were matched with stays at full size, so its heads
+                # are matched as in training; the nearer heads the rest is for are large.
+                stereo = StereoSettings.from_dict({**stereo.to_dict(), "max_disparity": needed,
+                                                   "full_size_range": stereo.full_size_disparities})
         if self.model is not None:
             anchor = model_pattern_anchor(self.model.metadata) or DEFAULT_ANCHOR
         kind = self.model.inputs if self.model is not None else "gray"
-        self.frontend = FrontEnd(self.rig, stereo, detector=detector, kind=kind, anchor=anchor, distance=band)
+        if track is None:  # frames of one camera, one after another: what the filter is for too
+            track = filter is not False and getattr(DETECTORS.get(detector), "searches_windows", False)
+        self.frontend = FrontEnd(self.rig, stereo, detector=detector, kind=kind, anchor=anchor, distance=band,
+                                 track=track)
         nd = self.frontend.stereo.num_disparities
         self.coverage = CoverageMonitor(trained, self.rig, self.rig.disparity_focal * self.rig.baseline / nd,
                                         float(getattr(self.frontend.detector, "max_depth", math.inf)), nd,

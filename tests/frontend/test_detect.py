@@ -32,77 +32,7 @@ from stereohead.rig import StereoRig
 
 RIG = StereoRig.from_lens()
 MODEL = HeadSizeModel()
-HEAD_CENTRE = np.array([0.0, -0.05, 1.0])
-WALL_Z = 3.0
-
-SKIN_RGB = np.array([205.0, 140.0, 110.0])
-WALL_RGB = np.array([95.0, 115.0, 150.0])
-TORSO_RGB = np.array([60.0, 90.0, 70.0])
-
-
-def _noise(u: np.ndarray, v: np.ndarray, cell: float, seed: int) -> np.ndarray:
-    """Bilinear value noise in [-1, 1] over surface coordinates (metres), ``cell`` metres per knot."""
-    grid = np.random.default_rng(seed).uniform(-1.0, 1.0, (512, 512))
-    gu, gv = u / cell + 256.0, v / cell + 256.0
-    i, j = np.floor(gu).astype(int) % 511, np.floor(gv).astype(int) % 511
-    fu, fv = gu - np.floor(gu), gv - np.floor(gv)
-    return ((1 - fu) * (1 - fv) * grid[i, j] + fu * (1 - fv) * grid[i + 1, j]
-            + (1 - fu) * fv * grid[i, j + 1] + fu * fv * grid[i + 1, j + 1])
-
-
-def _render(camera_x: float, head_scale: float, centre: np.ndarray = HEAD_CENTRE,
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """RGB image, depth and head mask seen by a camera at (camera_x, 0, 0) looking along +z.
-
-    The head is centred at ``centre`` (metres, left-camera frame), neck and torso below it.
-    """
-    v, u = np.mgrid[0:RIG.height, 0:RIG.width].astype(np.float64)
-    dx, dy = (u - RIG.cx) / RIG.fx, (v - RIG.cy) / RIG.fy  # ray (dx, dy, 1) per unit depth
-    depth = np.full(u.shape, WALL_Z)
-    surface = np.zeros(u.shape, int)  # 0 wall, 1 head, 2 neck / torso
-    # Head: ellipsoid of the size model's mean box (width x height), 0.2 m deep.
-    semi = np.array([MODEL.width_mean / 2, MODEL.height_mean / 2, 0.10]) * head_scale
-    # Ray origin (camera_x, 0, 0) relative to the centre, in units of the semi-axes.
-    ox = (camera_x - centre[0]) / semi[0]
-    oy = -centre[1] / semi[1]
-    oz = -centre[2] / semi[2]
-    a = (dx / semi[0]) ** 2 + (dy / semi[1]) ** 2 + (1.0 / semi[2]) ** 2
-    b = 2 * (ox * dx / semi[0] + oy * dy / semi[1] + oz / semi[2])
-    c = ox ** 2 + oy ** 2 + oz ** 2 - 1.0
-    disc = b * b - 4 * a * c
-    t = np.where(disc >= 0, (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a), np.inf)
-    hit = (t > 0) & (t < depth)
-    depth[hit], surface[hit] = t[hit], 1
-    # Neck and torso: planes facing the camera (x, y ranges in metres, at depth z).
-    head_bottom = centre[1] + semi[1]
-    behind = centre[2] - HEAD_CENTRE[2]
-    for x0, x1, y0, y1, z in ((-0.05, 0.05, head_bottom - 0.03, head_bottom + 0.06, 1.04 + behind),
-                              (-0.20, 0.20, head_bottom + 0.05, 2.0, 1.06 + behind)):
-        x0, x1 = x0 + centre[0], x1 + centre[0]
-        x, y = camera_x + dx * z, dy * z
-        hit = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1) & (z < depth)
-        depth[hit], surface[hit] = z, 2
-    # Texture in world coordinates, so both cameras see the same surface pattern.
-    wx, wy = camera_x + dx * depth, dy * depth
-    shade = np.where(surface == 0, _noise(wx, wy, 0.02, 1), np.where(surface == 1, _noise(wx, wy, 0.012, 2),
-                                                                      _noise(wx, wy, 0.012, 3)))
-    base = np.where((surface == 0)[..., None], WALL_RGB, np.where((surface == 1)[..., None], SKIN_RGB, TORSO_RGB))
-    image = np.clip(base * (1.0 + 0.35 * shade[..., None]), 0, 255).astype(np.uint8)
-    return image, depth, surface == 1
-
-
-def _scene(head_scale: float = 1.0, centre: np.ndarray = HEAD_CENTRE, **stereo) -> dict:
-    left, depth, mask = _render(0.0, head_scale, centre)
-    right, _, _ = _render(RIG.baseline, head_scale, centre)
-    rows, cols = np.nonzero(mask)
-    box = np.array([cols.min(), rows.min(), cols.max() + 1, rows.max() + 1], np.int32)
-    return {"left": left, "right": right, "depth": depth, "mask": mask, "box": box,
-            "head_depth": float(np.median(depth[mask])), "dmap": compute_disparity(left, right, **stereo)}
-
-
-@pytest.fixture(scope="module")
-def scene() -> dict:
-    return _scene()
+HEAD_CENTRE = np.array([0.0, -0.05, 1.0])  # where the head_scene fixture puts the head, m
 
 
 # --------------------------------------------------------------------------- shared pieces
@@ -182,18 +112,18 @@ def test_disparity_detector_sees_no_head_without_texture_or_disparity(scene):
     assert not detector.detect(scene["left"], untrusted).found
 
 
-def test_disparity_detector_finds_a_head_in_the_left_band():
+def test_disparity_detector_finds_a_head_in_the_left_band(head_scene):
     # The robot scenario's heads are anywhere in the image, a fifth of them within the band of
     # num_disparities (64) columns at the left border, where OpenCV alone gives no disparity.
     # The head box here spans columns 28-94, its disparity is 26 px: the right camera sees it whole.
     centre = np.array([-0.34, -0.05, 1.0])
-    seen = _scene(centre=centre)  # StereoSettings' default matches the band
+    seen = head_scene(centre=centre)  # StereoSettings' default matches the band
     assert seen["box"][0] < StereoSettings().num_disparities
     det = DisparityHeadDetector(RIG).detect(seen["left"], seen["dmap"])
     assert det.found and box_iou(det.box, seen["box"]) >= 0.7
     assert abs(det.depth - seen["head_depth"]) <= 0.05 * seen["head_depth"]
     # Without matching the band the head's left part has no disparity: it is cut, so not found.
-    unseen = _scene(centre=centre, match_border=False)
+    unseen = head_scene(centre=centre, match_border=False)
     assert not DisparityHeadDetector(RIG).detect(unseen["left"], unseen["dmap"]).found
 
 
@@ -413,14 +343,14 @@ def test_disparity_detector_keeps_the_nearest_head_over_one_about_as_near_beside
     assert abs((det.box[0] + det.box[2]) / 2 - 120.0) < 10
 
 
-def test_disparity_detector_rejects_implausible_sizes(scene):
+def test_disparity_detector_rejects_implausible_sizes(scene, head_scene):
     detector = DisparityHeadDetector(RIG)
     two_metres = float(RIG.depth_to_disparity(2.0))
     assert detector.detect(scene["left"], _silhouette_map(two_metres)).found
     # The same pixels 0.6 m away would be a 7 cm head: rejected.
     assert not detector.detect(scene["left"], _silhouette_map(float(RIG.depth_to_disparity(0.6)))).found
     # A wall-sized near object: the synthetic head blown up 3 times (0.66 x 0.81 m) 1 m away.
-    big = _scene(head_scale=3.0)
+    big = head_scene(head_scale=3.0)
     det = detector.detect(big["left"], big["dmap"])
     assert not det.found or box_iou(det.box, big["box"]) < 0.3
 

@@ -24,6 +24,7 @@ from stereohead.frontend.stereo import (
     morphological_feature,
     nearest_depth,
     search_range,
+    window_disparity,
 )
 from stereohead.rig import StereoRig
 
@@ -61,6 +62,21 @@ def interior(band: int = RANGE, margin: int = 8) -> np.ndarray:
 
 def share_within(disparity: np.ndarray, truth: np.ndarray, mask: np.ndarray, tol: float = 0.5) -> float:
     return float((np.abs(disparity[mask] - truth[mask]) <= tol).mean())  # NaN counts as a miss
+
+
+def layered_pair(far: int = 12, near: int = 60, rect: tuple = (150, 60, 250, 180)):
+    """A textured wall at disparity ``far`` and a textured card at ``near`` covering ``rect`` of the left image."""
+    wall, card = random_texture(H, W + 200, seed=1), random_texture(H, W + 200, seed=2)
+    x0, y0, x1, y1 = rect
+    left, right = wall[:, 100:100 + W].copy(), wall[:, 100 + far:100 + far + W].copy()
+    left[y0:y1, x0:x1] = card[y0:y1, x0 + 100:x1 + 100]
+    right[y0:y1, x0 - near:x1 - near] = card[y0:y1, x0 + 100:x1 + 100]
+    return left, right
+
+
+#: Of layered_pair(): inside the card, and wall rows above and below it that both cameras see.
+CARD = (slice(70, 170), slice(160, 240))
+WALL_ROWS = (np.r_[5:55, 185:235], slice(60, 300))
 
 
 # --- synthetic geometry -------------------------------------------------------------------------
@@ -418,3 +434,83 @@ def test_black_margins_of_a_rectification_give_no_disparity_and_leave_the_rest()
     speckled = left.copy()
     speckled[::7, ::7] = 0
     assert blank_regions(speckled) is None and blank_regions(left) is None
+
+
+# --- two sizes and windows ----------------------------------------------------------------------
+
+def test_two_sizes_find_the_near_card_and_the_far_wall_as_one_size_does():
+    left, right = layered_pair()
+    one = compute_disparity(left, right, settings=StereoSettings(max_disparity=96))
+    two = compute_disparity(left, right, settings=StereoSettings(max_disparity=96, full_size_range=32))
+    for dmap in (one, two):
+        assert (np.abs(dmap.disparity[CARD] - 60) <= 1.0).mean() >= 0.95
+        assert (np.abs(dmap.disparity[WALL_ROWS] - 12) <= 0.5).mean() >= 0.95
+    # The wall comes from the full-size match, to its 1/16 px; the card from half size, in 1/8 px.
+    np.testing.assert_array_equal(two.disparity[WALL_ROWS], one.disparity[WALL_ROWS])
+    card = two.disparity[CARD]
+    assert np.allclose(card[np.isfinite(card)] * 8, np.round(card[np.isfinite(card)] * 8))
+    # A full-size range that is the whole range is one size.
+    whole = StereoSettings(max_disparity=96, full_size_range=96)
+    assert whole.full_size_disparities == whole.num_disparities
+    np.testing.assert_array_equal(compute_disparity(left, right, settings=whole).disparity, one.disparity)
+
+
+def test_a_near_band_matches_the_default_range_at_full_size():
+    rig = StereoRig.from_fov(640, 480)
+    default = StereoSettings.for_rig(rig)
+    near = StereoSettings.for_rig(rig, nearest_depth((0.4, 4.5)))
+    assert default.full_size_range == 0 and default.full_size_disparities == default.num_disparities
+    assert near.num_disparities > default.num_disparities
+    assert near.full_size_disparities == default.num_disparities
+    # Recorded before the field existed: the whole range at full size, as then.
+    recorded = {k: v for k, v in near.to_dict().items() if k != "full_size_range"}
+    assert StereoSettings.from_dict(recorded).full_size_disparities == near.num_disparities
+    with pytest.raises(ValueError, match="full_size_range"):
+        StereoSettings(full_size_range=-16)
+
+
+@pytest.mark.parametrize("scale", [1, 2, 4])
+def test_a_window_gets_the_disparity_of_the_whole_frame_and_nothing_outside(scale):
+    left, right = layered_pair()
+    window = (130, 40, 270, 200)
+    dmap = window_disparity(left, right, window, 80, scale=scale)
+    near_tol = 0.5 if scale == 1 else 1.0
+    assert (np.abs(dmap.disparity[CARD] - 60) <= near_tol).mean() >= 0.95
+    wall = np.zeros((H, W), bool)
+    wall[40:55, 130:270] = wall[185:200, 130:270] = True  # the wall inside the window
+    assert (np.abs(dmap.disparity[wall] - 12) <= 1.0).mean() >= 0.95
+    outside = np.ones((H, W), bool)
+    outside[40:200, 130:270] = False
+    assert not np.isfinite(dmap.disparity[outside]).any() and not dmap.confidence[outside].any()
+    assert dmap.confidence[CARD].mean() > 0.5
+
+
+def test_a_window_search_leaves_most_of_what_lies_nearer_unmatched_and_drops_what_the_second_camera_misses():
+    left, right = layered_pair()
+    short = window_disparity(left, right, (130, 40, 270, 200), 40)  # the card at 60 lies beyond
+    whole = compute_disparity(left, right, 48)  # the same card beyond a whole frame's search
+    for dmap in (short, whole):
+        assert np.isfinite(dmap.disparity[CARD]).mean() < 0.3
+    edge = window_disparity(left, right, (3, 5, 60, 55), 30)
+    assert (np.abs(edge.disparity[10:50, 20:55] - 12) <= 0.5).mean() >= 0.95
+    assert not np.isfinite(edge.disparity[10:50, 3:12]).any()  # x < d: the second camera does not see it
+
+
+def test_a_window_of_a_vertical_rig_is_the_turned_window_of_a_horizontal_one():
+    left, right = layered_pair()
+    horizontal = window_disparity(left, right, (130, 40, 270, 200), 80)
+    # Turned clockwise, the second camera stands below: what a vertical rig gives.
+    turn = cv2.ROTATE_90_CLOCKWISE
+    vertical = window_disparity(cv2.rotate(left, turn), cv2.rotate(right, turn), (H - 200, 130, H - 40, 270), 80,
+                                orientation="vertical")
+    np.testing.assert_array_equal(vertical.disparity, cv2.rotate(horizontal.disparity, turn))
+
+
+def test_window_disparity_refuses_bad_input():
+    left, right = layered_pair()
+    with pytest.raises(ValueError, match="scale"):
+        window_disparity(left, right, (0, 0, 100, 100), 40, scale=3)
+    with pytest.raises(ValueError, match="reach"):
+        window_disparity(left, right, (0, 0, 100, 100), 0)
+    with pytest.raises(ValueError, match="matching block"):
+        window_disparity(left, right, (10, 10, 13, 100), 40)

@@ -14,11 +14,19 @@ from stereohead.data.renders import open_dataset
 from stereohead.eval.frames import GROUPS, FrameRecords, summarize_frames
 from stereohead.eval.gate import Thresholds, check_identities, training_identities, validate_model
 from stereohead.frontend.detect.base import box_iou
+from stereohead.frontend.stereo import nearest_depth
+from stereohead.frontend.track import TrackSettings
 from stereohead.live.outputs import run_estimator
 from stereohead.live.sources import DatasetFrames, Frame, FrameSource
 from stereohead.model.loading import load_model
 from stereohead.model.validation import NotValidatedError, check_validated, rig_differences
-from stereohead.runtime.estimator import CSV_COLUMNS, model_pattern_anchor, model_stereo_settings
+from stereohead.rig import StereoRig
+from stereohead.runtime.estimator import (
+    CSV_COLUMNS,
+    model_pattern_anchor,
+    model_stereo_settings,
+    resolve_model_dir,
+)
 
 
 @pytest.fixture(scope="module")
@@ -325,3 +333,24 @@ def test_the_recommended_model_ships_in_the_package_and_loads():
     model = load_model(folder)
     patterns = np.full((2, len(model.channels), 32, 24), 0.5, np.float32)
     assert model.predict(patterns).shape == (2, 3)
+
+
+def test_a_near_band_keeps_the_models_own_range_at_full_size():
+    rig = StereoRig.from_fov(640, 480)
+    recorded = model_stereo_settings(load_model(resolve_model_dir(None)).metadata)
+    est = Estimator.load(None, rig, distance=(0.4, 4.5), report=lambda message: None)
+    stereo = est.frontend.stereo
+    assert stereo.max_disparity >= rig.disparity_focal * rig.baseline / nearest_depth((0.4, 4.5))
+    assert stereo.full_size_disparities == recorded.num_disparities < stereo.num_disparities
+    # The model's own band needs no more than it recorded: all at full size, as in training.
+    assert Estimator.load(None, rig, report=lambda message: None).frontend.stereo == recorded
+
+
+def test_the_estimator_follows_the_head_in_frame_sequences_and_not_frame_by_frame():
+    rig = StereoRig.from_fov(320, 240)
+    assert Estimator(rig, method="cog").frontend.track == TrackSettings()
+    assert Estimator(rig, method="cog", filter=False).frontend.track is None
+    assert Estimator(rig, method="cog", filter=False, track=True).frontend.track == TrackSettings()
+    assert Estimator(rig, method="cog", detector="skin").frontend.track is None  # it cannot search a window
+    with pytest.raises(ValueError, match="cannot search a window"):
+        Estimator(rig, method="cog", detector="skin", track=True)

@@ -150,6 +150,10 @@ class DisparityHeadDetector:
     """
 
     name = "disparity"
+    #: Stateless and working on disparity alone, so a window of a frame is searched by a detector
+    #: for the window's rig (:meth:`StereoRig.cropped <stereohead.rig.StereoRig.cropped>`):
+    #: what :class:`~stereohead.frontend.pipeline.FrontEnd`'s tracking does.
+    searches_windows = True
 
     def __init__(self, rig: StereoRig, *, confidence_threshold: float = 0.5,
                  size_model: HeadSizeModel = HeadSizeModel(), max_size_sigma: float = 3.0,
