@@ -5,6 +5,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+#: ``--track``: what each choice hands the estimator (None: its default, on with the filter).
+TRACK_CHOICES = {"auto": None, "on": True, "off": False}
+
 
 def _add_estimate(sub) -> None:
     from stereohead.runtime.estimator import BACKENDS, METHODS
@@ -39,6 +42,9 @@ def _add_estimate(sub) -> None:
     p.add_argument("--method", choices=METHODS, default="network",
                    help="network: the pose network; cog: the second paper's centre-of-gravity yaw (pan only)")
     p.add_argument("--filter", choices=("kalman", "none"), default="kalman", help="Kalman filter over time")
+    p.add_argument("--track", choices=tuple(TRACK_CHOICES), default="auto",
+                   help="follow the head in a window about it between full detections (faster): on, off, or "
+                        "auto (default: on with the Kalman filter, i.e. for frames of one camera in order)")
     p.add_argument("--backend", choices=BACKENDS, default="auto", help="how the network runs (auto: onnxruntime)")
     p.add_argument("--out", default="poses.csv",
                    help="CSV file (default poses.csv); '-' (or a .jsonl file) streams JSON lines, one per frame")
@@ -93,7 +99,7 @@ def _cmd_estimate(args) -> int:
         fps = args.fps or getattr(source, "fps", None) or 25.0
         filter_ = FilterSettings(fps=fps) if args.filter == "kalman" else False
         est = Estimator.load(model_dir, rig_source, method=args.method, filter=filter_, backend=args.backend,
-                             distance=band,
+                             distance=band, track=TRACK_CHOICES[args.track],
                              report=lambda message: print(f"stereohead estimate: warning: {message}", file=sys.stderr))
         if args.view == "rerun":
             from stereohead.live.view import RerunView

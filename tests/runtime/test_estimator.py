@@ -141,6 +141,16 @@ def test_estimate_command_writes_one_row_per_frame_and_a_video(renders, model_di
                  "--quiet"]) == 0
     for r in _read_csv(plain):
         assert r["pan"] == r["raw_pan"] and r["predicted"] == "0"
+    # Without the filter the head is not followed either (each frame alone), unless asked for.
+    untracked, tracked = tmp_path / "untracked.csv", tmp_path / "tracked.csv"
+    for path, track in ((untracked, "off"), (tracked, "on")):
+        assert main(["estimate", str(renders), "--model", str(model_dir), "--out", str(path), "--filter", "none",
+                     "--track", track, "--quiet"]) == 0
+    def answers(path):  # all but the time a frame took
+        return [{k: v for k, v in row.items() if k != "ms"} for row in _read_csv(path)]
+
+    assert answers(untracked) == answers(plain)
+    assert len(_read_csv(tracked)) == 12
 
 
 def test_estimate_on_image_files_and_the_cog_method(renders, tmp_path):
