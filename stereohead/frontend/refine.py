@@ -48,6 +48,8 @@ PLANE_ITERATIONS = 2
 #: ``plane``: pixels whose disparity differs from the head's median by more than this share of
 #: it (about 0.3 m of depth at 2 m) are background or occluders and stay out of the windows.
 HEAD_BAND = 0.15
+# Columns beyond those a resampling reads that the second image's crop keeps (cubic taps, Sobel).
+_RESAMPLE_SLACK_PX = 4
 
 
 def _gray(image: np.ndarray) -> np.ndarray:
@@ -148,9 +150,14 @@ def _refine_plane_horizontal(left: np.ndarray, right: np.ndarray, disparity: np.
         return out
     start = np.where(head, d, 0.0).astype(np.float32)
     weight = head.astype(np.float32)
+    # Only the second image's columns the region's disparities reach are resampled (bicubic reads
+    # two pixels either side, the gradient one more): the same values for less of the strip.
+    c0 = max(int(np.floor(x0 - float(start[head].max()) - MAX_STEP_PX)) - _RESAMPLE_SLACK_PX, 0)
+    c1 = min(int(np.ceil(x1 - float(start[head].min()) + MAX_STEP_PX)) + _RESAMPLE_SLACK_PX, right.shape[1])
     xs, ys = np.meshgrid(np.arange(x0, x1, dtype=np.float32), np.arange(y0, y1, dtype=np.float32))
     u, v = xs - np.float32((x0 + x1) / 2), ys - np.float32((y0 + y1) / 2)
-    r = right.astype(np.float32)
+    xs -= np.float32(c0)
+    r = right[:, c0:c1].astype(np.float32)
     r_grad = cv2.Sobel(r, cv2.CV_32F, 1, 0, ksize=3, scale=1 / 8)
     reference = left[y0:y1, x0:x1].astype(np.float32)
     size = (window, window)

@@ -367,16 +367,17 @@ def window_disparity(
     if min(x1 - x0, y1 - y0) < settings.block_size * scale:
         raise ValueError(f"window {x0},{y0},{x1},{y1} holds less than a {settings.block_size} px matching "
                          f"block at 1/{scale} size")
-    gray_left = _to_gray(left)
-    pair = (left, right) if settings.use_colour else (gray_left, _to_gray(right))
+    pair = (left, right)
     if orientation == "vertical":  # epipolar lines become rows, as in compute_disparity
         pair = tuple(cv2.rotate(image, cv2.ROTATE_90_COUNTERCLOCKWISE) for image in pair)
         x0, y0, x1, y1 = y0, cols - x1, y1, cols - x0
     shape = pair[0].shape[:2]
     count = 16 * math.ceil(math.ceil(reach / scale) / 16)
-    # The window's rows (whole pyramid cells), at the matching size.
+    # The window's rows (whole pyramid cells), at the matching size; only they are made gray.
     sy0, sy1 = y0 // scale, -(-y1 // scale)
     strips = [np.ascontiguousarray(image[sy0 * scale: sy1 * scale]) for image in pair]
+    if not settings.use_colour:
+        strips = [_to_gray(image) for image in strips]
     short = (sy1 - sy0) * scale - strips[0].shape[0]  # the image ends inside the last cell
     if short:
         strips = [cv2.copyMakeBorder(image, 0, short, 0, 0, cv2.BORDER_REPLICATE) for image in strips]
@@ -408,8 +409,8 @@ def window_disparity(
         disparity = cv2.rotate(disparity, cv2.ROTATE_90_CLOCKWISE)
     confidence = np.zeros_like(disparity)
     wx0, wy0, wx1, wy1 = (int(v) for v in np.clip(window, 0, [cols, rows, cols, rows]))
-    confidence[wy0:wy1, wx0:wx1] = matching_confidence(np.ascontiguousarray(gray_left[wy0:wy1, wx0:wx1]),
-                                                        disparity[wy0:wy1, wx0:wx1], settings)
+    gray_window = _to_gray(np.ascontiguousarray(left[wy0:wy1, wx0:wx1]))
+    confidence[wy0:wy1, wx0:wx1] = matching_confidence(gray_window, disparity[wy0:wy1, wx0:wx1], settings)
     return DisparityMap(disparity, confidence)
 
 
