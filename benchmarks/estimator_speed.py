@@ -18,6 +18,7 @@ pinned to one core and OpenCV and the network run on one thread.
 from __future__ import annotations
 
 import argparse
+import inspect
 import os
 import time
 
@@ -68,6 +69,11 @@ def main() -> None:
     unknown = sorted(set(modes) - set(MODES))
     if unknown:
         ap.error(f"unknown modes {unknown}; choose from {', '.join(MODES)}")
+    # An estimator from before tracking existed (a checkout on PYTHONPATH, for a before-and-after
+    # row) runs full detections only.
+    can_track = "track" in inspect.signature(Estimator).parameters
+    if not can_track:
+        modes = [m for m in modes if m == "full"]
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     cv2.setNumThreads(1)
@@ -79,7 +85,8 @@ def main() -> None:
         frames = [(s.left, s.right, s.sequence, np.asarray(s.head_box)) for s in (ds[i] for i in range(n))]
         for backend in args.backends.split(","):
             for mode in modes:
-                est = Estimator.load(args.model, ds, backend=backend, threads=1, distance=band, track=MODES[mode])
+                options = {"track": MODES[mode]} if can_track else {}
+                est = Estimator.load(args.model, ds, backend=backend, threads=1, distance=band, **options)
                 r = run(est, frames, args.warmup)
                 total = sum(r["stages"].values())
                 share = ", ".join(f"{k} {v / total:.0%}" for k, v in r["stages"].items())
