@@ -14,15 +14,13 @@ from __future__ import annotations
 
 import argparse
 import ast
-import importlib
 from pathlib import Path
 
-import matplotlib
+from stereohead.toml import tomllib
 
-matplotlib.use("Agg")
-from matplotlib.figure import Figure  # noqa: E402
+#: The checkout: pyproject.toml and the package folders.
+ROOT = Path(__file__).resolve().parents[1]
 
-STAGES = ("heads", "scenes", "render", "train", "eval")
 #: folder -> (x, y) in the figure; the conventions at the bottom, everything leans on them
 PLACES = {
     "cli": (1.95, 5.15),
@@ -45,17 +43,26 @@ def folder_of(module: str) -> str:
     return parts[1]
 
 
-def module_files() -> dict[str, Path]:
-    """Module name -> source file, for stereohead/ and the stage folders."""
+def package_folders(root: Path = ROOT) -> dict[str, Path]:
+    """Top package name -> its folder, as pyproject.toml's ``[tool.setuptools.package-dir]`` installs them.
+
+    Read from the project file rather than by importing the packages, so that
+    nothing of the package runs (the stage folders at the root are installed as
+    ``stereohead.heads`` and so on).
+    """
+    with open(root / "pyproject.toml", "rb") as f:
+        folders = tomllib.load(f)["tool"]["setuptools"]["package-dir"]
+    return {package: root / folder for package, folder in folders.items()}
+
+
+def module_files(root: Path = ROOT) -> dict[str, Path]:
+    """Module name -> source file, for stereohead/ and the stage folders, sorted by name."""
     found = {}
-    for package in ("stereohead", *(f"stereohead.{s}" for s in STAGES)):
-        root = Path(importlib.import_module(package).__path__[0])
-        for f in sorted(root.rglob("*.py")):
-            parts = f.relative_to(root).with_suffix("").parts
-            if package == "stereohead" and parts[0] in STAGES:
-                continue
+    for package, folder in package_folders(root).items():
+        for f in folder.rglob("*.py"):
+            parts = f.relative_to(folder).with_suffix("").parts
             found[".".join([package, *parts]).removesuffix(".__init__")] = f
-    return found
+    return dict(sorted(found.items()))
 
 
 def module_imports(files: dict[str, Path]) -> dict[str, set[str]]:
@@ -86,6 +93,9 @@ def folder_edges(graph: dict[str, set[str]]) -> set[tuple[str, str]]:
 
 def draw(files: dict[str, Path], edges: set[tuple[str, str]], out: Path) -> None:
     """Boxes of folders with their modules, arrows for imports."""
+    # here, not at the top: the tests read the import graph of this module without drawing
+    from matplotlib.figure import Figure
+
     members: dict[str, list[str]] = {}
     for module in files:
         leaf = module.split(".")[-1]

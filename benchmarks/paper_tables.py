@@ -38,8 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from stereohead.cli.train import add_train_config_flags, train_config_from_args
-from stereohead.eval.metrics import angle_errors
 from stereohead.eval.paper import PAPER
+from stereohead.model.metrics import angle_errors
 from stereohead.train.config import TrainConfig
 from stereohead.train.core import train_pose_model
 from stereohead.train.data import load_pattern_sets

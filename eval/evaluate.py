@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stereohead.eval.metrics import angle_errors, error_table
+from stereohead.model.metrics import angle_errors, error_table
 from stereohead.pose import ANGLES
 
 GROUPS = ("lighting", "lux", "scenario")

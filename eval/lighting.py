@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from stereohead.eval.metrics import summarize_errors
 from stereohead.eval.paper import PAPER_FIGURE_3_PAN
+from stereohead.model.metrics import summarize_errors
 
 
 def lighting_transfer(results: Mapping[str, dict], trained_on: Collection[str]) -> list[dict]:

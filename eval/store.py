@@ -368,9 +368,9 @@ class Store:
         from stereohead.data.patterns import open_patterns
         from stereohead.data.renders import open_dataset
         from stereohead.eval.frames import IOU_FOUND
-        from stereohead.eval.metrics import angle_errors
         from stereohead.frontend.detect.base import box_iou
         from stereohead.model.loading import load_model
+        from stereohead.model.metrics import angle_errors
 
         request = {"patterns": Path(pattern_dir).name, "model": _model_key(model_dir), "version": SCORE_VERSION}
         if split is not None:

@@ -1,4 +1,23 @@
-"""The package's shape: one public face, the robot side apart from the data side, no import circles."""
+"""The package's shape: one public face, the robot side apart from the data side, no import circles.
+
+The import rule, read from the source with ``ast`` (nothing is imported to check
+it), every import counted, also those inside functions:
+
+* the design's stages run one way, ``heads``, ``scenes`` -> ``render`` ->
+  ``patterns`` -> ``train`` -> ``eval``: a stage imports earlier stages and the
+  robot side, never a later stage (``eval`` may import ``train``; ``train`` must
+  not import ``eval``); what two stages share lives on the robot side (the error
+  metrics in :mod:`stereohead.model.metrics`, the distance band in
+  :mod:`stereohead.distance`);
+* the robot side, every module of ``stereohead/`` but the pattern builder
+  (``stereohead.patterns``), the pattern format's writer
+  (``stereohead.data.patterns``) and the command line, imports no stage and no
+  pattern writing, so that a program that only estimates never loads Mitsuba or
+  the trainer;
+* the command line (``stereohead.cli``) may import anything: it dispatches to
+  both sides, and imports a command's group only when that command runs
+  (``test_a_command_imports_only_its_own_group``).
+"""
 
 import importlib.util
 import subprocess
@@ -8,9 +27,11 @@ from pathlib import Path
 import pytest
 
 import stereohead
+from stereohead.toml import tomllib
 
-STAGES = ("heads", "scenes", "render", "train", "eval")
-DATA_SIDE = tuple(f"stereohead.{s}" for s in (*STAGES, "patterns")) + ("stereohead.data.patterns",)
+#: The stages in the order data flows through them; heads and scenes are both inputs of render.
+STAGE_ORDER = {"heads": 0, "scenes": 0, "render": 1, "patterns": 2, "train": 3, "eval": 4}
+DATA_SIDE = tuple(f"stereohead.{s}" for s in STAGE_ORDER) + ("stereohead.data.patterns",)
 
 
 def _layout():
@@ -58,6 +79,30 @@ def test_imports_are_absolute_and_form_no_circle():
     for m in sorted(graph):
         if m not in state:
             visit(m)
+
+
+def _stage(module: str) -> str | None:
+    """The stage a module belongs to (``stereohead.train.core`` -> ``train``), None off the stages."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 and parts[1] in STAGE_ORDER else None
+
+
+def test_stages_import_only_earlier_stages():
+    graph = _import_graph()
+    assert {_stage(m) for m in graph} >= set(STAGE_ORDER), "a stage folder has no modules in the graph"
+    backwards = sorted(f"{m} imports {t}" for m, targets in graph.items() for t in targets
+                       if _stage(m) and _stage(t) not in (None, _stage(m))
+                       and STAGE_ORDER[_stage(t)] >= STAGE_ORDER[_stage(m)])
+    assert not backwards
+
+
+def test_every_package_folder_is_installed():
+    """A folder of modules that pyproject.toml does not list would be missing from an installed copy."""
+    layout = _layout()
+    with open(layout.ROOT / "pyproject.toml", "rb") as f:
+        listed = set(tomllib.load(f)["tool"]["setuptools"]["packages"])
+    packages = {m for m, f in layout.module_files().items() if f.name == "__init__.py"}
+    assert packages == listed
 
 
 def test_robot_side_never_imports_the_data_side():

@@ -20,9 +20,9 @@ import torch
 from tqdm.auto import tqdm
 
 from stereohead.data import storage
-from stereohead.eval.metrics import angle_errors, summarize_errors
 from stereohead.frontend.pattern import PATTERN_HEIGHT, PATTERN_WIDTH
 from stereohead.model.loading import PoseModel
+from stereohead.model.metrics import angle_errors, summarize_errors
 from stereohead.model.networks import PoseCNN, StackedMLP, check_patterns, describe_network
 from stereohead.pose import ANGLES, MIRROR_SIGNS
 from stereohead.train.config import MIN_INPUT_STD, TrainConfig
