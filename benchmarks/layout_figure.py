@@ -38,7 +38,7 @@ CONVENTIONS = ("pose", "rig", "distance")
 def folder_of(module: str) -> str:
     """The layout folder of a module name: a subpackage of stereohead, a stage, or the conventions."""
     parts = module.split(".")
-    if len(parts) == 1 or parts[1] in (*CONVENTIONS, "_lazy", "toml"):
+    if len(parts) == 1 or parts[1] in (*CONVENTIONS, "_lazy", "toml", "errors"):
         return "conventions"
     return parts[1]
 
@@ -99,7 +99,7 @@ def draw(files: dict[str, Path], edges: set[tuple[str, str]], out: Path) -> None
     members: dict[str, list[str]] = {}
     for module in files:
         leaf = module.split(".")[-1]
-        if leaf not in ("__init__", "__main__", "_lazy", "toml") and module.count(".") >= 1:
+        if leaf not in ("__init__", "__main__", "_lazy", "toml", "errors") and module.count(".") >= 1:
             members.setdefault(folder_of(module), []).append(leaf)
     members["conventions"] = list(CONVENTIONS)
     fig = Figure(figsize=(13, 9.5))

@@ -20,6 +20,7 @@ from typing import Sequence
 import numpy as np
 
 from stereohead.data import storage
+from stereohead.errors import InputNotFoundError, UserError
 from stereohead.eval.frames import GROUPS, FrameRecords, run_estimator_on, summarize_frames
 from stereohead.model.folder import VALIDATION_NAME, read_metadata
 from stereohead.model.validation import VALIDATION_FORMAT, VALIDATION_VERSION
@@ -49,9 +50,9 @@ class Thresholds:
         for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise ValueError(f"threshold {f.name} must be a number >= 0, got {v!r}")
+                raise UserError(f"threshold {f.name} must be a number >= 0, got {v!r}")
         if self.min_detection > 1:
-            raise ValueError(f"threshold min_detection is a share in [0, 1], got {self.min_detection}")
+            raise UserError(f"threshold min_detection is a share in [0, 1], got {self.min_detection}")
 
     @classmethod
     def from_toml(cls, path: str | os.PathLike, **overrides) -> "Thresholds":
@@ -60,16 +61,16 @@ class Thresholds:
 
         path = Path(path)
         if not path.is_file():
-            raise FileNotFoundError(f"no thresholds file {path}")
+            raise InputNotFoundError(f"no thresholds file {path}")
         try:
             data = tomllib.loads(path.read_text())
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise ValueError(f"{path} is not valid TOML ({exc})") from None
+            raise UserError(f"{path} is not valid TOML ({exc})") from None
         table = data.get("thresholds", data)
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(table) - known)
         if unknown:
-            raise ValueError(f"{path}: unknown threshold(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+            raise UserError(f"{path}: unknown threshold(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
         return cls(**{**table, **{k: v for k, v in overrides.items() if v is not None}})
 
     def failures(self, metrics: dict) -> list[str]:
@@ -118,13 +119,13 @@ def check_identities(metadata: dict, datasets: Sequence) -> None:
     """ValueError when a validation dataset's people overlap the model's training people."""
     known = training_identities(metadata)
     if not known:
-        raise ValueError("the model records no training identities, so validation on unseen people cannot be "
+        raise UserError("the model records no training identities, so validation on unseen people cannot be "
                          "checked; retrain it with this stereohead")
     for ds in datasets:
         overlap = sorted(known & dataset_identities(ds))
         if overlap:
             shown = ", ".join(map(str, overlap[:8])) + (" ..." if len(overlap) > 8 else "")
-            raise ValueError(f"{ds.path}: its identities overlap the model's training identities ({shown}); a "
+            raise UserError(f"{ds.path}: its identities overlap the model's training identities ({shown}); a "
                              "validation on known people proves nothing: render people the model never saw "
                              "(e.g. --identities 1000:1020)")
 
@@ -251,15 +252,15 @@ def validate_model(model_dir: str | os.PathLike | None, datasets: Sequence[str |
     folder = resolve_model_dir(model_dir)
     metadata = read_metadata(folder)
     if not datasets:
-        raise ValueError("no validation dataset given")
+        raise UserError("no validation dataset given")
     opened = []
     for path in datasets:
         if not Path(path).exists():
-            raise FileNotFoundError(f"no dataset folder {path}")
+            raise InputNotFoundError(f"no dataset folder {path}")
         ds = open_dataset(path)
         ds.require_full_frames("validation through the full estimator")
         if len(ds) == 0:
-            raise ValueError(f"{path} holds no complete shard yet")
+            raise UserError(f"{path} holds no complete shard yet")
         opened.append(ds)
     check_identities(metadata, opened)
     model = load_model(folder)

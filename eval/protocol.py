@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from stereohead.data import storage
+from stereohead.errors import UserError
 from stereohead.eval.paper import PAPER
 from stereohead.eval.store import FrameSplit, Store
 from stereohead.eval.sweep_results import pool_figures
@@ -83,7 +84,7 @@ class Collection:
                  "seed": self.seed + self.lighting.index(lighting), "frame_rate": FPS * n / self.frames}
         clash = sorted(set(render or {}) & {*fixed, "out"})
         if clash:
-            raise ValueError(f"a protocol sets {', '.join(clash)} itself")
+            raise UserError(f"a protocol sets {', '.join(clash)} itself")
         # one seed per light: a person's two sequences are two recordings, not the same motion relit
         return load_config(None, **{"sampler": "sequence", "lux": [self.lux], "scenario": [self.scenario],
                                     "resolution": "640x480", "shard_size": 50, **(render or {}), **fixed})
@@ -203,25 +204,25 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
     from stereohead.train.config import RECIPES, train_config_from
 
     if name not in PROTOCOLS:
-        raise ValueError(f"unknown protocol {name!r}; choose one of {', '.join(PROTOCOLS)}")
+        raise UserError(f"unknown protocol {name!r}; choose one of {', '.join(PROTOCOLS)}")
     if not (isinstance(fraction, (int, float)) and 0 < fraction <= 1):
-        raise ValueError(f"fraction must be in (0, 1], got {fraction!r}")
+        raise UserError(f"fraction must be in (0, 1], got {fraction!r}")
     for r in recipes:
         if r not in RECIPES:
-            raise ValueError(f"unknown recipe {r!r}; choose one of {', '.join(RECIPES)}")
+            raise UserError(f"unknown recipe {r!r}; choose one of {', '.join(RECIPES)}")
     for k in inputs:
         if k not in KINDS:
-            raise ValueError(f"unknown input kind {k!r}; choose one of {', '.join(KINDS)}")
+            raise UserError(f"unknown input kind {k!r}; choose one of {', '.join(KINDS)}")
     anchor = check_anchor(anchor or DEFAULT_ANCHOR)
     if scoring not in ("estimator", "patterns"):
-        raise ValueError(f"unknown scoring {scoring!r}; choose estimator or patterns")
+        raise UserError(f"unknown scoring {scoring!r}; choose estimator or patterns")
     if depth not in ("stereo", "exact"):
-        raise ValueError(f"unknown depth source {depth!r}; choose stereo or exact")
+        raise UserError(f"unknown depth source {depth!r}; choose stereo or exact")
     if depth == "exact" and scoring == "estimator":
-        raise ValueError("the estimator only has stereo depth: exact-depth patterns need scoring on patterns")
+        raise UserError("the estimator only has stereo depth: exact-depth patterns need scoring on patterns")
     detector = detector or DEFAULT_DETECTOR
     if detector not in DETECTORS:
-        raise ValueError(f"unknown detector {detector!r}; choose one of {', '.join(DETECTORS)}")
+        raise UserError(f"unknown detector {detector!r}; choose one of {', '.join(DETECTORS)}")
     for r in recipes:
         train_config_from({"recipe": r, **(train or {})}, inputs[0] if inputs else "gray")  # bad settings: now
     collection_name, test, title = PROTOCOLS[name]
@@ -241,7 +242,7 @@ def run_protocol(name: str, out_dir: str | os.PathLike, *, fraction: float = 1.0
     if earlier is not None:
         differ = [k for k in setup if earlier.get(k) != setup[k]]
         if differ:  # its tables would be replaced: refuse before any work
-            raise ValueError(f"{path} holds {name} with other {', '.join(differ)}; give another --out")
+            raise UserError(f"{path} holds {name} with other {', '.join(differ)}; give another --out")
     out.mkdir(parents=True, exist_ok=True)
     store = Store(Path(store_dir) if store_dir is not None else out / "store", progress=progress, workers=workers)
     start = time.perf_counter()

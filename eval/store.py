@@ -35,6 +35,7 @@ import numpy as np
 
 from stereohead.data import storage
 from stereohead.data.files import MANIFEST_NAME
+from stereohead.errors import UserError
 
 __all__ = ["content_key", "Step", "Store", "FrameSplit", "SCORE_VERSION"]
 
@@ -69,7 +70,7 @@ class FrameSplit:
 
     def __post_init__(self) -> None:
         if not 0 < self.test_share < 1:
-            raise ValueError(f"test_share must be in (0, 1), got {self.test_share}")
+            raise UserError(f"test_share must be in (0, 1), got {self.test_share}")
 
     def indices(self, n: int, part: str) -> np.ndarray:
         """The sorted frame numbers of ``part`` (``"train"`` or ``"test"``) among ``n`` frames."""

@@ -47,6 +47,7 @@ from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 
 from stereohead.data import storage
+from stereohead.errors import InputNotFoundError, UserError
 from stereohead.eval.sweep_results import COG, METRIC_COLUMNS, RESULT_COLUMNS, changed_lighting, write_results
 from stereohead.toml import tomllib
 from stereohead.train.config import train_config_from
@@ -75,16 +76,16 @@ def _span(value, name: str) -> tuple[int, int]:
     try:
         lo, hi = (int(v) for v in parts)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a range like \"0:20\", got {value!r}") from None
+        raise UserError(f"{name} must be a range like \"0:20\", got {value!r}") from None
     if not 0 <= lo < hi:
-        raise ValueError(f"{name} must be a range lo:hi with 0 <= lo < hi, got {value!r}")
+        raise UserError(f"{name} must be a range lo:hi with 0 <= lo < hi, got {value!r}")
     return lo, hi
 
 
 def _strings(value, name: str) -> tuple[str, ...]:
     items = [value] if isinstance(value, str) else value
     if not isinstance(items, list) or not items or not all(isinstance(v, str) and v for v in items):
-        raise ValueError(f"{name} must be a non-empty list of names, got {value!r}")
+        raise UserError(f"{name} must be a non-empty list of names, got {value!r}")
     return tuple(items)
 
 
@@ -92,13 +93,13 @@ def _numbers(value, name: str) -> tuple[float, ...]:
     items = [value] if isinstance(value, (int, float)) and not isinstance(value, bool) else value
     if (not isinstance(items, list) or not items
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 for v in items)):
-        raise ValueError(f"{name} must be a non-empty list of positive numbers, got {value!r}")
+        raise UserError(f"{name} must be a non-empty list of positive numbers, got {value!r}")
     return tuple(float(v) for v in items)
 
 
 def _count(value, name: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
+        raise UserError(f"{name} must be a whole number >= 1, got {value!r}")
     return value
 
 
@@ -151,18 +152,18 @@ class SweepConfig:
         """Parse and check a config's tables (a TOML file's content); bad input raises one ValueError line."""
         unknown = sorted(set(data) - set(_TABLES))
         if unknown:
-            raise ValueError(f"unknown table(s) {', '.join(unknown)}; known: {', '.join(_TABLES)}")
+            raise UserError(f"unknown table(s) {', '.join(unknown)}; known: {', '.join(_TABLES)}")
         sweep = dict(data.get("sweep", {}))
         bad = sorted(set(sweep) - set(_SWEEP_KEYS))
         if bad:
-            raise ValueError(f"unknown [sweep] key(s) {', '.join(bad)}; known: {', '.join(_SWEEP_KEYS)}")
+            raise UserError(f"unknown [sweep] key(s) {', '.join(bad)}; known: {', '.join(_SWEEP_KEYS)}")
         models = data.get("models", {})
         if not isinstance(models, dict) or not all(isinstance(v, str) and v for v in models.values()):
-            raise ValueError('[models] must be a table of name = "MODEL_DIR" (or "recommended")')
+            raise UserError('[models] must be a table of name = "MODEL_DIR" (or "recommended")')
         for key in ("train_lighting", "test_lighting", "test_lux", "inputs"):
             trains_nothing = _only_cog(sweep.get("inputs")) or (models and not sweep.get("inputs"))
             if key not in sweep and not (key in ("train_lighting", "inputs") and trains_nothing):
-                raise ValueError(f"[sweep] needs {key}")
+                raise UserError(f"[sweep] needs {key}")
         entries = []
         for entry in sweep.get("train_lighting", []):
             entries.append(_strings(entry, "train_lighting entry"))
@@ -183,25 +184,25 @@ class SweepConfig:
             values["crops"] = _strings(sweep["crops"], "crops")
         if "seed" in sweep:
             if isinstance(sweep["seed"], bool) or not isinstance(sweep["seed"], int) or sweep["seed"] < 0:
-                raise ValueError(f"seed must be a whole number >= 0, got {sweep['seed']!r}")
+                raise UserError(f"seed must be a whole number >= 0, got {sweep['seed']!r}")
             values["seed"] = sweep["seed"]
         if "filter" in sweep:
             if not isinstance(sweep["filter"], bool):
-                raise ValueError(f"filter must be true or false, got {sweep['filter']!r}")
+                raise UserError(f"filter must be true or false, got {sweep['filter']!r}")
             values["filter"] = sweep["filter"]
         values["description"] = str(sweep.get("description", ""))
         for table in ("render", "train_render", "axes"):
             given = data.get(table, {})
             if not isinstance(given, dict):
-                raise ValueError(f"[{table}] must be a table")
+                raise UserError(f"[{table}] must be a table")
             reserved = sorted(set(given) & set(_SWEEP_RENDER_KEYS))
             if reserved:
-                raise ValueError(f"[{table}] cannot set {', '.join(reserved)}: the sweep sets them per set "
+                raise UserError(f"[{table}] cannot set {', '.join(reserved)}: the sweep sets them per set "
                                  "(use the [sweep] keys)")
             values[table] = dict(given)
         for key, options in values["axes"].items():
             if not isinstance(options, list) or not options:
-                raise ValueError(f"[axes] {key} must be a non-empty list of alternatives, got {options!r}")
+                raise UserError(f"[axes] {key} must be a non-empty list of alternatives, got {options!r}")
             values["axes"][key] = tuple(tuple(v) if isinstance(v, list) else v for v in options)
         values["recipes"] = _recipes(data.get("train", {}))
         config = cls(name=name, source=source, **values)
@@ -216,29 +217,29 @@ class SweepConfig:
         kinds = (*KINDS, COG)
         for kind in self.inputs:
             if kind not in kinds:
-                raise ValueError(f"unknown input kind {kind!r}; choose from {', '.join(kinds)}")
+                raise UserError(f"unknown input kind {kind!r}; choose from {', '.join(kinds)}")
         if len(set(self.inputs)) != len(self.inputs):
-            raise ValueError("inputs names a kind twice")
+            raise UserError("inputs names a kind twice")
         nets = [k for k in self.inputs if k != COG]
         if nets and not self.train_lighting:
-            raise ValueError("train_lighting is empty, but inputs name networks to train")
+            raise UserError("train_lighting is empty, but inputs name networks to train")
         lighting_file = {**self.render, **self.train_render}.get("lighting_file")
         presets = load_presets(lighting_file)
         for light in {*self.test_lighting, *(x for entry in self.train_lighting for x in entry)}:
             if light not in presets:
-                raise ValueError(f"unknown lighting preset {light!r}; known: {', '.join(sorted(presets))}")
+                raise UserError(f"unknown lighting preset {light!r}; known: {', '.join(sorted(presets))}")
         a, b = self.train_identities, self.test_identities
         if nets and a[0] < b[1] and b[0] < a[1]:
-            raise ValueError(f"test_identities {b[0]}:{b[1]} overlap train_identities {a[0]}:{a[1]}: "
+            raise UserError(f"test_identities {b[0]}:{b[1]} overlap train_identities {a[0]}:{a[1]}: "
                              "the test must be of people the nets never saw")
         for name in self.models:
             seen = set(self.model_metadata(name)["training"].get("train_identities", []))
             if seen & set(range(*b)):
-                raise ValueError(f"model {name} was trained on some of test_identities {b[0]}:{b[1]}: "
+                raise UserError(f"model {name} was trained on some of test_identities {b[0]}:{b[1]}: "
                                  "the test must be of people it never saw")
         for crop in self.crops:
             if crop not in ("truth", "detector", "jitter"):
-                raise ValueError(f"unknown crop {crop!r}; choose from truth, detector, jitter")
+                raise UserError(f"unknown crop {crop!r}; choose from truth, detector, jitter")
         for cell in self.cells():  # every set's render settings and every recipe parse
             if cell.trains:
                 cell.train_config()
@@ -253,7 +254,7 @@ class SweepConfig:
         given = self.models[name]
         folder = resolve_model_dir(None if given == RECOMMENDED else given)
         if not (folder / "model.json").is_file():
-            raise FileNotFoundError(f"[models] {name}: no model folder {folder}")
+            raise InputNotFoundError(f"[models] {name}: no model folder {folder}")
         return folder
 
     def model_metadata(self, name: str) -> dict:
@@ -290,7 +291,7 @@ def _only_cog(inputs) -> bool:
 
 def _recipes(table) -> dict[str, dict]:
     if not isinstance(table, dict):
-        raise ValueError("[train] must be a table")
+        raise UserError("[train] must be a table")
     common = {k: v for k, v in table.items() if not isinstance(v, dict)}
     named = {k: {**common, **v} for k, v in table.items() if isinstance(v, dict)}
     return named or {"default": common}
@@ -359,17 +360,17 @@ def load_sweep(name_or_path: str | os.PathLike) -> SweepConfig:
     if not path.is_file():
         preset = PRESET_DIR / f"{name_or_path}.toml"
         if not preset.is_file():
-            raise FileNotFoundError(f"no sweep config {name_or_path}: neither a file nor a preset "
+            raise InputNotFoundError(f"no sweep config {name_or_path}: neither a file nor a preset "
                                     f"({', '.join(list_presets())})")
         path = preset
     try:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path} is not valid TOML ({exc})") from None
+        raise UserError(f"{path} is not valid TOML ({exc})") from None
     try:
         return SweepConfig.from_dict(data, name=path.stem, source=str(path))
     except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from None
+        raise UserError(f"{path}: {exc}") from None
 
 
 def plan_sweep(config: SweepConfig) -> dict:
@@ -417,9 +418,9 @@ def _check_out(out_dir: Path, config: SweepConfig) -> None:
     try:
         old = json.loads(results.read_text())["sweep"]
     except (OSError, ValueError, KeyError):
-        raise ValueError(f"{results} exists but is not a sweep's results; choose another --out") from None
+        raise UserError(f"{results} exists but is not a sweep's results; choose another --out") from None
     if _definition(old) != _definition(config.to_dict()):
-        raise ValueError(f"{out_dir} holds the results of another sweep ({old.get('name')}, other settings); "
+        raise UserError(f"{out_dir} holds the results of another sweep ({old.get('name')}, other settings); "
                          "choose another --out")
 
 

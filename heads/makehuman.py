@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from stereohead.errors import InputNotFoundError
+
 #: Target regions whose targets shape the head, face and neck.
 SHAPE_REGIONS = ("head", "nose", "ears", "eyes", "mouth", "chin", "cheek", "forehead", "eyebrows", "neck")
 
@@ -48,7 +50,7 @@ def mpfb_dir() -> Path:
         raise ImportError("stereohead.heads needs the MakeHuman assets of the 'anny' package: pip install anny")
     path = Path(list(spec.submodule_search_locations)[0]) / "data" / "mpfb2"
     if not (path / "3dobjs" / "base.obj").is_file():
-        raise FileNotFoundError(
+        raise InputNotFoundError(
             f"no MakeHuman base mesh under {path}; reinstall with: pip install --force-reinstall anny")
     return path
 

@@ -55,6 +55,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from stereohead.data.files import MANIFEST_NAME
+from stereohead.errors import UserError
 from stereohead.render.config import RenderConfig
 
 __all__ = ["BenchCase", "default_cases", "parse_cases", "bench_render", "format_table"]
@@ -100,12 +101,12 @@ def parse_cases(text: str, cores: int | None = None) -> list[BenchCase]:
                 w, t = item.split("x")
                 cases.append(BenchCase("local", int(w), int(t)))
         except ValueError:
-            raise ValueError(f"bad configuration {item!r}: "
+            raise UserError(f"bad configuration {item!r}: "
                              "expected WORKERSxTHREADS such as 2x1, or rayT such as ray1") from None
         if cases[-1].workers < 1 or cases[-1].threads < 1:
-            raise ValueError(f"bad configuration {item!r}: workers and threads must be >= 1")
+            raise UserError(f"bad configuration {item!r}: workers and threads must be >= 1")
     if not cases:
-        raise ValueError("no configuration to measure")
+        raise UserError("no configuration to measure")
     return cases
 
 
@@ -267,14 +268,14 @@ def bench_render(config: RenderConfig, cases: list[BenchCase], scratch: str | os
     from stereohead.heads.cache import cached_head
 
     if repeat < 1:
-        raise ValueError(f"repeat must be >= 1, got {repeat}")
+        raise UserError(f"repeat must be >= 1, got {repeat}")
     root = Path(scratch) if scratch else Path(tempfile.mkdtemp(prefix="stereohead-bench-"))
     root.mkdir(parents=True, exist_ok=True)
     folders = {(c.name, r): root / (c.name if repeat == 1 else f"{c.name}-{r + 1}")
                for c in cases for r in range(repeat)}
     for folder in folders.values():
         if folder.exists():
-            raise ValueError(f"{folder} exists; give an empty --out folder so every case renders from scratch")
+            raise UserError(f"{folder} exists; give an empty --out folder so every case renders from scratch")
     if any(c.backend == "ray" for c in cases):
         from stereohead.render.ray_backend import import_ray
 

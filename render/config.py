@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from stereohead.distance import check_distance
+from stereohead.errors import InputNotFoundError, UserError
 from stereohead.render.window import WINDOWS, WindowPlan
 from stereohead.rig import StereoRig
 from stereohead.scenes.lighting import load_presets
@@ -36,7 +37,7 @@ RUN_ONLY_FIELDS = ("n", "out", "workers", "threads", "backend", "address")
 def _range(value, name: str) -> tuple[float, float]:
     lo, hi = (float(x) for x in value)
     if not lo < hi:
-        raise ValueError(f"{name} range must have low < high, got {lo}:{hi}")
+        raise UserError(f"{name} range must have low < high, got {lo}:{hi}")
     return lo, hi
 
 
@@ -106,71 +107,71 @@ class RenderConfig:
     def validate(self) -> None:
         """Raise ValueError naming the first setting that is out of bounds."""
         if self.n < 0:
-            raise ValueError(f"n must be >= 0, got {self.n}")
+            raise UserError(f"n must be >= 0, got {self.n}")
         if self.workers < 1:
-            raise ValueError(f"workers must be >= 1, got {self.workers}")
+            raise UserError(f"workers must be >= 1, got {self.workers}")
         if self.threads is not None and not 1 <= self.threads <= 1024:
-            raise ValueError(f"threads must be in [1, 1024], got {self.threads}")
+            raise UserError(f"threads must be in [1, 1024], got {self.threads}")
         if self.backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, not {self.backend!r}")
+            raise UserError(f"backend must be one of {', '.join(BACKENDS)}, not {self.backend!r}")
         if self.address is not None and self.backend != "ray":
-            raise ValueError(f"--address {self.address} needs --backend ray")
+            raise UserError(f"--address {self.address} needs --backend ray")
         if not (1 <= self.spp <= 4096):
-            raise ValueError(f"spp must be in [1, 4096], got {self.spp}")
+            raise UserError(f"spp must be in [1, 4096], got {self.spp}")
         if not (1 <= self.max_depth <= 32):
-            raise ValueError(f"max_depth must be in [1, 32], got {self.max_depth}")
+            raise UserError(f"max_depth must be in [1, 32], got {self.max_depth}")
         if self.emitter_samples is not None:
             if not (1 <= self.emitter_samples <= 256):
-                raise ValueError(f"emitter_samples must be in [1, 256], got {self.emitter_samples}")
+                raise UserError(f"emitter_samples must be in [1, 256], got {self.emitter_samples}")
             if self.max_depth != 2:
-                raise ValueError("emitter_samples renders direct light only and needs max_depth 2, "
+                raise UserError("emitter_samples renders direct light only and needs max_depth 2, "
                                  f"got {self.max_depth}")
         w, h = self.resolution
         if not (16 <= w <= 4096 and 16 <= h <= 4096):
-            raise ValueError(f"resolution {w}x{h} is outside 16..4096 pixels")
+            raise UserError(f"resolution {w}x{h} is outside 16..4096 pixels")
         lo, hi = self.identities
         if not (0 <= lo < hi):
-            raise ValueError(f"identities must be a range lo:hi with 0 <= lo < hi, got {lo}:{hi}")
+            raise UserError(f"identities must be a range lo:hi with 0 <= lo < hi, got {lo}:{hi}")
         if self.sampler not in SAMPLERS:
-            raise ValueError(f"sampler must be one of {', '.join(SAMPLERS)}, not {self.sampler!r}")
+            raise UserError(f"sampler must be one of {', '.join(SAMPLERS)}, not {self.sampler!r}")
         if self.body not in BODIES:
-            raise ValueError(f"body must be one of {', '.join(BODIES)}, not {self.body!r}")
+            raise UserError(f"body must be one of {', '.join(BODIES)}, not {self.body!r}")
         if not 0.0 <= self.hands_near_face <= 1.0:
-            raise ValueError(f"hands_near_face must be in [0, 1], got {self.hands_near_face}")
+            raise UserError(f"hands_near_face must be in [0, 1], got {self.hands_near_face}")
         if self.head_detail not in DETAILS:
-            raise ValueError(f"head_detail must be one of {', '.join(DETAILS)}, not {self.head_detail!r}")
+            raise UserError(f"head_detail must be one of {', '.join(DETAILS)}, not {self.head_detail!r}")
         if not self.lux or any(not (0.1 <= x <= 100000) for x in self.lux):
-            raise ValueError(f"lux values must lie in [0.1, 100000], got {self.lux}")
+            raise UserError(f"lux values must lie in [0.1, 100000], got {self.lux}")
         if not self.lighting:
-            raise ValueError("at least one lighting preset is needed")
+            raise UserError("at least one lighting preset is needed")
         if self.lighting_file is not None and not Path(self.lighting_file).is_file():
-            raise FileNotFoundError(f"lighting file {self.lighting_file} does not exist")
+            raise InputNotFoundError(f"lighting file {self.lighting_file} does not exist")
         presets = load_presets(self.lighting_file)
         unknown = [name for name in self.lighting if name not in presets]
         if unknown:
-            raise ValueError(f"unknown lighting preset(s) {', '.join(unknown)}; known: {', '.join(sorted(presets))}")
+            raise UserError(f"unknown lighting preset(s) {', '.join(unknown)}; known: {', '.join(sorted(presets))}")
         if not self.scenario:
-            raise ValueError("at least one scenario is needed")
+            raise UserError("at least one scenario is needed")
         unknown = [name for name in self.scenario if name not in SCENARIOS]
         if unknown:
-            raise ValueError(f"unknown scenario(s) {', '.join(unknown)}; known: {', '.join(SCENARIOS)}")
+            raise UserError(f"unknown scenario(s) {', '.join(unknown)}; known: {', '.join(SCENARIOS)}")
         if self.shard_size < 1:
-            raise ValueError(f"shard_size must be >= 1, got {self.shard_size}")
+            raise UserError(f"shard_size must be >= 1, got {self.shard_size}")
         if self.sequence_length < 2:
-            raise ValueError(f"sequence_length must be >= 2, got {self.sequence_length}")
+            raise UserError(f"sequence_length must be >= 2, got {self.sequence_length}")
         if not 0.01 <= float(self.frame_rate) <= 1000:
-            raise ValueError(f"frame_rate must be in [0.01, 1000] frames per second, got {self.frame_rate}")
+            raise UserError(f"frame_rate must be in [0.01, 1000] frames per second, got {self.frame_rate}")
         for name in ("pan", "tilt", "roll"):
             setattr(self, name, _range(getattr(self, name), name))
         if self.distance is not None:
             self.distance = check_distance(self.distance)
         if self.denoise is not None and self.denoise not in DENOISERS:
-            raise ValueError(f"denoise must be one of {', '.join(DENOISERS)} (or unset), not {self.denoise!r}")
+            raise UserError(f"denoise must be one of {', '.join(DENOISERS)} (or unset), not {self.denoise!r}")
         if self.window is not None and self.window not in WINDOWS:
-            raise ValueError(f"window must be one of {', '.join(WINDOWS)} (or unset for full frames), "
+            raise UserError(f"window must be one of {', '.join(WINDOWS)} (or unset for full frames), "
                              f"not {self.window!r}")
         if self.orbit is not None and not -90.0 <= float(self.orbit) <= 90.0:
-            raise ValueError(f"orbit must be in [-90, 90] degrees, got {self.orbit}")
+            raise UserError(f"orbit must be in [-90, 90] degrees, got {self.orbit}")
         PoseRanges(pan=self.pan, tilt=self.tilt, roll=self.roll)  # the convention's domain, naming the angle
         if self.rig_file is not None:
             self._adopt_rig_file()
@@ -182,7 +183,7 @@ class RenderConfig:
 
         rig = load_rig(self.rig_file)
         if abs(rig.fx - rig.fy) > 1e-6 * rig.fx:
-            raise ValueError(f"rig file {self.rig_file} has fx={rig.fx} and fy={rig.fy}; renders need square pixels "
+            raise UserError(f"rig file {self.rig_file} has fx={rig.fx} and fy={rig.fy}; renders need square pixels "
                              "(a rectification by cv2.stereoRectify gives them)")
         defaults = {f.name: f.default for f in dataclasses.fields(RenderConfig)}
         from_rig = dict(zip(RIG_FILE_FIELDS, ((rig.width, rig.height), rig.baseline, rig.orientation, None, None)))
@@ -190,7 +191,7 @@ class RenderConfig:
             given = getattr(self, name)
             if given != value and given != defaults[name] and not (
                     name == "baseline" and abs(given - value) <= 1e-9 * value):
-                raise ValueError(f"rig file {self.rig_file} sets {name} to {value}; drop the {name} setting "
+                raise UserError(f"rig file {self.rig_file} sets {name} to {value}; drop the {name} setting "
                                  f"({given}) or the rig file")
             setattr(self, name, tuple(value) if isinstance(value, tuple) else value)
         self._rig = rig
@@ -200,7 +201,7 @@ class RenderConfig:
         if self.rig_file is not None:
             return self._rig
         if self.focal_length_mm is None or self.sensor_width_mm is None:
-            raise ValueError("focal_length_mm and sensor_width_mm are needed without a rig file")
+            raise UserError("focal_length_mm and sensor_width_mm are needed without a rig file")
         w, h = self.resolution
         return StereoRig.from_lens(w, h, self.focal_length_mm, self.sensor_width_mm, self.baseline,
                                    self.rig_orientation)
@@ -243,7 +244,7 @@ def parse_list(text: str, kind=str) -> list:
     """'a,b,c' -> ['a', 'b', 'c'] (converted with ``kind``)."""
     items = [t.strip() for t in str(text).split(",") if t.strip()]
     if not items:
-        raise ValueError(f"empty list {text!r}")
+        raise UserError(f"empty list {text!r}")
     return [kind(t) for t in items]
 
 
@@ -251,7 +252,7 @@ def parse_span(text: str, kind=float) -> tuple:
     """'lo:hi' -> (lo, hi)."""
     parts = str(text).split(":")
     if len(parts) != 2:
-        raise ValueError(f"expected a range lo:hi, got {text!r}")
+        raise UserError(f"expected a range lo:hi, got {text!r}")
     return kind(parts[0]), kind(parts[1])
 
 
@@ -259,7 +260,7 @@ def parse_resolution(text: str) -> tuple[int, int]:
     """'WIDTHxHEIGHT' (case-insensitive x) -> (width, height)."""
     parts = str(text).lower().split("x")
     if len(parts) != 2:
-        raise ValueError(f"expected a resolution WIDTHxHEIGHT such as 320x240, got {text!r}")
+        raise UserError(f"expected a resolution WIDTHxHEIGHT such as 320x240, got {text!r}")
     return int(parts[0]), int(parts[1])
 
 
@@ -355,7 +356,7 @@ def _setting(name: str, value, current):
             return coerced
     except (ValueError, TypeError):  # float("bright"), int("x"), a span without its colon, ...
         pass
-    raise ValueError(f"render setting {name}: expected {expected}, got {value!r}")
+    raise UserError(f"render setting {name}: expected {expected}, got {value!r}")
 
 
 def load_config(path: str | Path | None = None, **overrides) -> RenderConfig:
@@ -367,21 +368,21 @@ def load_config(path: str | Path | None = None, **overrides) -> RenderConfig:
     if path is not None:
         path = Path(path)
         if not path.is_file():
-            raise FileNotFoundError(f"config file {path} does not exist")
+            raise InputNotFoundError(f"config file {path} does not exist")
         try:
             data = tomllib.loads(path.read_text())
         except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"config file {path} is not valid TOML: {exc}") from exc
+            raise UserError(f"config file {path} is not valid TOML: {exc}") from exc
         values.update(data.get("render", data))
     values.update({k: v for k, v in overrides.items() if v is not None})
     defaults = RenderConfig.__dataclass_fields__
     unknown = sorted(set(values) - set(defaults))
     if unknown:
-        raise ValueError(f"unknown render setting(s): {', '.join(unknown)}; known: {', '.join(defaults)}")
+        raise UserError(f"unknown render setting(s): {', '.join(unknown)}; known: {', '.join(defaults)}")
     if values.get("rig_file") is not None:
         clash = [k for k in RIG_FILE_FIELDS if k in values]
         if clash:
-            raise ValueError(f"the rig file {values['rig_file']} gives the camera geometry; drop the "
+            raise UserError(f"the rig file {values['rig_file']} gives the camera geometry; drop the "
                              f"{', '.join(clash)} setting(s)")
     base = RenderConfig()
     coerced = {k: _setting(k, v, getattr(base, k)) for k, v in values.items()}

@@ -15,6 +15,8 @@ import re
 import shutil
 import subprocess
 
+from stereohead.errors import UserError
+
 MIN_LLVM_MAJOR = 16
 INSTALL_HINT = (
     "install a libLLVM newer than 15, e.g. on Debian/Ubuntu `apt-get install -y libllvm19`, "
@@ -30,8 +32,8 @@ _LLVM_GLOBS = (
 )
 
 
-class MitsubaUnavailableError(RuntimeError):
-    """No usable Mitsuba variant on this machine; the message says what to install."""
+class MitsubaUnavailableError(UserError, RuntimeError):
+    """No usable Mitsuba variant on this machine; the message says what to install (a user error: one line)."""
 
 
 def _llvm_major(path: str) -> int | None:

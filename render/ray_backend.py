@@ -37,6 +37,7 @@ from typing import Callable
 
 from stereohead.data.renders import package_versions, read_manifest
 from stereohead.data.storage import MANIFEST_NAME
+from stereohead.errors import UserError
 from stereohead.render import shard
 from stereohead.render.config import RenderConfig
 
@@ -56,7 +57,7 @@ def import_ray():
     try:
         import ray
     except ImportError as exc:
-        raise ValueError(f"{RAY_HINT} ({exc})") from None
+        raise UserError(f"{RAY_HINT} ({exc})") from None
     return ray
 
 
@@ -77,13 +78,13 @@ def _check_node(config: RenderConfig) -> None:
         return
     host = socket.gethostname()
     if not (root / MANIFEST_NAME).is_file():
-        raise ValueError(f"node {host} does not see the dataset folder {root}; the Ray backend needs the "
+        raise UserError(f"node {host} does not see the dataset folder {root}; the Ray backend needs the "
                          "output folder on a file system shared by every node, mounted at the same path")
     recorded, here = read_manifest(root)["versions"], package_versions()
     if recorded != here:
         diff = ", ".join(f"{k} {recorded.get(k)} vs {here.get(k)}" for k in sorted(set(recorded) | set(here))
                          if recorded.get(k) != here.get(k))
-        raise ValueError(f"node {host} has other package versions than the dataset ({diff}); they could change "
+        raise UserError(f"node {host} has other package versions than the dataset ({diff}); they could change "
                          "the rendered bytes: install the same versions on every node")
     _checked.add(str(root))
 
@@ -108,7 +109,7 @@ def _start(ray, address: str | None) -> bool:
         try:
             ray.init(address=address, **common)
         except ConnectionError as exc:
-            raise ValueError(f"cannot reach a Ray cluster at {address!r}: {exc}") from None
+            raise UserError(f"cannot reach a Ray cluster at {address!r}: {exc}") from None
     else:
         # "local": a new instance of this machine's cores, never a cluster that RAY_ADDRESS or `ray start` left
         ray.init(address="local", num_cpus=os.cpu_count() or 1, include_dashboard=False,
@@ -141,7 +142,7 @@ def render_on_ray(config: RenderConfig, pending: list[tuple[int, int, int]],
     try:
         cpus = int(ray.cluster_resources().get("CPU", 0))
         if cpus < threads:
-            raise ValueError(f"each shard task asks for {threads} CPUs (--threads) but the Ray cluster has {cpus}")
+            raise UserError(f"each shard task asks for {threads} CPUs (--threads) but the Ray cluster has {cpus}")
         cluster_seconds = time.perf_counter() - t0
         remote = ray.remote(num_cpus=threads, max_retries=MAX_RETRIES)(render_shard_task)
         refs = {remote.remote(config, threads, task): task for task in pending}
@@ -153,8 +154,8 @@ def render_on_ray(config: RenderConfig, pending: list[tuple[int, int, int]],
                     result = ray.get(ref)
                 except ray.exceptions.RayTaskError as exc:  # the task raised: deterministic, not retried
                     cause = exc.cause if getattr(exc, "cause", None) is not None else exc
-                    if isinstance(cause, ValueError):
-                        raise ValueError(str(cause)) from None
+                    if isinstance(cause, UserError):  # bad input found on a node: one line, as at home
+                        raise UserError(str(cause)) from None
                     raise RuntimeError(f"shard {index} failed on the Ray cluster: {cause!r}") from exc
                 except ray.exceptions.RayError as exc:  # worker or node died more than MAX_RETRIES times
                     raise RuntimeError(f"shard {index} could not be rendered: {exc}; the shards already recorded "

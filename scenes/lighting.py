@@ -45,6 +45,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from stereohead.errors import UserError
 from stereohead.scenes.frames import translation
 from stereohead.scenes.room import Room
 from stereohead.toml import tomllib
@@ -114,7 +115,7 @@ def spectrum_samples(name: str) -> tuple[np.ndarray, np.ndarray]:
     import colour
 
     if name not in colour.SDS_ILLUMINANTS:
-        raise ValueError(f"unknown spectrum {name!r}; expected a colour.SDS_ILLUMINANTS name such as "
+        raise UserError(f"unknown spectrum {name!r}; expected a colour.SDS_ILLUMINANTS name such as "
                          "'D65', 'D75', 'A', 'FL2', 'FL11'")
     shape = colour.SpectralShape(WAVELENGTHS_NM[0], WAVELENGTHS_NM[-1], 5.0)
     sd = colour.SDS_ILLUMINANTS[name].copy().align(shape)
@@ -234,7 +235,7 @@ def direct_illuminance(lights: Sequence[Light], point: Sequence[float], normal: 
         elif light.kind == "area_rect":
             total += _rect_illuminance(np.asarray(light.to_world, dtype=np.float64), p, n, light.intensity)
         else:
-            raise ValueError(f"light {light.name!r}: unknown kind {light.kind!r}; expected one of {KINDS}")
+            raise UserError(f"light {light.name!r}: unknown kind {light.kind!r}; expected one of {KINDS}")
     return total
 
 
@@ -305,48 +306,48 @@ def _number(x: Any) -> bool:
 def _parse_source(preset: str, index: int, raw: Any) -> SourceSpec:
     where = f"lighting preset {preset!r}, source {index}"
     if not isinstance(raw, dict):
-        raise ValueError(f"{where}: expected a table, got {type(raw).__name__}")
+        raise UserError(f"{where}: expected a table, got {type(raw).__name__}")
     if "name" in raw:
         where += f" ({raw['name']!r})"
     for key in _COMMON:
         if key not in raw:
-            raise ValueError(f"{where}: missing key {key!r}")
+            raise UserError(f"{where}: missing key {key!r}")
     name, kind, anchor, spectrum, share = (raw[k] for k in _COMMON)
     if not isinstance(name, str) or not name.replace("_", "").replace("-", "").isalnum():
-        raise ValueError(f"{where}: key 'name' must be an identifier-like string, got {name!r}")
+        raise UserError(f"{where}: key 'name' must be an identifier-like string, got {name!r}")
     if anchor not in ANCHORS:
-        raise ValueError(f"{where}: key 'anchor' = {anchor!r} is not one of {tuple(ANCHORS)}")
+        raise UserError(f"{where}: key 'anchor' = {anchor!r} is not one of {tuple(ANCHORS)}")
     if kind != ANCHORS[anchor]:
-        raise ValueError(f"{where}: key 'kind' = {kind!r} does not fit anchor {anchor!r} (needs {ANCHORS[anchor]!r})")
+        raise UserError(f"{where}: key 'kind' = {kind!r} does not fit anchor {anchor!r} (needs {ANCHORS[anchor]!r})")
     if not isinstance(spectrum, str) or spectrum not in available_spectra():
-        raise ValueError(f"{where}: key 'spectrum' = {spectrum!r} is not a colour.SDS_ILLUMINANTS name")
+        raise UserError(f"{where}: key 'spectrum' = {spectrum!r} is not a colour.SDS_ILLUMINANTS name")
     if not _number(share) or not (0.0 < share <= 1.0):
-        raise ValueError(f"{where}: key 'share' = {share!r} must be a number in (0, 1]")
+        raise UserError(f"{where}: key 'share' = {share!r} must be a number in (0, 1]")
     schema = _SCHEMA[anchor]
     params: dict[str, Any] = {}
     for key, value in raw.items():
         if key in _COMMON:
             continue
         if key not in schema:
-            raise ValueError(f"{where}: unknown key {key!r} for anchor {anchor!r}; allowed: "
+            raise UserError(f"{where}: unknown key {key!r} for anchor {anchor!r}; allowed: "
                              f"{sorted(_COMMON + tuple(schema))}")
         typ, _, bounds = schema[key]
         bad = f"{where}: key {key!r} = {value!r}"
         if typ == _CHOICE:
             if value not in bounds:
-                raise ValueError(f"{bad} is not one of {bounds}")
+                raise UserError(f"{bad} is not one of {bounds}")
         elif typ == _INT:
             if not isinstance(value, int) or isinstance(value, bool) or not (bounds[0] <= value <= bounds[1]):
-                raise ValueError(f"{bad} must be an integer in [{bounds[0]}, {bounds[1]}]")
+                raise UserError(f"{bad} must be an integer in [{bounds[0]}, {bounds[1]}]")
         else:
             lo_hi = (value, value) if _number(value) else value
             if (not isinstance(lo_hi, (list, tuple)) or len(lo_hi) != 2 or not all(_number(v) for v in lo_hi)):
-                raise ValueError(f"{bad} must be a number or a [low, high] pair")
+                raise UserError(f"{bad} must be a number or a [low, high] pair")
             lo, hi = float(lo_hi[0]), float(lo_hi[1])
             if lo > hi:
-                raise ValueError(f"{bad}: low > high")
+                raise UserError(f"{bad}: low > high")
             if lo < bounds[0] or hi > bounds[1]:
-                raise ValueError(f"{bad} is outside [{bounds[0]}, {bounds[1]}]")
+                raise UserError(f"{bad} is outside [{bounds[0]}, {bounds[1]}]")
             value = (lo, hi)
         params[key] = value
     for key, (typ, default, _) in schema.items():
@@ -357,23 +358,23 @@ def _parse_source(preset: str, index: int, raw: Any) -> SourceSpec:
 def parse_preset(name: str, raw: Any) -> LightingPreset:
     """Validate one preset table (as parsed from TOML); ``ValueError`` names the preset and key."""
     if not isinstance(raw, dict):
-        raise ValueError(f"lighting preset {name!r}: expected a table, got {type(raw).__name__}")
+        raise UserError(f"lighting preset {name!r}: expected a table, got {type(raw).__name__}")
     for key in raw:
         if key not in ("description", "sources"):
-            raise ValueError(f"lighting preset {name!r}: unknown key {key!r}; allowed: ['description', 'sources']")
+            raise UserError(f"lighting preset {name!r}: unknown key {key!r}; allowed: ['description', 'sources']")
     description = raw.get("description", "")
     if not isinstance(description, str):
-        raise ValueError(f"lighting preset {name!r}: key 'description' must be a string")
+        raise UserError(f"lighting preset {name!r}: key 'description' must be a string")
     sources_raw = raw.get("sources")
     if not isinstance(sources_raw, list) or not sources_raw:
-        raise ValueError(f"lighting preset {name!r}: key 'sources' must be a non-empty array of tables")
+        raise UserError(f"lighting preset {name!r}: key 'sources' must be a non-empty array of tables")
     sources = tuple(_parse_source(name, i, s) for i, s in enumerate(sources_raw))
     names = LightingPreset(name, description, sources).light_names()
     if len(set(names)) != len(names):
-        raise ValueError(f"lighting preset {name!r}: key 'name' repeats among sources: {names}")
+        raise UserError(f"lighting preset {name!r}: key 'name' repeats among sources: {names}")
     total = sum(s.share for s in sources)
     if abs(total - 1.0) > 1e-6:
-        raise ValueError(f"lighting preset {name!r}: key 'share' of the sources sums to {total:g}, not 1")
+        raise UserError(f"lighting preset {name!r}: key 'share' of the sources sums to {total:g}, not 1")
     return LightingPreset(name, description, sources)
 
 
@@ -382,7 +383,7 @@ def _read_toml(path: Path) -> dict:
         with open(path, "rb") as f:
             return tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
-        raise ValueError(f"lighting presets file {path}: invalid TOML: {e}") from e
+        raise UserError(f"lighting presets file {path}: invalid TOML: {e}") from e
 
 
 @lru_cache(maxsize=1)
@@ -506,10 +507,10 @@ def build_lights(preset: str | LightingPreset, lux: float, room: Room, head_posi
     if isinstance(preset, str):
         presets = _builtin_presets()
         if preset not in presets:
-            raise ValueError(f"unknown lighting preset {preset!r}; built-in: {sorted(presets)}")
+            raise UserError(f"unknown lighting preset {preset!r}; built-in: {sorted(presets)}")
         preset = presets[preset]
     if not (_number(lux) and lux > 0):
-        raise ValueError(f"target illuminance lux={lux!r} must be a positive number")
+        raise UserError(f"target illuminance lux={lux!r} must be a positive number")
     face, normal = face_point(head_position, camera_position)
     to_cam_h = _horizontal(normal)
     lights: list[Light] = []
@@ -531,7 +532,7 @@ def build_lights(preset: str | LightingPreset, lux: float, room: Room, head_posi
         # (where a lux meter held up at the face reads it) gets at most 1 / FRONTAL_SHARE times it.
         e_unit = max(e_unit, FRONTAL_SHARE * direct_illuminance(unit, face, to_cam_h))
         if not e_unit > 1e-9:
-            raise ValueError(f"lighting preset {preset.name!r}, source {spec.name!r}: delivers no direct light "
+            raise UserError(f"lighting preset {preset.name!r}, source {spec.name!r}: delivers no direct light "
                              "to the face point (it is behind the face or faces away); check its geometry keys")
         scale = spec.share * lux / e_unit
         lights += [replace(light, intensity=scale) for light in unit]

@@ -43,6 +43,7 @@ from typing import Sequence
 
 import numpy as np
 
+from stereohead.errors import UserError
 from stereohead.pose import ANGLES, Pose
 
 SAMPLERS = ("random", "grid", "sequence", "glances")
@@ -82,12 +83,12 @@ class PoseRanges:
             try:
                 lo, hi = (float(v) for v in value)
             except (TypeError, ValueError):
-                raise ValueError(f"PoseRanges.{name} must be a (low, high) pair of degrees, got {value!r}") from None
+                raise UserError(f"PoseRanges.{name} must be a (low, high) pair of degrees, got {value!r}") from None
             dlo, dhi = _DOMAIN[name]
             if not (np.isfinite(lo) and np.isfinite(hi)) or not lo < hi:
-                raise ValueError(f"PoseRanges.{name}=({lo}, {hi}): need finite low < high")
+                raise UserError(f"PoseRanges.{name}=({lo}, {hi}): need finite low < high")
             if lo < dlo or hi > dhi:
-                raise ValueError(f"PoseRanges.{name}=({lo}, {hi}) leaves the convention's domain [{dlo}, {dhi}] deg")
+                raise UserError(f"PoseRanges.{name}=({lo}, {hi}) leaves the convention's domain [{dlo}, {dhi}] deg")
             object.__setattr__(self, name, (lo, hi))
 
     def as_array(self) -> np.ndarray:
@@ -104,7 +105,7 @@ def _random(i: int, seed: int, ranges: PoseRanges) -> np.ndarray:
 def _grid(i: int, ranges: PoseRanges, steps: Sequence[int]) -> tuple[np.ndarray, int, int]:
     steps = tuple(int(s) for s in steps)
     if len(steps) != 3 or min(steps) < 1:
-        raise ValueError(f"grid_steps must be three positive integers (pan, tilt, roll), got {steps}")
+        raise UserError(f"grid_steps must be three positive integers (pan, tilt, roll), got {steps}")
     n = int(np.prod(steps))
     cycle, pos = divmod(i, n)
     idx = np.unravel_index(pos, steps)
@@ -199,9 +200,9 @@ def pose_for_index(sampler: str, i: int, seed: int, ranges: PoseRanges = PoseRan
         a, seq, frame = _grid(i, ranges, grid_steps)
     elif sampler in ("sequence", "glances"):
         if sequence_length < 1 or not fps > 0:
-            raise ValueError(f"sequence_length ({sequence_length}) and fps ({fps}) must be positive")
+            raise UserError(f"sequence_length ({sequence_length}) and fps ({fps}) must be positive")
         seq, frame = divmod(i, int(sequence_length))
         a = _sequence(frame, seed, seq, ranges, int(sequence_length), float(fps), sampler == "glances")
     else:
-        raise ValueError(f"unknown pose sampler {sampler!r}; expected one of {SAMPLERS}")
+        raise UserError(f"unknown pose sampler {sampler!r}; expected one of {SAMPLERS}")
     return Pose(float(a[0]), float(a[1]), float(a[2])), int(seq), int(frame)

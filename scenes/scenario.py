@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stereohead.distance import check_distance
+from stereohead.errors import UserError
 from stereohead.pose import Pose
 from stereohead.rig import StereoRig
 from stereohead.scenes.frames import forward_from_yaw_tilt, rig_pose, rot_z, world_to_camera, yaw_tilt_from_forward
@@ -74,9 +75,9 @@ class RigOptions:
 
     def __post_init__(self) -> None:
         if self.camera_height is not None and not (0.2 <= self.camera_height <= 2.8):
-            raise ValueError(f"RigOptions.camera_height={self.camera_height} m is outside [0.2, 2.8] m")
+            raise UserError(f"RigOptions.camera_height={self.camera_height} m is outside [0.2, 2.8] m")
         if self.tilt_deg is not None and not (-60.0 < self.tilt_deg < 60.0):
-            raise ValueError(f"RigOptions.tilt_deg={self.tilt_deg} deg is outside (-60, 60) deg")
+            raise UserError(f"RigOptions.tilt_deg={self.tilt_deg} deg is outside (-60, 60) deg")
 
 
 @dataclass(frozen=True, eq=False)
@@ -190,7 +191,7 @@ def distance_band(scenarios, distance=None) -> tuple[float, float]:
     scenarios = [scenarios] if isinstance(scenarios, str) else list(scenarios)
     unknown = [s for s in scenarios if s not in DISTANCE_RANGES]
     if not scenarios or unknown:
-        raise ValueError(f"unknown scenario(s) {unknown or scenarios}; known: {', '.join(SCENARIOS)}")
+        raise UserError(f"unknown scenario(s) {unknown or scenarios}; known: {', '.join(SCENARIOS)}")
     return min(DISTANCE_RANGES[s][0] for s in scenarios), max(DISTANCE_RANGES[s][1] for s in scenarios)
 
 
@@ -275,7 +276,7 @@ def sample_placement(scenario: str, rig_options: RigOptions | dict | None, rng: 
         impossible (e.g. a tilt that never shows the person).
     """
     if scenario not in _SAMPLERS:
-        raise ValueError(f"unknown scenario {scenario!r}; expected one of {SCENARIOS}")
+        raise UserError(f"unknown scenario {scenario!r}; expected one of {SCENARIOS}")
     opts = RigOptions(**rig_options) if isinstance(rig_options, dict) else (rig_options or RigOptions())
     band = DISTANCE_RANGES[scenario] if distance is None else check_distance(distance)
     room = room if room is not None else nominal_room(scenario, None if distance is None else band)
@@ -289,7 +290,7 @@ def sample_placement(scenario: str, rig_options: RigOptions | dict | None, rng: 
                 and room.contains(pivot + [0.0, 0.0, HEAD_CENTER_ABOVE_PIVOT + HEAD_RADIUS], 0.05)
                 and head_in_image(rig, T, pivot)):
             return Placement(scenario, T, pivot, body_yaw, float(np.linalg.norm(pivot - cam)), seated)
-    raise ValueError(f"scenario {scenario!r}: no valid placement in {max_tries} tries with {opts}, distance "
+    raise UserError(f"scenario {scenario!r}: no valid placement in {max_tries} tries with {opts}, distance "
                      f"{band[0]}:{band[1]} m (the head never lands inside the image and the room: at close "
                      "range a narrow lens cannot hold the whole head, or the room is too small for the person)")
 

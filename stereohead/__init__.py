@@ -21,6 +21,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     # conventions
     "stereohead.pose": ("Pose", "pose_to_matrix", "matrix_to_pose"),
     "stereohead.rig": ("StereoRig",),
+    "stereohead.errors": ("UserError", "InputNotFoundError"),
     # the estimator (what runs on the robot)
     "stereohead.runtime.estimator": ("Estimator", "EstimateResult"),
     "stereohead.runtime.tracking": ("FilterSettings", "PoseFilter"),

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import math
 
+from stereohead.errors import UserError
+
 __all__ = ["DISTANCE_LIMITS", "check_distance"]
 
 #: Bounds of a distance band a user may ask for, m.
@@ -44,5 +46,5 @@ def check_distance(band) -> tuple[float, float]:
     a, b = DISTANCE_LIMITS
     if lo is None or not (math.isfinite(lo) and math.isfinite(hi) and a <= lo < hi <= b):
         shown = band if isinstance(band, str) or lo is None else f"{lo}:{hi}"
-        raise ValueError(f"distance band {shown}: need lo:hi in metres with {a} <= lo < hi <= {b}, e.g. 0.5:0.7")
+        raise UserError(f"distance band {shown}: need lo:hi in metres with {a} <= lo < hi <= {b}, e.g. 0.5:0.7")
     return lo, hi

@@ -21,6 +21,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from stereohead.errors import UserError
+
 #: Videre MEGA-D-like default: 6 mm lens on a 1/2" sensor, about 58 deg horizontal field of view.
 DEFAULT_HFOV_DEG = 58.0
 DEFAULT_BASELINE_M = 0.09
@@ -53,13 +55,13 @@ class StereoRig:
 
     def __post_init__(self) -> None:
         if self.width < 8 or self.height < 8:
-            raise ValueError(f"rig resolution {self.width}x{self.height} is too small")
+            raise UserError(f"rig resolution {self.width}x{self.height} is too small")
         if not (0.005 <= self.baseline <= 2.0):
-            raise ValueError(f"baseline {self.baseline} m is outside [0.005, 2] m")
+            raise UserError(f"baseline {self.baseline} m is outside [0.005, 2] m")
         if self.orientation not in ("horizontal", "vertical"):
-            raise ValueError(f"rig orientation must be 'horizontal' or 'vertical', not {self.orientation!r}")
+            raise UserError(f"rig orientation must be 'horizontal' or 'vertical', not {self.orientation!r}")
         if self.fx <= 0 or self.fy <= 0:
-            raise ValueError(f"focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
+            raise UserError(f"focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
 
     @classmethod
     def from_fov(
@@ -72,7 +74,7 @@ class StereoRig:
     ) -> "StereoRig":
         """Rig with square pixels, principal point at the image centre and the given horizontal FOV."""
         if not (5.0 <= hfov_deg <= 150.0):
-            raise ValueError(f"horizontal field of view {hfov_deg} deg is outside [5, 150] deg")
+            raise UserError(f"horizontal field of view {hfov_deg} deg is outside [5, 150] deg")
         fx = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
         return cls(width, height, fx, fx, (width - 1) / 2.0, (height - 1) / 2.0, baseline, orientation)
 
@@ -88,7 +90,7 @@ class StereoRig:
     ) -> "StereoRig":
         """Rig from a lens focal length and the sensor's active width (MEGA-D: 1280 px of 5.2 um)."""
         if focal_length_mm <= 0 or sensor_width_mm <= 0:
-            raise ValueError("focal length and sensor width must be positive")
+            raise UserError("focal length and sensor width must be positive")
         hfov = 2.0 * math.degrees(math.atan(sensor_width_mm / 2.0 / focal_length_mm))
         return cls.from_fov(width, height, hfov, baseline, orientation)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
 
+from stereohead.errors import UserError
 from stereohead.frontend.pattern import check_kind
 from stereohead.model.folder import CNN_WIDTHS, MAX_SHIFT, NETWORKS, check_shift
 from stereohead.pose import ANGLES
@@ -157,12 +158,12 @@ class TrainConfig:
     def __post_init__(self) -> None:
         check_kind(self.inputs)
         if self.network not in NETWORKS:
-            raise ValueError(f"unknown network {self.network!r}; choose one of {', '.join(NETWORKS)}")
+            raise UserError(f"unknown network {self.network!r}; choose one of {', '.join(NETWORKS)}")
         if self.network == "cnn":
             object.__setattr__(self, "joint", True)
         widths = tuple(self.conv_widths)
         if len(widths) != 3 or not all(isinstance(w, int) and not isinstance(w, bool) and w > 0 for w in widths):
-            raise ValueError(f"TrainConfig.conv_widths must be three positive whole numbers, got {self.conv_widths!r}")
+            raise UserError(f"TrainConfig.conv_widths must be three positive whole numbers, got {self.conv_widths!r}")
         object.__setattr__(self, "conv_widths", widths)
         check_shift(self.shift, "TrainConfig.shift")
         check_shift(self.shift_average, "TrainConfig.shift_average")
@@ -170,30 +171,30 @@ class TrainConfig:
                     "threads": self.threads, "lr": self.lr}
         for name, value in positive.items():
             if not value > 0:
-                raise ValueError(f"TrainConfig.{name} must be > 0, got {value}")
+                raise UserError(f"TrainConfig.{name} must be > 0, got {value}")
         if self.device not in DEVICES:
-            raise ValueError(f"unknown device {self.device!r}; choose one of {', '.join(DEVICES)}")
+            raise UserError(f"unknown device {self.device!r}; choose one of {', '.join(DEVICES)}")
         if self.optimizer not in OPTIMIZERS:
-            raise ValueError(f"unknown optimizer {self.optimizer!r}; choose one of {', '.join(OPTIMIZERS)}")
+            raise UserError(f"unknown optimizer {self.optimizer!r}; choose one of {', '.join(OPTIMIZERS)}")
         if self.loss not in LOSSES:
-            raise ValueError(f"unknown loss {self.loss!r}; choose one of {', '.join(LOSSES)}")
+            raise UserError(f"unknown loss {self.loss!r}; choose one of {', '.join(LOSSES)}")
         if self.loss_units not in LOSS_UNITS:
-            raise ValueError(f"unknown loss units {self.loss_units!r}; choose one of {', '.join(LOSS_UNITS)}")
+            raise UserError(f"unknown loss units {self.loss_units!r}; choose one of {', '.join(LOSS_UNITS)}")
         if self.schedule not in SCHEDULES:
-            raise ValueError(f"unknown schedule {self.schedule!r}; choose one of {', '.join(SCHEDULES)}")
+            raise UserError(f"unknown schedule {self.schedule!r}; choose one of {', '.join(SCHEDULES)}")
         if not 0 <= self.momentum < 1 or self.weight_decay < 0:
-            raise ValueError(f"need 0 <= momentum < 1 and weight_decay >= 0, got {self.momentum}, {self.weight_decay}")
+            raise UserError(f"need 0 <= momentum < 1 and weight_decay >= 0, got {self.momentum}, {self.weight_decay}")
         if self.step_size is not None and self.step_size < 1:
-            raise ValueError(f"TrainConfig.step_size must be >= 1, got {self.step_size}")
+            raise UserError(f"TrainConfig.step_size must be >= 1, got {self.step_size}")
         if self.early_stopping is not None and self.early_stopping < 1:
-            raise ValueError(f"TrainConfig.early_stopping (patience) must be >= 1, got {self.early_stopping}")
+            raise UserError(f"TrainConfig.early_stopping (patience) must be >= 1, got {self.early_stopping}")
         if isinstance(self.val_identities, (int, float)) and not isinstance(self.val_identities, bool):
             if not 0 <= self.val_identities < 1:
-                raise ValueError(f"val_identities share must be in [0, 1), got {self.val_identities}")
+                raise UserError(f"val_identities share must be in [0, 1), got {self.val_identities}")
         else:
             object.__setattr__(self, "val_identities", tuple(int(i) for i in self.val_identities))
         if self.early_stopping is not None and not self.val_identities:
-            raise ValueError("early stopping needs a validation split (val_identities is empty)")
+            raise UserError("early stopping needs a validation split (val_identities is empty)")
 
     def to_dict(self) -> dict:
         """JSON-able form (ranges as ``{angle: [low, high]}``)."""
@@ -217,7 +218,7 @@ def train_config_from(options: dict, inputs: str) -> TrainConfig:
     if "recipe" in options:
         name = options.pop("recipe")
         if name not in RECIPES:
-            raise ValueError(f"unknown recipe {name!r}; choose one of {', '.join(RECIPES)}")
+            raise UserError(f"unknown recipe {name!r}; choose one of {', '.join(RECIPES)}")
         options = {**RECIPES[name], **options}
     for key, value in options.items():
         name = key.replace("-", "_")
@@ -226,9 +227,9 @@ def train_config_from(options: dict, inputs: str) -> TrainConfig:
         elif name in known:
             values[name] = tuple(value) if isinstance(value, list) else value
         else:
-            raise ValueError(f"unknown training setting {key!r}; known: {', '.join(sorted(known | set(ranges)))}, "
+            raise UserError(f"unknown training setting {key!r}; known: {', '.join(sorted(known | set(ranges)))}, "
                              "pan, tilt, roll")
     try:
         return TrainConfig(inputs=inputs, ranges=PoseRanges(**ranges), **values)
     except TypeError as exc:
-        raise ValueError(f"training settings: {exc}") from None
+        raise UserError(f"training settings: {exc}") from None

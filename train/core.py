@@ -20,6 +20,7 @@ import torch
 from tqdm.auto import tqdm
 
 from stereohead.data import storage
+from stereohead.errors import UserError
 from stereohead.frontend.pattern import PATTERN_HEIGHT, PATTERN_WIDTH
 from stereohead.model.loading import PoseModel
 from stereohead.model.metrics import angle_errors, summarize_errors
@@ -42,10 +43,10 @@ def resolve_device(name: str) -> torch.device:
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name == "cuda" and not torch.cuda.is_available():
         build = "this torch build has no CUDA" if torch.version.cuda is None else "no CUDA GPU answers"
-        raise ValueError(f"device cuda was asked for but torch cannot use a GPU here ({build}); "
+        raise UserError(f"device cuda was asked for but torch cannot use a GPU here ({build}); "
                          "use --device cpu or --device auto")
     if name not in ("cpu", "cuda"):
-        raise ValueError(f"unknown device {name!r}; choose one of auto, cpu, cuda")
+        raise UserError(f"unknown device {name!r}; choose one of auto, cpu, cuda")
     return torch.device(name)
 
 
@@ -69,19 +70,19 @@ def split_identities(identities: np.ndarray, val: float | Sequence[int],
     ids = np.unique(np.asarray(identities, dtype=np.int64))
     if isinstance(val, (int, float)) and not isinstance(val, bool):
         if not 0 <= val < 1:
-            raise ValueError(f"validation share must be in [0, 1), got {val}")
+            raise UserError(f"validation share must be in [0, 1), got {val}")
         n_val = 0 if val == 0 else max(1, int(round(val * len(ids))))
         chosen = np.random.default_rng([seed, 0x5A11]).permutation(ids)[:n_val]
     else:
         chosen = np.unique(np.asarray(list(val), dtype=np.int64))
         unknown = np.setdiff1d(chosen, ids)
         if unknown.size:
-            raise ValueError(f"validation identities {unknown.tolist()} are not in the data "
+            raise UserError(f"validation identities {unknown.tolist()} are not in the data "
                              f"(ids {ids.min()}..{ids.max()})")
     val_ids = np.sort(chosen)
     train_ids = np.setdiff1d(ids, val_ids)
     if train_ids.size == 0:
-        raise ValueError(f"no training identity left: all {len(ids)} identities are held out for validation")
+        raise UserError(f"no training identity left: all {len(ids)} identities are held out for validation")
     return train_ids, val_ids
 
 
@@ -262,7 +263,7 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
         raise ValueError(f"need poses ({len(patterns)}, 3) and identities ({len(patterns)},) for "
                          f"{len(patterns)} patterns, got {poses.shape} and {identities.shape}")
     if len(patterns) == 0:
-        raise ValueError("no patterns to train on")
+        raise UserError("no patterns to train on")
     if not np.isfinite(poses).all():
         raise ValueError("poses contain NaN or infinite values")
     train_ids, val_ids = split_identities(identities, config.val_identities, config.seed)

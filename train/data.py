@@ -9,6 +9,7 @@ import numpy as np
 
 from stereohead.data import storage
 from stereohead.data.patterns import open_patterns
+from stereohead.errors import UserError
 
 __all__ = ["load_pattern_sets"]
 
@@ -40,7 +41,7 @@ def load_pattern_sets(paths: Sequence[str | os.PathLike], kind: str,
         ``distance`` band and ``scenario`` list of the renders it came from.
     """
     if not paths:
-        raise ValueError("no pattern dataset given")
+        raise UserError("no pattern dataset given")
     parts, sources = [], []
     for path in paths:
         ds = open_patterns(path, kind=kind)
@@ -58,5 +59,5 @@ def load_pattern_sets(paths: Sequence[str | os.PathLike], kind: str,
                         "scenario": (ds.manifest.get("source") or {}).get("scenario", [])})
     arrays = {k: np.concatenate([p[k] for p in parts]) for k in fields}
     if len(arrays["patterns"]) == 0:
-        raise ValueError(f"no detected patterns in {', '.join(map(str, paths))}")
+        raise UserError(f"no detected patterns in {', '.join(map(str, paths))}")
     return arrays, sources

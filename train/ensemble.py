@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 from typing import Sequence
 
+from stereohead.errors import UserError
 from stereohead.model.folder import check_shift
 from stereohead.model.loading import PoseModel
 from stereohead.model.networks import (
@@ -38,22 +39,22 @@ def ensemble_models(models: Sequence[PoseModel], *, mirror_average: bool | None 
     """
     models = list(models)
     if len(models) < 2:
-        raise ValueError(f"an ensemble needs at least two models, got {len(models)}")
+        raise UserError(f"an ensemble needs at least two models, got {len(models)}")
     kinds = {m.inputs for m in models}
     if len(kinds) != 1:
-        raise ValueError(f"the models take different inputs ({', '.join(sorted(kinds))}); an ensemble needs one kind")
+        raise UserError(f"the models take different inputs ({', '.join(sorted(kinds))}); an ensemble needs one kind")
     ranges = [m.metadata["outputs"]["ranges"] for m in models]
     if any(r != ranges[0] for r in ranges):
-        raise ValueError(f"the models were trained for different angle ranges: {ranges}")
+        raise UserError(f"the models were trained for different angle ranges: {ranges}")
     settings = {}
     for name, given in (("mirror_average", mirror_average), ("shift_average", shift_average)):
         values = {getattr(m, name) for m in models}
         if given is None and len(values) > 1:
-            raise ValueError(f"the models differ in {name} ({sorted(values)}); say which the ensemble uses")
+            raise UserError(f"the models differ in {name} ({sorted(values)}); say which the ensemble uses")
         settings[name] = values.pop() if given is None else given
     sources = list(sources) if sources is not None else [None] * len(models)
     if len(sources) != len(models):
-        raise ValueError(f"{len(sources)} sources for {len(models)} models")
+        raise UserError(f"{len(sources)} sources for {len(models)} models")
     net = PoseEnsemble([copy.deepcopy(m.net) for m in models])
     metadata = describe_network(net, models[0].inputs)
     metadata["inference"] = {"mirror_average": bool(settings["mirror_average"]),

@@ -16,6 +16,7 @@ from pathlib import Path
 from safetensors.torch import save_file
 
 from stereohead.data import storage
+from stereohead.errors import UserError
 from stereohead.model.folder import CURVE_NAME, FORMAT, METADATA_NAME, WEIGHTS_NAME, ModelFormatError
 from stereohead.model.loading import PoseModel, load_model
 from stereohead.train.plots import plot_learning_curve
@@ -33,13 +34,13 @@ def check_model_dir(out: str | os.PathLike, overwrite: bool = False) -> None:
     """ValueError unless ``out`` is new, an empty folder, or (with ``overwrite``) a model folder."""
     out = Path(out)
     if out.exists() and not out.is_dir():
-        raise ValueError(f"{out} exists and is not a folder")
+        raise UserError(f"{out} exists and is not a folder")
     if out.is_dir() and any(out.iterdir()):
         if not overwrite:
-            raise ValueError(f"{out} exists and is not empty; choose a new folder or pass --overwrite "
+            raise UserError(f"{out} exists and is not empty; choose a new folder or pass --overwrite "
                              "(overwrite=True) to replace the model in it")
         if not (out / METADATA_NAME).is_file():
-            raise ValueError(f"{out} is not empty and holds no {METADATA_NAME}: refusing to replace a folder "
+            raise UserError(f"{out} is not empty and holds no {METADATA_NAME}: refusing to replace a folder "
                              "that is not a model folder")
 
 

@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from stereohead.camera.rigfile import StereoCalibration
+from stereohead.errors import InputNotFoundError, UserError
 
 __all__ = ["DISTORTION_MODELS", "Board", "BoardView", "CalibrationResult", "detect_board", "edge_width", "pair_images",
            "calibrate_stereo", "rectified_line_error"]
@@ -65,16 +66,16 @@ class Board:
 
     def __post_init__(self) -> None:
         if self.kind not in ("chessboard", "charuco"):
-            raise ValueError(f"board kind must be chessboard or charuco, not {self.kind!r}")
+            raise UserError(f"board kind must be chessboard or charuco, not {self.kind!r}")
         if self.cols < 3 or self.rows < 2:
-            raise ValueError(f"a {self.cols}x{self.rows} {self.kind} is too small")
+            raise UserError(f"a {self.cols}x{self.rows} {self.kind} is too small")
         if not self.square > 0:
-            raise ValueError(f"square size must be positive, got {self.square}")
+            raise UserError(f"square size must be positive, got {self.square}")
         if self.kind == "charuco":
             if not hasattr(cv2.aruco, self.dictionary):
-                raise ValueError(f"unknown ArUco dictionary {self.dictionary!r} (e.g. DICT_5X5_100, DICT_4X4_50)")
+                raise UserError(f"unknown ArUco dictionary {self.dictionary!r} (e.g. DICT_5X5_100, DICT_4X4_50)")
             if self.marker is not None and not (0 < self.marker < self.square):
-                raise ValueError(f"marker size {self.marker} must lie between 0 and the square size {self.square}")
+                raise UserError(f"marker size {self.marker} must lie between 0 and the square size {self.square}")
 
     def charuco_board(self):
         """The OpenCV ``CharucoBoard`` of this board (marker size 0.75 of a square unless given)."""
@@ -186,7 +187,7 @@ def pair_images(left: str | list, right: str | list) -> tuple[list[tuple[Path, P
     rights = _expand(right) if isinstance(right, str) else [Path(p) for p in right]
     for name, paths, given in (("left", lefts, left), ("right", rights, right)):
         if not paths:
-            raise FileNotFoundError(f"no {name} images match {given!r}")
+            raise InputNotFoundError(f"no {name} images match {given!r}")
     if len(lefts) == len(rights):
         return list(zip(lefts, rights)), []
 
@@ -234,7 +235,7 @@ class CalibrationResult:
 def _read_gray(path: Path) -> np.ndarray:
     image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
     if image is None:
-        raise ValueError(f"cannot read image {path}")
+        raise UserError(f"cannot read image {path}")
     return image
 
 
@@ -321,7 +322,7 @@ def calibrate_stereo(left, right, board: Board, alpha: float = 0.0, max_edge_wid
         Too few usable pairs (naming why the others were rejected); FileNotFoundError: no images.
     """
     if min_views < 3:
-        raise ValueError("min_views must be at least 3 (a stereo calibration needs several board poses), "
+        raise UserError("min_views must be at least 3 (a stereo calibration needs several board poses), "
                          f"got {min_views}")
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)  # OpenCV's parallel sums differ in the last bits from run to run: same images, same file
@@ -341,7 +342,7 @@ def _calibrate(left, right, board, alpha, max_edge_width, min_views, mono_flags,
             for r in rejected:
                 reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
             why = ", ".join(f"{k}: {n}" for k, n in sorted(reasons.items())) or "none rejected"
-            raise ValueError(f"only {len(views)} usable board views in {len(views) + len(rejected)} "
+            raise UserError(f"only {len(views)} usable board views in {len(views) + len(rejected)} "
                              f"({why}); at least {min_views} are needed")
         fit = _stereo(views, size, mono_flags)
         view_rms = np.sqrt((fit["per_view"] ** 2).mean(axis=1))
@@ -359,7 +360,7 @@ def _calibrate(left, right, board, alpha, max_edge_width, min_views, mono_flags,
     try:
         rig = cal.rectified_rig()
     except ValueError as exc:
-        raise ValueError(f"{exc} (is the square size {board.square:g} the edge in metres?)") from None
+        raise UserError(f"{exc} (is the square size {board.square:g} the edge in metres?)") from None
     line_err = rectified_line_error(cal, [v["c1"] for v in views], [v["c2"] for v in views])
     used = []
     for k, v in enumerate(views):
@@ -426,7 +427,7 @@ def write_report(result: CalibrationResult, out_dir: str | Path, max_pairs: int 
     pairs = [(cv2.imread(str(result.used[k][0])), cv2.imread(str(result.used[k][1]))) for k in picks]
     sheet = epipolar_sheet(result.calibration, pairs)
     if not cv2.imwrite(str(out / "rectified_pairs.png"), sheet):
-        raise ValueError(f"cannot write {out / 'rectified_pairs.png'}")
+        raise UserError(f"cannot write {out / 'rectified_pairs.png'}")
     report = {**result.report, "rectified_pairs_png": "rectified_pairs.png",
               "rectified_pairs_shown": [result.used[k][0] for k in picks]}
     (out / "calibration.json").write_text(json.dumps(report, indent=1) + "\n")

@@ -29,6 +29,7 @@ import cv2
 import numpy as np
 
 from stereohead.camera.rigfile import StereoCalibration, load_calibration, load_rig, save_rig
+from stereohead.errors import InputNotFoundError, UserError
 from stereohead.rig import StereoRig
 
 __all__ = ["FORMATS", "ZED_RESOLUTIONS", "detect_format", "read_calibration", "write_calibration", "convert"]
@@ -53,21 +54,21 @@ def detect_format(spec: str, reading: bool) -> str:
     if len(paths) == 2:
         if reading:
             if not paths[0].is_file():
-                raise FileNotFoundError(f"calibration file {paths[0]} does not exist")
+                raise InputNotFoundError(f"calibration file {paths[0]} does not exist")
             text = paths[0].read_text(errors="replace")
             if "camera_matrix" in text:
                 return "ros"
             if "M1" in text or "%YAML:1.0" in text:
                 return "opencv"
-            raise ValueError(f"cannot tell the calibration format of {spec}; "
+            raise UserError(f"cannot tell the calibration format of {spec}; "
                              f"name it with --from ({', '.join(FORMATS)})")
         return "opencv" if any(p.suffix == ".yml" and p.stem in ("intrinsics", "extrinsics") for p in paths) else "ros"
     if len(paths) != 1:
-        raise ValueError(f"expected one file or two comma-separated files, got {spec!r}")
+        raise UserError(f"expected one file or two comma-separated files, got {spec!r}")
     path = paths[0]
     if reading:
         if not path.is_file():
-            raise FileNotFoundError(f"calibration file {path} does not exist")
+            raise InputNotFoundError(f"calibration file {path} does not exist")
         text = path.read_text(errors="replace")
         if text.lstrip().startswith("{"):
             return "stereohead"
@@ -78,8 +79,8 @@ def detect_format(spec: str, reading: bool) -> str:
         if "M1" in text and "D1" in text:
             return "opencv"
         if "camera_matrix" in text and "projection_matrix" in text:
-            raise ValueError(f"{path} is one ROS camera_info file; give both cameras' files as LEFT.yaml,RIGHT.yaml")
-        raise ValueError(f"cannot tell the calibration format of {path}; name it with --from ({', '.join(FORMATS)})")
+            raise UserError(f"{path} is one ROS camera_info file; give both cameras' files as LEFT.yaml,RIGHT.yaml")
+        raise UserError(f"cannot tell the calibration format of {path}; name it with --from ({', '.join(FORMATS)})")
     if path.suffix == ".json":
         return "stereohead"
     if path.suffix == ".conf":
@@ -88,7 +89,7 @@ def detect_format(spec: str, reading: bool) -> str:
         return "kalibr"
     if path.suffix in (".yml", ".yaml", ".xml"):
         return "opencv"
-    raise ValueError(f"cannot tell which format to write {path} in; name it with --to ({', '.join(FORMATS)})")
+    raise UserError(f"cannot tell which format to write {path} in; name it with --to ({', '.join(FORMATS)})")
 
 
 # --------------------------------------------------------------------------------------- reading
@@ -100,7 +101,7 @@ def _size(resolution) -> tuple[int, int] | None:
     try:
         w, h = (int(v) for v in str(resolution).lower().split("x"))
     except ValueError:
-        raise ValueError(f"expected a resolution WIDTHxHEIGHT such as 1280x720, got {resolution!r}") from None
+        raise UserError(f"expected a resolution WIDTHxHEIGHT such as 1280x720, got {resolution!r}") from None
     return w, h
 
 
@@ -108,10 +109,10 @@ def _matrix(data, key: str, where: Path, shape: tuple[int, ...] | None = None) -
     try:
         a = np.asarray(data, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"{where}: {key} is not numeric") from None
+        raise UserError(f"{where}: {key} is not numeric") from None
     if shape is not None:
         if a.size != int(np.prod(shape)):
-            raise ValueError(f"{where}: {key} must hold {'x'.join(map(str, shape))} values, got {a.size}")
+            raise UserError(f"{where}: {key} must hold {'x'.join(map(str, shape))} values, got {a.size}")
         a = a.reshape(shape)
     return a
 
@@ -120,30 +121,30 @@ def _yaml(path: Path) -> dict:
     import yaml
 
     if not path.is_file():
-        raise FileNotFoundError(f"calibration file {path} does not exist")
+        raise InputNotFoundError(f"calibration file {path} does not exist")
     try:
         doc = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
-        raise ValueError(f"{path} is not YAML: {str(exc).splitlines()[0]}") from None
+        raise UserError(f"{path} is not YAML: {str(exc).splitlines()[0]}") from None
     if not isinstance(doc, dict):
-        raise ValueError(f"{path} holds no YAML mapping")
+        raise UserError(f"{path} holds no YAML mapping")
     return doc
 
 
 def _need(doc: dict, keys, where: Path) -> None:
     missing = [k for k in keys if k not in doc]
     if missing:
-        raise ValueError(f"{where} lacks key(s) {', '.join(missing)}")
+        raise UserError(f"{where} lacks key(s) {', '.join(missing)}")
 
 
 def _read_opencv(paths: list[Path], size, alpha: float) -> StereoCalibration:
     nodes: dict[str, np.ndarray] = {}
     for path in paths:
         if not path.is_file():
-            raise FileNotFoundError(f"calibration file {path} does not exist")
+            raise InputNotFoundError(f"calibration file {path} does not exist")
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
         if not fs.isOpened():
-            raise ValueError(f"OpenCV cannot read {path} as a FileStorage file")
+            raise UserError(f"OpenCV cannot read {path} as a FileStorage file")
         try:
             for key in ("M1", "D1", "M2", "D2", "R", "T", "R1", "R2", "P1", "P2", "image_width", "image_height"):
                 node = fs.getNode(key)
@@ -157,10 +158,10 @@ def _read_opencv(paths: list[Path], size, alpha: float) -> StereoCalibration:
     if "image_width" in nodes and "image_height" in nodes:
         file_size = (int(nodes["image_width"]), int(nodes["image_height"]))
         if size is not None and size != file_size:
-            raise ValueError(f"{where} is for {file_size[0]}x{file_size[1]} images, not {size[0]}x{size[1]}")
+            raise UserError(f"{where} is for {file_size[0]}x{file_size[1]} images, not {size[0]}x{size[1]}")
         size = file_size
     if size is None:
-        raise ValueError(f"{where} holds no image size (OpenCV's stereo sample stores none); give --resolution WxH")
+        raise UserError(f"{where} holds no image size (OpenCV's stereo sample stores none); give --resolution WxH")
     K1, D1, K2, D2 = (_matrix(nodes[k], k, where) for k in ("M1", "D1", "M2", "D2"))
     if all(k in nodes for k in ("R1", "R2", "P1", "P2")):
         cal = StereoCalibration.from_rectification(K1, D1, K2, D2, nodes["R1"], nodes["R2"], nodes["P1"],
@@ -179,7 +180,7 @@ def _zero_disparity(cal: StereoCalibration) -> bool:
 
 def _read_ros(paths: list[Path], alpha: float) -> StereoCalibration:
     if len(paths) != 2:
-        raise ValueError("ROS camera_info calibrations are two files: give LEFT.yaml,RIGHT.yaml")
+        raise UserError("ROS camera_info calibrations are two files: give LEFT.yaml,RIGHT.yaml")
     cams = []
     for path in paths:
         doc = _yaml(path)
@@ -187,12 +188,12 @@ def _read_ros(paths: list[Path], alpha: float) -> StereoCalibration:
                     "rectification_matrix", "projection_matrix"), path)
         model = doc.get("distortion_model", "plumb_bob")
         if model not in ("plumb_bob", "rational_polynomial"):
-            raise ValueError(f"{path}: distortion_model {model!r} is not supported (plumb_bob, rational_polynomial)")
+            raise UserError(f"{path}: distortion_model {model!r} is not supported (plumb_bob, rational_polynomial)")
         get = {k: doc[k]["data"] if isinstance(doc[k], dict) and "data" in doc[k] else None
                for k in ("camera_matrix", "distortion_coefficients", "rectification_matrix", "projection_matrix")}
         missing = [k for k, v in get.items() if v is None]
         if missing:
-            raise ValueError(f"{path}: {', '.join(missing)} lack(s) 'data'")
+            raise UserError(f"{path}: {', '.join(missing)} lack(s) 'data'")
         cams.append({"size": (int(doc["image_width"]), int(doc["image_height"])),
                      "K": _matrix(get["camera_matrix"], "camera_matrix", path, (3, 3)),
                      "D": _matrix(get["distortion_coefficients"], "distortion_coefficients", path).ravel(),
@@ -200,7 +201,7 @@ def _read_ros(paths: list[Path], alpha: float) -> StereoCalibration:
                      "P": _matrix(get["projection_matrix"], "projection_matrix", path, (3, 4))})
     a, b = cams
     if a["size"] != b["size"]:
-        raise ValueError(f"{paths[0]} and {paths[1]} are for different image sizes {a['size']} and {b['size']}")
+        raise UserError(f"{paths[0]} and {paths[1]} are for different image sizes {a['size']} and {b['size']}")
     if a["D"].size == 0:
         a["D"] = np.zeros(5)
     if b["D"].size == 0:
@@ -220,19 +221,19 @@ def _read_kalibr(path: Path, alpha: float) -> StereoCalibration:
         cam = doc[name]
         where = f"{path} {name}"
         if not isinstance(cam, dict):
-            raise ValueError(f"{where} is not a mapping")
+            raise UserError(f"{where} is not a mapping")
         _need(cam, ("camera_model", "intrinsics", "distortion_model", "distortion_coeffs", "resolution"), Path(where))
         if cam["camera_model"] != "pinhole":
-            raise ValueError(f"{where}: camera_model {cam['camera_model']!r} is not supported (pinhole)")
+            raise UserError(f"{where}: camera_model {cam['camera_model']!r} is not supported (pinhole)")
         if cam["distortion_model"] not in ("radtan", "none"):
-            raise ValueError(f"{where}: distortion_model {cam['distortion_model']!r} is not supported (radtan)")
+            raise UserError(f"{where}: distortion_model {cam['distortion_model']!r} is not supported (radtan)")
         fu, fv, pu, pv = _matrix(cam["intrinsics"], "intrinsics", Path(where), (4,))
         D = _matrix(cam["distortion_coeffs"] or [0, 0, 0, 0], "distortion_coeffs", Path(where), (4,))
         cams.append((np.array([[fu, 0, pu], [0, fv, pv], [0, 0, 1]]), D, tuple(int(v) for v in cam["resolution"])))
     if cams[0][2] != cams[1][2]:
-        raise ValueError(f"{path}: cam0 and cam1 have different resolutions {cams[0][2]} and {cams[1][2]}")
+        raise UserError(f"{path}: cam0 and cam1 have different resolutions {cams[0][2]} and {cams[1][2]}")
     if "T_cn_cnm1" not in doc["cam1"]:
-        raise ValueError(f"{path}: cam1 lacks T_cn_cnm1 (the transformation from cam0 to cam1)")
+        raise UserError(f"{path}: cam1 lacks T_cn_cnm1 (the transformation from cam0 to cam1)")
     T = _matrix(doc["cam1"]["T_cn_cnm1"], "T_cn_cnm1", path, (4, 4))
     return StereoCalibration.from_raw(cams[0][0], cams[0][1], cams[1][0], cams[1][1], T[:3, :3], T[:3, 3],
                                       cams[0][2], alpha)
@@ -244,32 +245,32 @@ def _read_zed(path: Path, size, alpha: float) -> StereoCalibration:
     try:
         conf.read_string(path.read_text())
     except configparser.Error as exc:
-        raise ValueError(f"{path} is not a ZED calibration file: {str(exc).splitlines()[0]}") from None
+        raise UserError(f"{path} is not a ZED calibration file: {str(exc).splitlines()[0]}") from None
     present = [r for r in ZED_RESOLUTIONS if conf.has_section(f"LEFT_CAM_{r}") and conf.has_section(f"RIGHT_CAM_{r}")]
     if not present:
-        raise ValueError(f"{path} has no [LEFT_CAM_<RES>] and [RIGHT_CAM_<RES>] sections for "
+        raise UserError(f"{path} has no [LEFT_CAM_<RES>] and [RIGHT_CAM_<RES>] sections for "
                          f"{', '.join(ZED_RESOLUTIONS)}")
     if size is not None:
         names = [r for r, s in ZED_RESOLUTIONS.items() if s == size]
         if not names or names[0] not in present:
             known = ", ".join(f"{r} {w}x{h}" for r, (w, h) in ZED_RESOLUTIONS.items() if r in present)
-            raise ValueError(f"{path} has no calibration for {size[0]}x{size[1]}; it has {known}")
+            raise UserError(f"{path} has no calibration for {size[0]}x{size[1]}; it has {known}")
         res = names[0]
     else:
         res = "HD" if "HD" in present else present[0]  # Stereolabs' sample defaults to HD
     if not conf.has_section("STEREO"):
-        raise ValueError(f"{path} lacks the [STEREO] section")
+        raise UserError(f"{path} lacks the [STEREO] section")
     stereo = conf["STEREO"]
 
     def number(section, key: str, default: float | None = None) -> float:
         if key not in section:
             if default is None:
-                raise ValueError(f"{path}: [{section.name}] lacks {key}")
+                raise UserError(f"{path}: [{section.name}] lacks {key}")
             return default
         try:
             return float(section[key])
         except ValueError:
-            raise ValueError(f"{path}: [{section.name}] {key} = {section[key]!r} is not a number") from None
+            raise UserError(f"{path}: [{section.name}] {key} = {section[key]!r} is not a number") from None
 
     cams = []
     for side in ("LEFT", "RIGHT"):
@@ -294,10 +295,10 @@ def read_calibration(spec: str, fmt: str | None = None, resolution=None,
     """
     fmt = fmt or detect_format(spec, reading=True)
     if fmt not in FORMATS:
-        raise ValueError(f"unknown calibration format {fmt!r}; known: {', '.join(FORMATS)}")
+        raise UserError(f"unknown calibration format {fmt!r}; known: {', '.join(FORMATS)}")
     paths, size = _paths(spec), _size(resolution)
     if fmt != "ros" and not (fmt == "opencv" and len(paths) == 2) and len(paths) != 1:
-        raise ValueError(f"a {fmt} calibration is one file, got {spec!r}")
+        raise UserError(f"a {fmt} calibration is one file, got {spec!r}")
     if fmt == "stereohead":
         cal = load_calibration(paths[0])
         return cal, load_rig(paths[0]), fmt
@@ -307,7 +308,7 @@ def read_calibration(spec: str, fmt: str | None = None, resolution=None,
         return cal, cal.rectified_rig(), fmt
     except ValueError as exc:
         hint = " (is the calibration's T in metres?)" if "baseline" in str(exc) else ""
-        raise ValueError(f"{spec}: {exc}{hint}") from None
+        raise UserError(f"{spec}: {exc}{hint}") from None
 
 
 # --------------------------------------------------------------------------------------- writing
@@ -318,7 +319,7 @@ def _check_holds(cal: StereoCalibration, fmt: str) -> None:
     for name, D in (("D1", cal.D1), ("D2", cal.D2)):
         extra = np.asarray(D).ravel()[n:]
         if np.any(extra != 0):
-            raise ValueError(f"{fmt} holds {n} distortion coefficients (k1 k2 p1 p2{' k3' if n >= 5 else ''}); "
+            raise UserError(f"{fmt} holds {n} distortion coefficients (k1 k2 p1 p2{' k3' if n >= 5 else ''}); "
                              f"{name} has {np.asarray(D).size} with non-zero ones beyond: converting would change "
                              "the calibration (calibrate with --distortion radtan for Kalibr)")
 
@@ -337,7 +338,7 @@ def _write_opencv(paths: list[Path], cal: StereoCalibration) -> None:
     for path, items in files:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
         if not fs.isOpened():
-            raise ValueError(f"cannot write {path}")
+            raise UserError(f"cannot write {path}")
         try:
             for key, value in items:
                 fs.write(key, np.asarray(value, np.float64))
@@ -386,7 +387,7 @@ def _kalibr_text(cal: StereoCalibration) -> str:
 def _zed_text(cal: StereoCalibration) -> str:
     names = [r for r, s in ZED_RESOLUTIONS.items() if s == tuple(cal.image_size)]
     if not names:
-        raise ValueError(f"a ZED calibration is for {', '.join(f'{w}x{h}' for w, h in ZED_RESOLUTIONS.values())}; "
+        raise UserError(f"a ZED calibration is for {', '.join(f'{w}x{h}' for w, h in ZED_RESOLUTIONS.values())}; "
                          f"this one is for {cal.image_size[0]}x{cal.image_size[1]}")
     res = names[0]
     lines = []
@@ -410,17 +411,17 @@ def write_calibration(spec: str, cal: StereoCalibration | None, rig: StereoRig, 
     """
     fmt = fmt or detect_format(spec, reading=False)
     if fmt not in FORMATS:
-        raise ValueError(f"unknown calibration format {fmt!r}; known: {', '.join(FORMATS)}")
+        raise UserError(f"unknown calibration format {fmt!r}; known: {', '.join(FORMATS)}")
     paths = _paths(spec)
     if fmt == "ros" and len(paths) != 2:
-        raise ValueError("a ROS calibration is two camera_info files: give LEFT.yaml,RIGHT.yaml")
+        raise UserError("a ROS calibration is two camera_info files: give LEFT.yaml,RIGHT.yaml")
     if fmt not in ("ros", "opencv") and len(paths) != 1:
-        raise ValueError(f"a {fmt} calibration is one file, got {spec!r}")
+        raise UserError(f"a {fmt} calibration is one file, got {spec!r}")
     for path in paths:
         if path.exists() and not overwrite:
-            raise ValueError(f"{path} exists; pass --overwrite to replace it")
+            raise UserError(f"{path} exists; pass --overwrite to replace it")
         if not path.parent.is_dir():
-            raise FileNotFoundError(f"folder {path.parent} does not exist")
+            raise InputNotFoundError(f"folder {path.parent} does not exist")
     if fmt == "stereohead":
         save_rig(paths[0], rig, cal)
         return fmt

@@ -8,6 +8,7 @@ import cv2
 
 from stereohead.camera.calibrate import pair_images
 from stereohead.camera.rigfile import load_calibration, load_rig, save_rig
+from stereohead.errors import UserError
 
 __all__ = ["rectify_folder", "map_pair_folder"]
 
@@ -35,15 +36,15 @@ def map_pair_folder(transform, left, right, out_dir: str | Path, rig, desc: str,
         images = [cv2.imread(str(p), cv2.IMREAD_UNCHANGED) for p in (lp, rp)]
         for p, image in zip((lp, rp), images):
             if image is None:
-                raise ValueError(f"cannot read image {p}")
+                raise UserError(f"cannot read image {p}")
         try:
             a, b = transform(*images)
         except ValueError as exc:
-            raise ValueError(f"{lp} / {rp}: {exc}") from None
+            raise UserError(f"{lp} / {rp}: {exc}") from None
         for side, p, image in (("left", lp, a), ("right", rp, b)):
             target = out / side / f"{p.stem}.png"
             if not cv2.imwrite(str(target), image):
-                raise ValueError(f"cannot write {target}")
+                raise UserError(f"cannot write {target}")
         written += 1
     save_rig(out / "rig.json", rig)
     return {"written": written, "unpaired": unpaired}
@@ -69,7 +70,7 @@ def rectify_folder(rig_path: str | Path, left, right, out_dir: str | Path, progr
     """
     cal = load_calibration(rig_path)
     if cal is None:
-        raise ValueError(f"rig file {rig_path} has no calibration: its images are rectified already")
+        raise UserError(f"rig file {rig_path} has no calibration: its images are rectified already")
     rig = load_rig(rig_path)
     stats = map_pair_folder(cal.rectify, left, right, out_dir, rig, "rectify", progress)
     return {**stats, "rig": rig}

@@ -21,6 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from stereohead.errors import UserError
 from stereohead.frontend.stereo import blank_regions
 from stereohead.rig import StereoRig
 
@@ -51,14 +52,14 @@ class PairResize:
         w, h = (int(v) for v in self.source_size)
         x0, y0, x1, y1 = (int(v) for v in self.crop)
         if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
-            raise ValueError(f"crop {x0},{y0},{x1},{y1} does not lie inside the {w}x{h} image")
+            raise UserError(f"crop {x0},{y0},{x1},{y1} does not lie inside the {w}x{h} image")
         if not (0 < float(self.scale) <= 4):
-            raise ValueError(f"scale must be in (0, 4], got {self.scale}")
+            raise UserError(f"scale must be in (0, 4], got {self.scale}")
         object.__setattr__(self, "source_size", (w, h))
         object.__setattr__(self, "crop", (x0, y0, x1, y1))
         object.__setattr__(self, "scale", float(self.scale))
         if min(self.size) < 16:
-            raise ValueError(f"resized images of {self.size[0]}x{self.size[1]} px are too small (16 px at least)")
+            raise UserError(f"resized images of {self.size[0]}x{self.size[1]} px are too small (16 px at least)")
 
     @property
     def size(self) -> tuple[int, int]:
@@ -69,7 +70,7 @@ class PairResize:
     def apply(self, image: np.ndarray) -> np.ndarray:
         """The cropped and scaled image (area averaging when shrinking, as a camera's binning)."""
         if image.shape[1::-1] != self.source_size:
-            raise ValueError(f"image is {image.shape[1]}x{image.shape[0]}; this resize takes "
+            raise UserError(f"image is {image.shape[1]}x{image.shape[0]}; this resize takes "
                              f"{self.source_size[0]}x{self.source_size[1]} images")
         x0, y0, x1, y1 = self.crop
         part = image[y0:y1, x0:x1]
@@ -90,7 +91,7 @@ class PairResize:
         try:
             return cls(tuple(d["source_size"]), tuple(d["crop"]), float(d["scale"]))
         except (KeyError, TypeError) as exc:
-            raise ValueError(f"a resize entry needs source_size, crop and scale ({exc})") from None
+            raise UserError(f"a resize entry needs source_size, crop and scale ({exc})") from None
 
 
 def load_resize(path: str | Path) -> "PairResize | None":
@@ -103,7 +104,7 @@ def load_resize(path: str | Path) -> "PairResize | None":
     try:
         return PairResize.from_dict(doc["resize"])
     except ValueError as exc:
-        raise ValueError(f"rig file {path}: {exc}") from None
+        raise UserError(f"rig file {path}: {exc}") from None
 
 
 def resize_rig(rig: StereoRig, scale: float | None = None, crop: tuple[int, int, int, int] | None = None,
@@ -113,7 +114,7 @@ def resize_rig(rig: StereoRig, scale: float | None = None, crop: tuple[int, int,
     Returns the new rig and the :class:`PairResize` that makes its images.
     """
     if (scale is None) == (width is None):
-        raise ValueError("give a scale or a width, one of them")
+        raise UserError("give a scale or a width, one of them")
     crop = crop if crop is not None else (0, 0, rig.width, rig.height)
     x0, y0, x1, y1 = (int(v) for v in crop)
     cw = x1 - x0
@@ -138,7 +139,7 @@ def trim_black(left: np.ndarray, right: np.ndarray) -> tuple[int, int, int, int]
         keep |= ~blank if blank is not None else np.ones(gray.shape, bool)
     rows, cols = np.flatnonzero(keep.any(1)), np.flatnonzero(keep.any(0))
     if rows.size == 0:
-        raise ValueError("the images are black")
+        raise UserError("the images are black")
     return int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
 
 

@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 
 from stereohead.data.files import atomic_write
+from stereohead.errors import InputNotFoundError, UserError
 from stereohead.rig import StereoRig
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "StereoCalibration", "save_rig", "load_rig", "load_calibration",
@@ -61,7 +62,7 @@ def rig_from_projections(P1: np.ndarray, P2: np.ndarray, image_size: tuple[int, 
     P1, P2 = np.asarray(P1, np.float64), np.asarray(P2, np.float64)
     w, h = (int(v) for v in image_size)
     if not np.allclose(P1[:, :3], P2[:, :3], rtol=1e-9, atol=1e-9):
-        raise ValueError("the rectified cameras have different intrinsics (P1 and P2 differ in K); "
+        raise UserError("the rectified cameras have different intrinsics (P1 and P2 differ in K); "
                          "rectify with cv2.CALIB_ZERO_DISPARITY")
     fx, fy, cx, cy = P1[0, 0], P1[1, 1], P1[0, 2], P1[1, 2]
     tx, ty = P2[0, 3] / fx, P2[1, 3] / fy
@@ -69,7 +70,7 @@ def rig_from_projections(P1: np.ndarray, P2: np.ndarray, image_size: tuple[int, 
     shift = tx if orientation == "horizontal" else ty
     if shift > 0:
         where = "left of" if orientation == "horizontal" else "above"
-        raise ValueError(f"the second camera sits {where} the first ({orientation} baseline {-shift:.4g} m); "
+        raise UserError(f"the second camera sits {where} the first ({orientation} baseline {-shift:.4g} m); "
                          "this package's reference camera is the left (upper) one: swap the two cameras")
     return StereoRig(w, h, float(fx), float(fy), float(cx), float(cy), float(-shift), orientation)
 
@@ -91,18 +92,18 @@ def _array(value, key: str, where: str) -> np.ndarray:
     try:
         a = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"{where}: calibration {key} is not a numeric array") from None
+        raise UserError(f"{where}: calibration {key} is not a numeric array") from None
     if key in ("D1", "D2"):
         a = a.ravel()
         if a.size not in _DISTORTION_LENGTHS:
-            raise ValueError(f"{where}: calibration {key} must hold 4, 5, 8, 12 or 14 coefficients, got {a.size}")
+            raise UserError(f"{where}: calibration {key} must hold 4, 5, 8, 12 or 14 coefficients, got {a.size}")
     else:
         shape = _SHAPES[key]
         if a.size != math.prod(shape):
-            raise ValueError(f"{where}: calibration {key} must be {'x'.join(map(str, shape))}, got shape {a.shape}")
+            raise UserError(f"{where}: calibration {key} must be {'x'.join(map(str, shape))}, got shape {a.shape}")
         a = a.reshape(shape)
     if not np.isfinite(a).all():
-        raise ValueError(f"{where}: calibration {key} holds non-finite values")
+        raise UserError(f"{where}: calibration {key} holds non-finite values")
     return a
 
 
@@ -150,7 +151,7 @@ class StereoCalibration:
             view), 1 keeps every source pixel (black corners), -1 OpenCV's default.
         """
         if not (alpha == -1 or 0.0 <= alpha <= 1.0):
-            raise ValueError(f"alpha must be -1 or in [0, 1], got {alpha}")
+            raise UserError(f"alpha must be -1 or in [0, 1], got {alpha}")
         where = "calibration"
         K1, D1, K2, D2, R, T = (_array(v, k, where) for v, k in zip((K1, D1, K2, D2, R, T),
                                                                    ("K1", "D1", "K2", "D2", "R", "T")))
@@ -206,7 +207,7 @@ class StereoCalibration:
         w, h = self.image_size
         for name, image in (("first", left), ("second", right)):
             if image.shape[:2] != (h, w):
-                raise ValueError(f"the {name} image is {image.shape[1]}x{image.shape[0]}, "
+                raise UserError(f"the {name} image is {image.shape[1]}x{image.shape[0]}, "
                                  f"the calibration is for {w}x{h}")
         (m1x, m1y), (m2x, m2y) = self.rectification_maps(map_type)
         return (cv2.remap(left, m1x, m1y, interpolation, borderMode=cv2.BORDER_CONSTANT),
@@ -215,7 +216,7 @@ class StereoCalibration:
     def rectify_points(self, points: np.ndarray, camera: int) -> np.ndarray:
         """Raw pixel positions (N, 2) of camera 1 or 2 -> their positions (N, 2) in the rectified image."""
         if camera not in (1, 2):
-            raise ValueError(f"camera must be 1 or 2, got {camera}")
+            raise UserError(f"camera must be 1 or 2, got {camera}")
         K, D, Rr, P = ((self.K1, self.D1, self.R1, self.P1) if camera == 1 else (self.K2, self.D2, self.R2, self.P2))
         pts = np.asarray(points, np.float64).reshape(-1, 1, 2)
         # iterate to convergence: undistortPoints' default 5 iterations leave ~1e-3 px in strong corners
@@ -234,15 +235,15 @@ class StereoCalibration:
     def from_dict(cls, d: dict, where: str = "calibration") -> "StereoCalibration":
         """Inverse of :meth:`to_dict`; errors name ``where`` and the offending key."""
         if not isinstance(d, dict):
-            raise ValueError(f"{where}: calibration must be a JSON object")
+            raise UserError(f"{where}: calibration must be a JSON object")
         keys = ("image_size", "K1", "D1", "K2", "D2", "R", "T", "R1", "R2", "P1", "P2", "Q")
         missing = [k for k in keys if k not in d]
         if missing:
-            raise ValueError(f"{where}: calibration lacks key(s) {', '.join(missing)}")
+            raise UserError(f"{where}: calibration lacks key(s) {', '.join(missing)}")
         size = d["image_size"]
         if (not isinstance(size, (list, tuple)) or len(size) != 2
                 or not all(isinstance(v, int) and v > 0 for v in size)):
-            raise ValueError(f"{where}: calibration image_size must be [width, height], got {size!r}")
+            raise UserError(f"{where}: calibration image_size must be [width, height], got {size!r}")
         arrays = {k: _array(d[k], k, where) for k in keys[1:]}
         return cls(image_size=(size[0], size[1]), **arrays)
 
@@ -276,17 +277,17 @@ def save_rig(path: str | Path, rig: StereoRig, calibration: StereoCalibration | 
     doc = {"format": FORMAT, "version": FORMAT_VERSION, "rectified": rig.to_dict()}
     if calibration is not None:
         if not _same_rig(rig, calibration.rectified_rig()):
-            raise ValueError(f"the rig {rig} is not the calibration's rectified rig {calibration.rectified_rig()}")
+            raise UserError(f"the rig {rig} is not the calibration's rectified rig {calibration.rectified_rig()}")
         doc["calibration"] = calibration.to_dict()
     if resize is not None:
         if calibration is not None:
-            raise ValueError("a resized rig has no calibration of its own: its images come from the large rig's")
+            raise UserError("a resized rig has no calibration of its own: its images come from the large rig's")
         if tuple(resize.size) != (rig.width, rig.height):
-            raise ValueError(f"the resize makes {resize.size[0]}x{resize.size[1]} images, the rig is "
+            raise UserError(f"the resize makes {resize.size[0]}x{resize.size[1]} images, the rig is "
                              f"{rig.width}x{rig.height}")
         doc["resize"] = resize.to_dict()
     if not path.parent.is_dir():
-        raise FileNotFoundError(f"folder {path.parent} does not exist")
+        raise InputNotFoundError(f"folder {path.parent} does not exist")
     atomic_write(path, (json.dumps(doc, indent=1) + "\n").encode(), prefix=f".{path.name}.")
     return path
 
@@ -299,21 +300,21 @@ def read_rig_document(path: str | Path) -> tuple[dict, Path]:
 def _read(path: str | Path) -> tuple[dict, Path]:
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"rig file {path} does not exist")
+        raise InputNotFoundError(f"rig file {path} does not exist")
     try:
         doc = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"rig file {path} is not JSON ({exc}); convert other formats with "
+        raise UserError(f"rig file {path} is not JSON ({exc}); convert other formats with "
                          "`stereohead rig convert`") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         found = doc.get("format") if isinstance(doc, dict) else None
-        raise ValueError(f"{path} is not a stereohead rig file (format {found!r}, expected {FORMAT!r}); "
+        raise UserError(f"{path} is not a stereohead rig file (format {found!r}, expected {FORMAT!r}); "
                          "convert other formats with `stereohead rig convert`")
     version = doc.get("version")
     if version != FORMAT_VERSION:
-        raise ValueError(f"rig file {path} has version {version!r}; this stereohead reads version {FORMAT_VERSION}")
+        raise UserError(f"rig file {path} has version {version!r}; this stereohead reads version {FORMAT_VERSION}")
     if "rectified" not in doc:
-        raise ValueError(f"rig file {path} lacks the key 'rectified'")
+        raise UserError(f"rig file {path} lacks the key 'rectified'")
     return doc, path
 
 
@@ -322,11 +323,11 @@ def _rig_of(doc: dict, path: Path) -> StereoRig:
     keys = ("width", "height", "fx", "fy", "cx", "cy", "baseline", "orientation")
     missing = [k for k in keys if not isinstance(r, dict) or k not in r]
     if missing:
-        raise ValueError(f"rig file {path}: 'rectified' lacks key(s) {', '.join(missing)}")
+        raise UserError(f"rig file {path}: 'rectified' lacks key(s) {', '.join(missing)}")
     try:
         return StereoRig.from_dict(r)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"rig file {path}: {exc}") from None
+        raise UserError(f"rig file {path}: {exc}") from None
 
 
 def load_rig(path: str | Path) -> StereoRig:
@@ -336,7 +337,7 @@ def load_rig(path: str | Path) -> StereoRig:
     if doc.get("calibration") is not None:
         rect = StereoCalibration.from_dict(doc["calibration"], where=f"rig file {path}").rectified_rig()
         if not _same_rig(rig, rect):
-            raise ValueError(f"rig file {path}: 'rectified' {rig} disagrees with the calibration's P1/P2 {rect}")
+            raise UserError(f"rig file {path}: 'rectified' {rig} disagrees with the calibration's P1/P2 {rect}")
     return rig
 
 

@@ -14,6 +14,8 @@ import importlib
 import sys
 import warnings
 
+from stereohead.errors import UserError
+
 #: Command -> the module of its group, which defines ``add_commands(subparsers)``.
 COMMANDS = {
     "render": "render", "preview": "render", "bench": "render",
@@ -37,12 +39,16 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one ``stereohead`` command; returns its exit status (2: bad input, one line on stderr)."""
+    """Run one ``stereohead`` command; returns its exit status.
+
+    Bad input (a :class:`~stereohead.errors.UserError`: an argument, a setting, a
+    file or folder that cannot be used) is one line on stderr and status 2, like
+    argparse's own errors. Any other exception is a fault of the code and
+    propagates with its traceback, so that a bug never looks like bad input.
+    """
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), None)
     args = build_parser(command).parse_args(argv)
-    from stereohead.data.errors import DatasetError
-    from stereohead.render.mitsuba_env import MitsubaUnavailableError
 
     def one_line(message, category, *_args, **_kwargs) -> str:  # a warning is a line a user reads
         return f"stereohead {args.command}: warning: {message}\n"
@@ -50,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     warnings.formatwarning = one_line
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError, NotADirectoryError, DatasetError, MitsubaUnavailableError) as exc:
+    except UserError as exc:
         print(f"stereohead {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

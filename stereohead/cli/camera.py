@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from stereohead.errors import UserError
+
 
 def _board_size(text: str) -> tuple[int, int]:
     try:
@@ -127,7 +129,7 @@ def _cmd_calibrate(args) -> int:
 
     out = Path(args.out)
     if out.exists() and not args.overwrite:
-        raise ValueError(f"{out} exists; pass --overwrite to replace it")
+        raise UserError(f"{out} exists; pass --overwrite to replace it")
     board = Board(args.board[0], args.board[1], args.square, "charuco" if args.charuco else "chessboard",
                   args.marker, args.dictionary)
     result = calibrate_stereo(args.left, args.right, board, alpha=args.alpha, max_edge_width=args.max_edge_width,
@@ -174,7 +176,7 @@ def _pixels_pair(text: str, what: str) -> tuple[float, float]:
     try:
         a, b = (float(p) for p in parts)
     except ValueError:
-        raise ValueError(f"{what} must be two numbers, e.g. 2048x1024 or 1023.5,511.5, not {text!r}") from None
+        raise UserError(f"{what} must be two numbers, e.g. 2048x1024 or 1023.5,511.5, not {text!r}") from None
     return a, b
 
 
@@ -184,10 +186,10 @@ def _cmd_rig_make(args) -> int:
 
     out = Path(args.output)
     if out.exists() and not args.overwrite:
-        raise ValueError(f"{out} exists; pass --overwrite to replace it")
+        raise UserError(f"{out} exists; pass --overwrite to replace it")
     w, h = _pixels_pair(args.size, "--size")
     if w != int(w) or h != int(h):
-        raise ValueError(f"--size must be whole pixels, not {args.size}")
+        raise UserError(f"--size must be whole pixels, not {args.size}")
     cx, cy = _pixels_pair(args.principal, "--principal") if args.principal else ((w - 1) / 2, (h - 1) / 2)
     rig = StereoRig(int(w), int(h), args.focal, args.focal, cx, cy, args.baseline, args.orientation)
     save_rig(out, rig)
@@ -204,9 +206,9 @@ def _cmd_rig_resize(args) -> int:
 
     out = Path(args.output)
     if out.exists() and not args.overwrite:
-        raise ValueError(f"{out} exists; pass --overwrite to replace it")
+        raise UserError(f"{out} exists; pass --overwrite to replace it")
     if load_resize(args.input) is not None:
-        raise ValueError(f"{args.input} is a resized rig already; resize the rig it was made from")
+        raise UserError(f"{args.input} is a resized rig already; resize the rig it was made from")
     rig = load_rig(args.input)
     crop = None
     if args.crop:
@@ -215,17 +217,17 @@ def _cmd_rig_resize(args) -> int:
         except ValueError:
             crop = ()
         if len(crop) != 4:
-            raise ValueError(f"--crop must be X0,Y0,X1,Y1 in whole pixels, not {args.crop!r}")
+            raise UserError(f"--crop must be X0,Y0,X1,Y1 in whole pixels, not {args.crop!r}")
     elif args.trim_black:
         paths = args.trim_black.split(",")
         if len(paths) != 2:
-            raise ValueError(f"--trim-black takes LEFT,RIGHT image files, not {args.trim_black!r}")
+            raise UserError(f"--trim-black takes LEFT,RIGHT image files, not {args.trim_black!r}")
         images = [cv2.imread(p, cv2.IMREAD_UNCHANGED) for p in paths]
         for p, image in zip(paths, images):
             if image is None:
-                raise ValueError(f"cannot read image {p}")
+                raise UserError(f"cannot read image {p}")
             if image.shape[1::-1] != (rig.width, rig.height):
-                raise ValueError(f"{p} is {image.shape[1]}x{image.shape[0]}, the rig {rig.width}x{rig.height}")
+                raise UserError(f"{p} is {image.shape[1]}x{image.shape[0]}, the rig {rig.width}x{rig.height}")
         crop = trim_black(*images)
     small, resize = resize_rig(rig, scale=args.scale, crop=crop, width=args.width)
     save_rig(out, small, resize=resize)
@@ -242,7 +244,7 @@ def _cmd_resize(args) -> int:
 
     resize = load_resize(args.rig)
     if resize is None:
-        raise ValueError(f"{args.rig} records no resize; make one with `stereohead rig resize`")
+        raise UserError(f"{args.rig} records no resize; make one with `stereohead rig resize`")
     stats = resize_folder(resize, load_rig(args.rig), args.left, args.right, args.out, progress=not args.quiet)
     for r in stats["unpaired"]:
         print(f"skipped {r['left'] or r['right']}: {r['detail']}")

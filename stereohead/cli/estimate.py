@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from stereohead.errors import UserError
+
 #: ``--track``: what each choice hands the estimator (None: its default, on with the filter).
 TRACK_CHOICES = {"auto": None, "on": True, "off": False}
 
@@ -74,9 +76,9 @@ def _cmd_estimate(args) -> int:
                          side_by_side_video=args.side_by_side_video, rig=args.rig, rectified=args.rectified)
     choice.check()
     if args.view_save and not args.view:
-        raise ValueError("--view-save needs --view rerun")
+        raise UserError("--view-save needs --view rerun")
     if args.max_frames is not None and args.max_frames < 1:
-        raise ValueError(f"--max-frames must be at least 1, got {args.max_frames}")
+        raise UserError(f"--max-frames must be at least 1, got {args.max_frames}")
     view = None
     if args.view == "rerun":
         from stereohead.live.view import import_rerun
@@ -117,7 +119,7 @@ def _cmd_estimate(args) -> int:
     if args.camera is not None:
         done += f" ({stats['dropped']} dropped while busy)"
     if stats["error"]:
-        raise ValueError(f"{stats['error']}; {done} (those before it)")
+        raise UserError(f"{stats['error']}; {done} (those before it)")
     if stats["interrupted"]:
         print(f"interrupted: {done}", file=sys.stderr)
         return 130

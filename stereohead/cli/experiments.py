@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 
+from stereohead.errors import UserError
+
 
 def _add_sweep(sub) -> None:
     p = sub.add_parser(
@@ -38,7 +40,7 @@ def _cmd_sweep(args) -> int:
         print(f"(files in {PRESET_DIR}; copy one to change it)")
         return 0
     if not args.config:
-        raise ValueError("give a sweep config (a TOML file or a preset name; --list shows the presets)")
+        raise UserError("give a sweep config (a TOML file or a preset name; --list shows the presets)")
     config = load_sweep(args.config)
     plan = plan_sweep(config)
     print(f"{config.name}: {plan['cells']} cells; at most {plan['training_sets']} training sets and "
@@ -47,9 +49,9 @@ def _cmd_sweep(args) -> int:
     if args.plan:
         return 0
     if not args.out:
-        raise ValueError("--out is required (the results folder)")
+        raise UserError("--out is required (the results folder)")
     if args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+        raise UserError(f"--workers must be >= 1, got {args.workers}")
     doc = run_sweep(config, args.out, args.store, progress=not args.quiet, workers=args.workers)
     for e in changed_lighting(doc["rows"]):
         trained = "-" if e["trained"] is None else f"{e['trained']['pan_mae']:.2f}"
@@ -136,7 +138,7 @@ def settings(items: list[str], flag: str) -> dict:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
-            raise ValueError(f"{flag} takes KEY=VALUE, got {item!r}")
+            raise UserError(f"{flag} takes KEY=VALUE, got {item!r}")
         if value.lower() in ("true", "false"):
             out[key.replace("-", "_")] = value.lower() == "true"
             continue
@@ -158,11 +160,11 @@ def _cmd_protocol(args) -> int:
             print(f"{name:<18} {title}: {c.people} people x {c.frames} frames x {len(c.lighting)} light(s)")
         return 0
     if not args.name:
-        raise ValueError("name a protocol (--list shows them)")
+        raise UserError("name a protocol (--list shows them)")
     if not args.out:
-        raise ValueError("--out is required (the results folder)")
+        raise UserError("--out is required (the results folder)")
     if args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+        raise UserError(f"--workers must be >= 1, got {args.workers}")
     doc = run_protocol(args.name, args.out, fraction=args.fraction, render=settings(args.render, "--render"),
                        train=settings(args.train, "--train"), detector=args.detector, depth=args.depth,
                        scoring=args.scoring,

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import os
 
+from stereohead.errors import UserError
+
 
 def _int_or_off(text: str) -> int | None:
     return None if text.lower() in ("off", "none") else int(text)
@@ -82,7 +84,7 @@ def _cmd_patterns(args) -> int:
     from stereohead.patterns.build import build_patterns
 
     if args.detector not in DETECTORS:
-        raise ValueError(f"unknown detector {args.detector!r}; choose one of {', '.join(DETECTORS)}")
+        raise UserError(f"unknown detector {args.detector!r}; choose one of {', '.join(DETECTORS)}")
 
     given = {name: getattr(args, f"stereo_{name}") for name, _k, _h in STEREO_FLAGS.values()
              if hasattr(args, f"stereo_{name}")}
@@ -121,7 +123,7 @@ def _cmd_box_errors(args) -> int:
     from stereohead.patterns.build import measure_box_errors
 
     if args.detector not in DETECTORS:
-        raise ValueError(f"unknown detector {args.detector!r}; choose one of {', '.join(DETECTORS)}")
+        raise UserError(f"unknown detector {args.detector!r}; choose one of {', '.join(DETECTORS)}")
     errors = measure_box_errors(args.datasets, args.detector, progress=not args.quiet)
     errors = dataclasses.replace(errors, command="stereohead " + " ".join(shlex.quote(a) for a in sys.argv[1:]))
     errors.save(args.out)

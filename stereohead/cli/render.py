@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 import time
 
+from stereohead.errors import UserError
+
 RENDER_FLAGS = {
     # flag: (config field, help)
     "--seed": ("seed", "dataset seed: sample i depends only on (settings, seed, i)"),
@@ -147,9 +149,9 @@ def _cmd_bench_render(args) -> int:
     cases = parse_cases(args.cases) if args.cases else default_cases(ray=importlib.util.find_spec("ray") is not None)
     frames = [f.strip() for f in args.frames.split(",") if f.strip()]
     if not frames or any(f not in ("full", "head") for f in frames):
-        raise ValueError(f"--frames takes full and/or head, not {args.frames!r}")
+        raise UserError(f"--frames takes full and/or head, not {args.frames!r}")
     if overrides.get("window") is not None:
-        raise ValueError("bench render measures windows with --frames head, not --window")
+        raise UserError("bench render measures windows with --frames head, not --window")
     cases = [dataclasses.replace(c, window=None if f == "full" else f) for f in frames for c in cases]
     print(f"{config.n} pairs per configuration, {config.resolution[0]}x{config.resolution[1]}, {config.spp} spp, "
           f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the start", flush=True)

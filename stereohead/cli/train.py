@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from stereohead.errors import UserError
+
 
 def _share_or_ids(text: str) -> float | tuple[int, ...]:
     """``0.2`` (share of the identities; ``0``: none) or ``3,17,42`` / ``7`` (identity ids)."""
@@ -214,7 +216,7 @@ def _cmd_ensemble(args) -> int:
     check_model_dir(args.out, args.overwrite)
     sources = [str(Path(d).resolve()) for d in args.model_dirs]
     if len(set(sources)) != len(sources):
-        raise ValueError("a model folder is given twice; an ensemble of copies averages nothing")
+        raise UserError("a model folder is given twice; an ensemble of copies averages nothing")
     model = ensemble_models([load_model(d) for d in args.model_dirs], mirror_average=_mirror_average(args),
                             shift_average=args.shift_average, sources=sources)
     out = save_model(model, args.out, overwrite=args.overwrite)

@@ -4,14 +4,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from stereohead.errors import UserError
+
 __all__ = ["DatasetError", "DatasetMismatchError", "NotADatasetError", "CorruptShardError", "DatasetLockedError"]
 
 
-class DatasetError(Exception):
-    """Base class of the dataset errors."""
+class DatasetError(UserError):
+    """Base class of the dataset errors: a folder the user named cannot be used as asked (one line on the CLI)."""
 
 
-class DatasetMismatchError(DatasetError, ValueError):
+class DatasetMismatchError(DatasetError):
     """An existing dataset was made with other settings than this run's.
 
     Attributes
@@ -30,7 +32,7 @@ class DatasetMismatchError(DatasetError, ValueError):
             "Write to a new folder, or rerun with the original settings.")
 
 
-class NotADatasetError(DatasetError, ValueError):
+class NotADatasetError(DatasetError):
     """The folder exists but is not a stereohead dataset (of the expected format)."""
 
 

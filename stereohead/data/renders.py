@@ -75,6 +75,7 @@ from stereohead.data.storage import as_int as _as_int
 from stereohead.data.storage import canonical as _canonical
 from stereohead.data.storage import json_default as _json_default
 from stereohead.data.storage import rig_entry as _rig_entry
+from stereohead.errors import UserError
 from stereohead.rig import StereoRig
 
 __all__ = [
@@ -580,7 +581,7 @@ class RenderDataset(ShardedReader):
     def require_full_frames(self, purpose: str) -> None:
         """ValueError naming ``purpose`` when this dataset holds windows instead of full frames."""
         if self.windowed:
-            raise ValueError(f"{self.path} holds head windows (rendered with --window), not full frames; "
+            raise UserError(f"{self.path} holds head windows (rendered with --window), not full frames; "
                              f"{purpose} needs full frames: render the set without --window")
 
     # ---- access

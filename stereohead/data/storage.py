@@ -61,6 +61,7 @@ import numpy as np
 from stereohead.data.errors import CorruptShardError, DatasetMismatchError, NotADatasetError
 from stereohead.data.files import MANIFEST_NAME, atomic_write, fsync_dir, is_temp_artefact, lock_folder, sha256_file
 from stereohead.data.shards import decode_shard
+from stereohead.errors import InputNotFoundError
 from stereohead.rig import StereoRig
 
 try:  # POSIX advisory locks: without them (Windows) lock_folder gives None and a writer never counts as closed
@@ -579,7 +580,7 @@ class ShardedReader(Sequence):
     def __init__(self, path: str | os.PathLike, cache_shards: int = 2):
         self.path = Path(path)
         if not self.path.exists():
-            raise FileNotFoundError(f"dataset folder {self.path} does not exist")
+            raise InputNotFoundError(f"dataset folder {self.path} does not exist")
         if not self.path.is_dir() or not (self.path / MANIFEST_NAME).is_file():
             raise NotADatasetError(f"{self.path} is not a stereohead dataset (no {MANIFEST_NAME})")
         self.manifest = read_manifest(self.path, self.FORMAT, self.FORMAT_VERSION)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stereohead.errors import UserError
 from stereohead.frontend.detect import DEFAULT_DETECTOR, DETECTORS, make_detector
 from stereohead.frontend.detect.base import HeadDetection
 from stereohead.frontend.fusion import PatternFusion
@@ -147,7 +148,7 @@ class FrontEnd:
         expected = (self.rig.height, self.rig.width)
         for name, image in (("left", left), ("right", right)):
             if np.shape(image)[:2] != expected:
-                raise ValueError(f"{name} image is {np.shape(image)[1]}x{np.shape(image)[0]}, the rig's "
+                raise UserError(f"{name} image is {np.shape(image)[1]}x{np.shape(image)[0]}, the rig's "
                                  f"calibration is for {self.rig.width}x{self.rig.height}")
 
     def disparity(self, left: np.ndarray, right: np.ndarray) -> DisparityMap:

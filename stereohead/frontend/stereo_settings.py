@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, fields
 import cv2
 import numpy as np
 
+from stereohead.errors import UserError
 from stereohead.rig import StereoRig
 
 __all__ = [
@@ -63,7 +64,7 @@ def nearest_depth(distance: tuple[float, float] | None) -> float:
         return NEAREST_DEPTH_M
     lo, hi = (float(d) for d in distance)
     if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-        raise ValueError(f"a distance band needs 0 < lo < hi metres, got {lo}:{hi}")
+        raise UserError(f"a distance band needs 0 < lo < hi metres, got {lo}:{hi}")
     return max(0.2, min(NEAREST_DEPTH_M, lo - FACE_AHEAD_OF_PIVOT_M))
 
 
@@ -167,52 +168,52 @@ class StereoSettings:
 
     def __post_init__(self) -> None:
         if self.method not in _METHODS:
-            raise ValueError(f"method must be one of {_METHODS}, not {self.method!r}")
+            raise UserError(f"method must be one of {_METHODS}, not {self.method!r}")
         if not _is_int(self.max_disparity) or not (1 <= self.max_disparity <= _MAX_SEARCH_RANGE):
-            raise ValueError(f"max_disparity must be an int in [1, {_MAX_SEARCH_RANGE}], not {self.max_disparity!r}")
+            raise UserError(f"max_disparity must be an int in [1, {_MAX_SEARCH_RANGE}], not {self.max_disparity!r}")
         min_block = _BM_MIN_BLOCK if self.method == "bm" else 1
         if (not _is_int(self.block_size) or self.block_size % 2 == 0
                 or not (min_block <= self.block_size <= _MAX_BLOCK)):
-            raise ValueError(f"block_size must be an odd int in [{min_block}, {_MAX_BLOCK}] for method "
+            raise UserError(f"block_size must be an odd int in [{min_block}, {_MAX_BLOCK}] for method "
                              f"{self.method!r}, not {self.block_size!r}")
         if self.sgbm_mode not in SGBM_MODES:
-            raise ValueError(f"sgbm_mode must be one of {tuple(SGBM_MODES)}, not {self.sgbm_mode!r}")
+            raise UserError(f"sgbm_mode must be one of {tuple(SGBM_MODES)}, not {self.sgbm_mode!r}")
         for name in ("p1", "p2"):
             value = getattr(self, name)
             if value is not None and (not _is_int(value) or value < 0):
-                raise ValueError(f"{name} must be None or a non-negative int, not {value!r}")
+                raise UserError(f"{name} must be None or a non-negative int, not {value!r}")
         p1, p2 = self.penalties(3 if self.use_colour else 1)
         if p2 <= p1:
-            raise ValueError(f"p2 ({p2}) must be larger than p1 ({p1})")
+            raise UserError(f"p2 ({p2}) must be larger than p1 ({p1})")
         if not _is_int(self.uniqueness) or not (0 <= self.uniqueness <= 100):
-            raise ValueError(f"uniqueness must be an int percentage in [0, 100], not {self.uniqueness!r}")
+            raise UserError(f"uniqueness must be an int percentage in [0, 100], not {self.uniqueness!r}")
         if not _is_int(self.speckle_window) or self.speckle_window < 0:
-            raise ValueError(f"speckle_window must be a non-negative int, not {self.speckle_window!r}")
+            raise UserError(f"speckle_window must be a non-negative int, not {self.speckle_window!r}")
         if not _is_int(self.speckle_range) or self.speckle_range < 0:
-            raise ValueError(f"speckle_range must be a non-negative int, not {self.speckle_range!r}")
+            raise UserError(f"speckle_range must be a non-negative int, not {self.speckle_range!r}")
         if self.speckle_window > 0 and self.speckle_range == 0:
-            raise ValueError("speckle_range must be positive when speckle_window is on "
+            raise UserError("speckle_range must be positive when speckle_window is on "
                              f"(speckle_window={self.speckle_window}, speckle_range=0)")
         if self.lr_tolerance is not None and (not _is_int(self.lr_tolerance) or self.lr_tolerance < 0):
-            raise ValueError(f"lr_tolerance must be None or a non-negative int, not {self.lr_tolerance!r}")
+            raise UserError(f"lr_tolerance must be None or a non-negative int, not {self.lr_tolerance!r}")
         for name in ("use_colour", "fill_invalid", "match_border"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise ValueError(f"{name} must be a bool, not {getattr(self, name)!r}")
+                raise UserError(f"{name} must be a bool, not {getattr(self, name)!r}")
         if self.use_colour and self.method == "bm":
-            raise ValueError("use_colour=True needs method='sgbm': StereoBM matches gray images only")
+            raise UserError("use_colour=True needs method='sgbm': StereoBM matches gray images only")
         if not _is_int(self.refine_window) or not (self.refine_window == 0 or (
                 self.refine_window % 2 == 1 and 3 <= self.refine_window <= _MAX_REFINE_WINDOW)):
-            raise ValueError(f"refine_window must be 0 (off) or an odd int in [3, {_MAX_REFINE_WINDOW}], "
+            raise UserError(f"refine_window must be 0 (off) or an odd int in [3, {_MAX_REFINE_WINDOW}], "
                              f"not {self.refine_window!r}")
         if self.refine_method not in REFINE_METHODS:
-            raise ValueError(f"refine_method must be one of {REFINE_METHODS}, not {self.refine_method!r}")
+            raise UserError(f"refine_method must be one of {REFINE_METHODS}, not {self.refine_method!r}")
         if not _is_int(self.full_size_range) or not (0 <= self.full_size_range <= _MAX_SEARCH_RANGE):
-            raise ValueError(f"full_size_range must be 0 (off) or an int in [1, {_MAX_SEARCH_RANGE}], "
+            raise UserError(f"full_size_range must be 0 (off) or an int in [1, {_MAX_SEARCH_RANGE}], "
                              f"not {self.full_size_range!r}")
         sigma = self.texture_sigma
         if (not isinstance(sigma, (int, float, np.floating)) or isinstance(sigma, bool)
                 or not math.isfinite(sigma) or sigma <= 0):
-            raise ValueError(f"texture_sigma must be a positive finite number, not {sigma!r}")
+            raise UserError(f"texture_sigma must be a positive finite number, not {sigma!r}")
 
     @classmethod
     def for_rig(cls, rig: StereoRig, nearest_m: float = NEAREST_DEPTH_M, **overrides) -> "StereoSettings":
@@ -233,7 +234,7 @@ class StereoSettings:
         if not isinstance(rig, StereoRig):
             raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")
         if not (isinstance(nearest_m, (int, float)) and math.isfinite(nearest_m) and nearest_m > 0):
-            raise ValueError(f"nearest_m must be a positive number of metres, not {nearest_m!r}")
+            raise UserError(f"nearest_m must be a positive number of metres, not {nearest_m!r}")
         reach = _round_up_16(search_range(rig, nearest_m))
         default_reach = _round_up_16(search_range(rig, NEAREST_DEPTH_M))
         full_size = default_reach if reach > default_reach else 0
@@ -278,7 +279,7 @@ class StereoSettings:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
-            raise ValueError(f"unknown StereoSettings keys: {unknown}")
+            raise UserError(f"unknown StereoSettings keys: {unknown}")
         return cls(**{**_BEFORE_RECORDED, **d})
 
 
@@ -296,6 +297,6 @@ def search_range(rig: StereoRig, min_depth: float) -> int:
         raise ValueError(f"min_depth must be a positive number of metres, not {min_depth!r}")
     needed = math.floor(rig.disparity_focal * rig.baseline / min_depth) + 1
     if needed > _MAX_SEARCH_RANGE:
-        raise ValueError(f"min_depth {min_depth} m needs a search range of {needed} px, more than "
+        raise UserError(f"min_depth {min_depth} m needs a search range of {needed} px, more than "
                          f"{_MAX_SEARCH_RANGE}")
     return int(needed)

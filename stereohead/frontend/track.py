@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stereohead.errors import UserError
 from stereohead.rig import StereoRig
 
 __all__ = ["TrackSettings", "head_window"]
@@ -55,15 +56,15 @@ class TrackSettings:
 
     def __post_init__(self) -> None:
         if not (self.margin >= 0):
-            raise ValueError(f"margin must be >= 0, not {self.margin!r}")
+            raise UserError(f"margin must be >= 0, not {self.margin!r}")
         if not (0 < self.disparity_share < 1):
-            raise ValueError(f"disparity_share must lie in (0, 1), not {self.disparity_share!r}")
+            raise UserError(f"disparity_share must lie in (0, 1), not {self.disparity_share!r}")
         if not (self.disparity_pad_px >= 0):
-            raise ValueError(f"disparity_pad_px must be >= 0, not {self.disparity_pad_px!r}")
+            raise UserError(f"disparity_pad_px must be >= 0, not {self.disparity_pad_px!r}")
         if not (isinstance(self.head_pixels, (int, np.integer)) and self.head_pixels >= 8):
-            raise ValueError(f"head_pixels must be an int >= 8, not {self.head_pixels!r}")
+            raise UserError(f"head_pixels must be an int >= 8, not {self.head_pixels!r}")
         if not (isinstance(self.redetect_every, (int, np.integer)) and self.redetect_every >= 1):
-            raise ValueError(f"redetect_every must be an int >= 1, not {self.redetect_every!r}")
+            raise UserError(f"redetect_every must be an int >= 1, not {self.redetect_every!r}")
 
 
 def head_window(box: np.ndarray, depth: float, rig: StereoRig, settings: TrackSettings,

@@ -34,6 +34,7 @@ from typing import Callable, Iterator, Sequence
 import cv2
 import numpy as np
 
+from stereohead.errors import InputNotFoundError, UserError
 from stereohead.live.sources import Frame, FrameSource
 from stereohead.rig import StereoRig
 
@@ -48,7 +49,7 @@ def parse_devices(spec: str) -> list[int | str]:
     """``"0,1"`` -> ``[0, 1]``; entries that are not numbers (``/dev/video2``, a URL, a file) stay strings."""
     parts = [p.strip() for p in str(spec).split(",")]
     if not parts or any(not p for p in parts) or len(parts) > 2:
-        raise ValueError(f"--camera {spec!r}: give one device (with --side-by-side) or two, e.g. 0,1")
+        raise UserError(f"--camera {spec!r}: give one device (with --side-by-side) or two, e.g. 0,1")
     return [int(p) if p.isdigit() else p for p in parts]
 
 
@@ -64,19 +65,19 @@ def live_rig(rig_path: str | os.PathLike | None, rectified: bool):
     from stereohead.runtime.estimator import as_rig
 
     if rig_path is None:
-        raise ValueError("camera and video input needs --rig RIG: a rig file from `stereohead calibrate` or "
+        raise UserError("camera and video input needs --rig RIG: a rig file from `stereohead calibrate` or "
                          "`stereohead rig convert` (with --rectified also a dataset folder whose rig to use)")
     path = Path(rig_path)
     if path.is_dir():
         if not rectified:
-            raise ValueError(f"--rig {path} is a dataset folder, whose rig describes rectified renders: add "
+            raise UserError(f"--rig {path} is a dataset folder, whose rig describes rectified renders: add "
                              "--rectified, or give a rig file with a calibration")
         return as_rig(path), None
     rig, calibration = load_rig(path), load_calibration(path)
     if rectified:
         return rig, None
     if calibration is None:
-        raise ValueError(f"rig file {path} holds no raw calibration, so it cannot rectify the frames: pass "
+        raise UserError(f"rig file {path} holds no raw calibration, so it cannot rectify the frames: pass "
                          "--rectified if they come rectified (renders, on-board rectification), or calibrate "
                          "with `stereohead calibrate`")
     return rig, calibration
@@ -85,10 +86,10 @@ def live_rig(rig_path: str | os.PathLike | None, rectified: bool):
 def _open_video(path: str | os.PathLike) -> cv2.VideoCapture:
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"no video file {path}")
+        raise InputNotFoundError(f"no video file {path}")
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
-        raise ValueError(f"cannot read the video {path}: not a format OpenCV reads here, or truncated/corrupt")
+        raise UserError(f"cannot read the video {path}: not a format OpenCV reads here, or truncated/corrupt")
     return cap
 
 
@@ -96,7 +97,7 @@ def _open_camera(device: int | str, size: tuple[int, int] | None,
                  opener: Callable = cv2.VideoCapture):
     cap = opener(device)
     if not cap.isOpened():
-        raise ValueError(f"cannot open camera {device!r} (not connected, in use, or no permission)")
+        raise UserError(f"cannot open camera {device!r} (not connected, in use, or no permission)")
     if size is not None and hasattr(cap, "set"):
         # ask for the rig's size; what the camera really delivers is checked per frame
         cap.set(cv2.CAP_PROP_FRAME_WIDTH, size[0])
@@ -170,7 +171,7 @@ class _Newest(_ReaderThread):
         """The newest item (waits for one); None at the end; raises the reader's error."""
         with self._cond:
             if not self._cond.wait_for(lambda: self._item is not None or self._end is not False, self._timeout):
-                raise ValueError(f"{self._what} delivered no frame for {self._timeout:g} s (disconnected?)")
+                raise UserError(f"{self._what} delivered no frame for {self._timeout:g} s (disconnected?)")
             if self._item is not None:
                 item, self._item = self._item, None
                 return item
@@ -248,10 +249,10 @@ class CaptureFrames(FrameSource):
                  calibration=None, live: bool = False, timeout_s: float = CAMERA_TIMEOUT_S, read_ahead: bool = True):
         captures, names = list(captures), list(names)
         if len(captures) != (1 if side_by_side else 2) or len(names) != len(captures):
-            raise ValueError("give one capture for side-by-side frames and two (left, right) otherwise")
+            raise UserError("give one capture for side-by-side frames and two (left, right) otherwise")
         for cap, name in zip(captures, names):
             if not cap.isOpened():
-                raise ValueError(f"{name} is not open")
+                raise UserError(f"{name} is not open")
         self.captures, self.names, self.rig = captures, names, rig
         self.side_by_side, self.calibration, self.live, self.timeout_s = side_by_side, calibration, live, timeout_s
         self.read_ahead = read_ahead and not live
@@ -291,16 +292,16 @@ class CaptureFrames(FrameSource):
         if not all(ok):
             if self.live:
                 gone = [name for name, good in zip(self.names, ok) if not good]
-                raise ValueError(f"{' and '.join(gone)} stopped delivering frames after {n} frame(s) "
+                raise UserError(f"{' and '.join(gone)} stopped delivering frames after {n} frame(s) "
                                  "(disconnected?)")
             if any(ok):
                 ended = [name for name, good in zip(self.names, ok) if not good]
                 going = [name for name, good in zip(self.names, ok) if good]
-                raise ValueError(f"{', '.join(ended)} ended after {n} frame(s) but {', '.join(going)} goes on: "
+                raise UserError(f"{', '.join(ended)} ended after {n} frame(s) but {', '.join(going)} goes on: "
                                  "the two videos must hold the same frames")
             for name, count in zip(self.names, self._counts):
                 if count is not None and n < count:
-                    raise ValueError(f"{name} ended after {n} of its {count} frames: the file is truncated "
+                    raise UserError(f"{name} ended after {n} of its {count} frames: the file is truncated "
                                      "or corrupt")
             return None
         self.read_frames += 1
@@ -317,7 +318,7 @@ class CaptureFrames(FrameSource):
             what = "the rig's calibration" if self.calibration is not None else "the rig"
             got = f"{image.shape[1]}x{image.shape[0]}" if image.ndim >= 2 else f"shape {image.shape}"
             need = f"{factor * w}x{h}" + (f" (two {w}x{h} images side by side)" if factor == 2 else "")
-            raise ValueError(f"{name} frame {n} is {got}, but {what} needs {need}")
+            raise UserError(f"{name} frame {n} is {got}, but {what} needs {need}")
 
     def _split(self, image: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         self._check_size(image, self.names[0], n, factor=2)
@@ -387,7 +388,7 @@ def camera_frames(devices: Sequence[int | str], rig: StereoRig, *, side_by_side:
     """
     devices = list(devices)
     if side_by_side != (len(devices) == 1):
-        raise ValueError("--camera takes two devices (e.g. 0,1), or one with --side-by-side")
+        raise UserError("--camera takes two devices (e.g. 0,1), or one with --side-by-side")
     w, h = calibration.image_size if calibration is not None else (rig.width, rig.height)
     size = (2 * w, h) if side_by_side else (w, h)
     captures = []

@@ -22,6 +22,7 @@ from pathlib import Path
 import cv2
 from tqdm.auto import tqdm
 
+from stereohead.errors import UserError
 from stereohead.live.draw import annotate
 from stereohead.live.sources import FrameSource
 from stereohead.runtime.estimator import CSV_COLUMNS, Estimator
@@ -116,7 +117,7 @@ class AnnotatedVideo:
     def __init__(self, path: str | os.PathLike, fps: float = 25.0):
         self.path, self.fps = Path(path), float(fps)
         if self.path.suffix.lower() not in (".mp4", ".avi", ".mov"):
-            raise ValueError(f"--video {self.path}: give an .mp4 (or .avi, .mov) file name")
+            raise UserError(f"--video {self.path}: give an .mp4 (or .avi, .mov) file name")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._writer = None
         self.frames = 0
@@ -127,7 +128,7 @@ class AnnotatedVideo:
             h, w = image_bgr.shape[:2]
             self._writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (w, h))
             if not self._writer.isOpened():
-                raise ValueError(f"cannot write the video {self.path} (OpenCV has no mp4v encoder here)")
+                raise UserError(f"cannot write the video {self.path} (OpenCV has no mp4v encoder here)")
         self._writer.write(image_bgr)
         self.frames += 1
 
@@ -178,8 +179,8 @@ def run_estimator(estimator: Estimator, source: FrameSource, out: str | os.PathL
                 sequence = frame.sequence
             try:
                 result = estimator.process(frame.left, frame.right)
-            except ValueError as exc:
-                raise ValueError(f"frame {frame.index} ({frame.name}): {exc}") from None
+            except UserError as exc:  # a frame the rig does not fit: named, and the run ends as a fault
+                raise UserError(f"frame {frame.index} ({frame.name}): {exc}") from None
             stamp = frame.timestamp if frame.timestamp is not None else frame.index / fps
             writer.write(frame.index, result, stamp)
             if movie is not None:
@@ -205,7 +206,7 @@ def run_estimator(estimator: Estimator, source: FrameSource, out: str | os.PathL
         stats["interrupted"] = True
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
-    except ValueError as exc:
+    except UserError as exc:  # a source that fails (a camera gone, a truncated file): the rows so far stay
         stats["error"] = str(exc)
     finally:
         bar.close()

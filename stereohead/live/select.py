@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from stereohead.errors import UserError
 from stereohead.rig import StereoRig
 
 __all__ = ["InputChoice"]
@@ -65,13 +66,13 @@ class InputChoice:
                   "--side-by-side-video": self.side_by_side_video is not None}
         chosen = [k for k, v in inputs.items() if v]
         if len(chosen) != 1:
-            raise ValueError("give one input: a dataset folder, --left GLOB --right GLOB --rig RIG, --camera "
+            raise UserError("give one input: a dataset folder, --left GLOB --right GLOB --rig RIG, --camera "
                              "DEV[,DEV], --video-pair L R or --side-by-side-video V"
                              + (f" (got {' and '.join(chosen)})" if chosen else ""))
         if self.side_by_side and self.camera is None:
-            raise ValueError("--side-by-side goes with --camera (for a file use --side-by-side-video)")
+            raise UserError("--side-by-side goes with --camera (for a file use --side-by-side-video)")
         if self.dataset is None and not self.live and (self.left is None or self.right is None or self.rig is None):
-            raise ValueError("image pairs need all three of --left GLOB, --right GLOB and --rig RIG")
+            raise UserError("image pairs need all three of --left GLOB, --right GLOB and --rig RIG")
 
     def open_files(self):
         """``(FrameSource, StereoRig)`` of a dataset or image files: the source, opened once, and its rig.
@@ -81,7 +82,7 @@ class InputChoice:
         from stereohead.runtime.estimator import as_rig
 
         if self.live:
-            raise ValueError("cameras and videos open with live_rig() and open_live()")
+            raise UserError("cameras and videos open with live_rig() and open_live()")
         if self.dataset is not None:
             from stereohead.live.sources import DatasetFrames
 
@@ -112,4 +113,4 @@ class InputChoice:
             return video_pair_frames(*self.video_pair, rig, calibration=calibration)
         if self.side_by_side_video is not None:
             return side_by_side_video_frames(self.side_by_side_video, rig, calibration=calibration)
-        raise ValueError("a dataset or image files open with open_files()")
+        raise UserError("a dataset or image files open with open_files()")

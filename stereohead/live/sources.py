@@ -15,6 +15,7 @@ from typing import Iterator
 import cv2
 import numpy as np
 
+from stereohead.errors import InputNotFoundError, UserError
 from stereohead.rig import StereoRig
 
 __all__ = ["Frame", "FrameSource", "DatasetFrames", "ImagePairFrames", "read_image"]
@@ -85,7 +86,7 @@ class DatasetFrames(FrameSource):
 
         path = Path(path)
         if not path.exists():
-            raise FileNotFoundError(f"no dataset folder {path}")
+            raise InputNotFoundError(f"no dataset folder {path}")
         self.path = path
         self.dataset = open_dataset(path)
         self.dataset.require_full_frames("the estimator")
@@ -104,14 +105,14 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
     """An image file as RGB uint8; ValueError naming the file when it cannot be read."""
     image = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if image is None:
-        raise ValueError(f"{path} is not a readable image")
+        raise UserError(f"{path} is not a readable image")
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
 def _expand(pattern: str, side: str) -> list[str]:
     files = sorted(globlib.glob(os.path.expanduser(pattern)))
     if not files:
-        raise FileNotFoundError(f"--{side} {pattern!r} matches no file")
+        raise InputNotFoundError(f"--{side} {pattern!r} matches no file")
     return files
 
 
@@ -129,7 +130,7 @@ class ImagePairFrames(FrameSource):
     def __init__(self, left_glob: str, right_glob: str, rig: StereoRig | None = None):
         self.left_files, self.right_files = _expand(left_glob, "left"), _expand(right_glob, "right")
         if len(self.left_files) != len(self.right_files):
-            raise ValueError(f"{len(self.left_files)} left images but {len(self.right_files)} right images "
+            raise UserError(f"{len(self.left_files)} left images but {len(self.right_files)} right images "
                              f"({left_glob!r}, {right_glob!r}); every left image needs its right one")
         self.rig = rig
 
@@ -140,6 +141,6 @@ class ImagePairFrames(FrameSource):
         for i, (lf, rf) in enumerate(zip(self.left_files, self.right_files)):
             left, right = read_image(lf), read_image(rf)
             if left.shape != right.shape:
-                raise ValueError(f"pair {i}: {Path(lf).name} is {left.shape[1]}x{left.shape[0]} but "
+                raise UserError(f"pair {i}: {Path(lf).name} is {left.shape[1]}x{left.shape[0]} but "
                                  f"{Path(rf).name} is {right.shape[1]}x{right.shape[0]}")
             yield Frame(i, left, right, None, f"{Path(lf).name} / {Path(rf).name}")

@@ -23,6 +23,7 @@ import os
 import cv2
 import numpy as np
 
+from stereohead.errors import UserError
 from stereohead.live.draw import pose_axes_2d
 from stereohead.rig import StereoRig
 
@@ -37,7 +38,7 @@ def import_rerun():
     try:
         import rerun
     except ModuleNotFoundError:
-        raise ValueError("--view rerun needs the Rerun SDK: pip install 'stereohead[view]' "
+        raise UserError("--view rerun needs the Rerun SDK: pip install 'stereohead[view]' "
                          "(or pip install rerun-sdk)") from None
     return rerun
 
@@ -45,7 +46,7 @@ def import_rerun():
 def _jpeg(image_rgb: np.ndarray, quality: int) -> bytes:
     ok, data = cv2.imencode(".jpg", cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
     if not ok:
-        raise ValueError("could not encode a frame for the live view")
+        raise UserError("could not encode a frame for the live view")
     return data.tobytes()
 
 
@@ -105,7 +106,7 @@ class RerunView:
         layout = _blueprint()
         if save is not None:
             if not str(save).endswith(".rrd"):
-                raise ValueError(f"--view-save {save}: give a .rrd file name")
+                raise UserError(f"--view-save {save}: give a .rrd file name")
             os.makedirs(os.path.dirname(os.path.abspath(save)), exist_ok=True)
             self.rec.save(str(save), default_blueprint=layout)
         elif spawn:

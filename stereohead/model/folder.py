@@ -23,6 +23,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from stereohead.errors import InputNotFoundError, UserError
+
 __all__ = ["FORMAT", "FORMAT_VERSION", "NETWORKS", "CNN_WIDTHS", "MAX_SHIFT", "check_shift", "ModelFormatError",
            "read_json", "METADATA_NAME", "WEIGHTS_NAME", "CURVE_NAME", "VALIDATION_NAME", "read_metadata"]
 
@@ -40,14 +42,14 @@ CNN_WIDTHS = (32, 64, 128)
 MAX_SHIFT = 8
 
 
-class ModelFormatError(ValueError):
+class ModelFormatError(UserError):
     """A model folder is corrupt, incomplete or of an unknown format."""
 
 
 def check_shift(value, name: str) -> int:
     """``value`` as a move in whole pattern pixels in [0, MAX_SHIFT]; ValueError naming ``name`` otherwise."""
     if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_SHIFT:
-        raise ValueError(f"{name} must be a whole number of pattern pixels in [0, {MAX_SHIFT}], got {value!r}")
+        raise UserError(f"{name} must be a whole number of pattern pixels in [0, {MAX_SHIFT}], got {value!r}")
     return value
 
 
@@ -71,10 +73,10 @@ def read_metadata(folder: str | Path) -> dict:
     """
     folder = Path(folder)
     if not folder.is_dir():
-        raise FileNotFoundError(f"no model folder {folder}")
+        raise InputNotFoundError(f"no model folder {folder}")
     path = folder / METADATA_NAME
     if not path.is_file():
-        raise FileNotFoundError(f"{folder} holds no {METADATA_NAME}: not a stereohead model folder")
+        raise InputNotFoundError(f"{folder} holds no {METADATA_NAME}: not a stereohead model folder")
     metadata = read_json(path, ModelFormatError, ": corrupt model folder")
     if not isinstance(metadata, dict) or metadata.get("format") != FORMAT:
         raise ModelFormatError(f"{path} is not a {FORMAT!r} file (format {metadata.get('format')!r})"

@@ -20,6 +20,7 @@ import torch
 from safetensors.torch import load_file
 
 from stereohead.data.files import sha256_file
+from stereohead.errors import InputNotFoundError
 from stereohead.frontend.pattern import PATTERN_HEIGHT, PATTERN_WIDTH, check_kind
 from stereohead.model.folder import MAX_SHIFT, METADATA_NAME, ModelFormatError, check_shift, read_metadata
 from stereohead.model.networks import (
@@ -263,7 +264,7 @@ def load_model(model_dir: str | os.PathLike) -> PoseModel:
         raise ModelFormatError(f"{folder / METADATA_NAME}: the weights section needs a file name and its sha256")
     weights = folder / recorded["file"]
     if not weights.is_file():
-        raise FileNotFoundError(f"{folder}: weights file {weights.name} is missing")
+        raise InputNotFoundError(f"{folder}: weights file {weights.name} is missing")
     if sha256_file(weights) != recorded["sha256"]:
         raise ModelFormatError(f"{weights} does not match the SHA-256 recorded in {METADATA_NAME}: "
                                "the file is corrupt or was replaced")

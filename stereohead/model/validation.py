@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from stereohead.errors import UserError
 from stereohead.model.folder import VALIDATION_NAME, read_json, read_metadata
 from stereohead.rig import StereoRig
 
@@ -26,7 +27,7 @@ VALIDATION_FORMAT = "stereohead-validation"
 VALIDATION_VERSION = 1
 
 
-class NotValidatedError(ValueError):
+class NotValidatedError(UserError):
     """A model without a passing validation record for its weights."""
 
 

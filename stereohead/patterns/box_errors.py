@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from stereohead.errors import InputNotFoundError, UserError
+
 __all__ = ["BoxErrors", "box_error", "jittered_box", "load_box_errors", "DEFAULT_BOX_ERRORS"]
 
 #: The errors of the default detector measured on full-frame renders of training people, shipped
@@ -103,12 +105,12 @@ def load_box_errors(path: str | os.PathLike | None = None) -> BoxErrors:
     """Box errors from a file written by :meth:`BoxErrors.save` (default: :data:`DEFAULT_BOX_ERRORS`)."""
     path = Path(path) if path is not None else DEFAULT_BOX_ERRORS
     if not path.is_file():
-        raise FileNotFoundError(f"box error file {path} does not exist (stereohead patterns --measure-box-errors "
+        raise InputNotFoundError(f"box error file {path} does not exist (stereohead patterns --measure-box-errors "
                                 "writes one)")
     try:
         return BoxErrors.from_dict(json.loads(path.read_text()))
     except (ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f"{path} is not a box error file: {exc}") from exc
+        raise UserError(f"{path} is not a box error file: {exc}") from exc
 
 
 def box_error(box, truth) -> np.ndarray:

@@ -31,6 +31,7 @@ import numpy as np
 from stereohead.data import storage
 from stereohead.data.patterns import CROPS, LABELS, PatternWriter, pattern_layout, write_pattern_shard
 from stereohead.data.renders import open_dataset, window_pixels
+from stereohead.errors import UserError
 from stereohead.frontend.pattern import CHANNELS, DEFAULT_ANCHOR, PATTERN_HEIGHT, PATTERN_WIDTH
 from stereohead.frontend.stereo import nearest_depth
 from stereohead.scenes.scenario import distance_band
@@ -204,11 +205,11 @@ def _check_windows(src, crop: str, stereo) -> None:
     if not src.windowed:
         return
     if crop == "detector":
-        raise ValueError(f"{src.path} holds head windows, and the detector needs full frames; use --crop jitter "
+        raise UserError(f"{src.path} holds head windows, and the detector needs full frames; use --crop jitter "
                          "(ground-truth boxes with the detector's measured box error) or --crop truth")
     search_px = int(src.manifest["window"]["search_px"])
     if stereo.num_disparities > search_px:
-        raise ValueError(f"{src.path}'s windows hold a search range of {search_px} px beside the head; "
+        raise UserError(f"{src.path}'s windows hold a search range of {search_px} px beside the head; "
                          f"the matcher's {stereo.num_disparities} px do not fit: lower --max-disparity or "
                          "render windows for a nearer band")
 
@@ -217,11 +218,11 @@ def _check_build_arguments(crop: str, detector: str, workers: int) -> None:
     from stereohead.frontend.detect import DETECTORS
 
     if crop not in CROPS:
-        raise ValueError(f"unknown crop {crop!r}; choose one of {', '.join(CROPS)}")
+        raise UserError(f"unknown crop {crop!r}; choose one of {', '.join(CROPS)}")
     if crop == "detector" and detector not in DETECTORS:
-        raise ValueError(f"unknown head detection method {detector!r}; choose one of {', '.join(DETECTORS)}")
+        raise UserError(f"unknown head detection method {detector!r}; choose one of {', '.join(DETECTORS)}")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+        raise UserError(f"workers must be a positive integer, got {workers!r}")
 
 
 def _quietly_open(source: str | os.PathLike):
@@ -304,16 +305,16 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
 
     _check_build_arguments(crop, detector, workers)
     if not (stereo is None or isinstance(stereo, (StereoSettings, dict))):
-        raise ValueError(f"stereo must be a StereoSettings or a dict of its fields, got {type(stereo).__name__}")
+        raise UserError(f"stereo must be a StereoSettings or a dict of its fields, got {type(stereo).__name__}")
     src = _open_source(source)
     if not isinstance(stereo, StereoSettings):
         stereo = StereoSettings.for_rig(src.rig, nearest_depth(source_distance_band(src)), **(stereo or {}))
     out = Path(out)
     if out.resolve() == src.path.resolve():
-        raise ValueError(f"the pattern folder {out} is the source dataset itself; choose another --out")
+        raise UserError(f"the pattern folder {out} is the source dataset itself; choose another --out")
     _check_windows(src, crop, stereo)
     if depth not in DEPTHS:
-        raise ValueError(f"unknown depth source {depth!r}; choose one of {', '.join(DEPTHS)}")
+        raise UserError(f"unknown depth source {depth!r}; choose one of {', '.join(DEPTHS)}")
     settings = {"crop": crop, "detector": detector if crop == "detector" else None, "stereo": stereo.to_dict(),
                 "pattern": pattern_layout(anchor)}
     if depth != "stereo":  # absent for stereo: the settings of sets made before the choice
@@ -324,7 +325,7 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
         errors = box_errors if isinstance(box_errors, BoxErrors) else load_box_errors(box_errors)
         settings["box_errors"] = errors.to_dict()
     elif box_errors is not None:
-        raise ValueError("box errors are for --crop jitter")
+        raise UserError("box errors are for --crop jitter")
     source_shards = {k: rec["sha256"] for k, rec in enumerate(src.shard_records)}
     writer = PatternWriter(out, settings, src.rig, n=len(src), shard_size=int(src.manifest["shard_size"]),
                            source=source_entry(src), source_shards=source_shards)
@@ -413,5 +414,5 @@ def measure_box_errors(datasets, detector: str = "disparity", progress: bool = T
                 if np.all(np.abs(error[:2]) <= FALSE_CENTRE) and np.all(np.abs(error[2:]) <= FALSE_LOG_SIZE):
                     errors.append(error)
     if not errors:
-        raise ValueError("the detector found no head in these datasets; there is no box error to measure")
+        raise UserError("the detector found no head in these datasets; there is no box error to measure")
     return BoxErrors(np.array(errors), len(errors), heads, detector, sources)

@@ -30,6 +30,7 @@ from typing import Callable
 import numpy as np
 
 from stereohead.data.files import MANIFEST_NAME
+from stereohead.errors import InputNotFoundError, UserError
 from stereohead.frontend.cog import COG_CONFIDENCE, cog_yaw
 from stereohead.frontend.detect import DEFAULT_DETECTOR, DETECTORS
 from stereohead.frontend.pattern import DEFAULT_ANCHOR
@@ -132,13 +133,13 @@ def as_rig(source) -> StereoRig:
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
         if not path.exists():
-            raise FileNotFoundError(f"no rig file or dataset folder {path}")
+            raise InputNotFoundError(f"no rig file or dataset folder {path}")
         if path.is_dir():
             return _dataset_rig(path)
         from stereohead.camera.rigfile import load_rig
 
         return load_rig(path)
-    raise ValueError(f"cannot take a stereo rig from {type(source).__name__}; give a StereoRig, a dataset, "
+    raise UserError(f"cannot take a stereo rig from {type(source).__name__}; give a StereoRig, a dataset, "
                      "a dataset folder or a rig file")
 
 
@@ -148,9 +149,9 @@ def _dataset_rig(folder: Path) -> StereoRig:
     try:
         return StereoRig.from_dict(json.loads(manifest.read_text())["rig"])
     except FileNotFoundError:
-        raise FileNotFoundError(f"{folder} holds no {MANIFEST_NAME}: not a dataset folder") from None
+        raise InputNotFoundError(f"{folder} holds no {MANIFEST_NAME}: not a dataset folder") from None
     except (ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f"{manifest} records no usable rig ({exc})") from None
+        raise UserError(f"{manifest} records no usable rig ({exc})") from None
 
 
 def _data_settings(training: dict) -> list:
@@ -236,11 +237,11 @@ class Estimator:
                  threads: int = 1, distance: tuple[float, float] | None = None,
                  track: bool | TrackSettings | None = None, report: Callable[[str], None] | None = None):
         if method not in METHODS:
-            raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+            raise UserError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
         if backend not in BACKENDS:
-            raise ValueError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+            raise UserError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
         if method == "network" and model is None:
-            raise ValueError("method 'network' needs a model (or use method 'cog')")
+            raise UserError("method 'network' needs a model (or use method 'cog')")
         self.rig = as_rig(rig)
         self.method, self.model = method, model if method == "network" else None
         anchor = DEFAULT_ANCHOR
@@ -296,7 +297,7 @@ class Estimator:
                 return "onnx"
             except ModuleNotFoundError:
                 if backend == "onnx":
-                    raise ValueError("backend 'onnx' needs onnxruntime (pip install onnxruntime)") from None
+                    raise UserError("backend 'onnx' needs onnxruntime (pip install onnxruntime)") from None
         import torch
 
         model = self.model
@@ -364,7 +365,7 @@ def resolve_model_dir(model_dir: str | os.PathLike | None) -> Path:
     """``model_dir``, or the recommended model when None; FileNotFoundError when it is missing."""
     if model_dir is None:
         if not (RECOMMENDED_MODEL / "model.json").is_file():
-            raise FileNotFoundError(f"this install has no recommended model ({RECOMMENDED_MODEL}); "
+            raise InputNotFoundError(f"this install has no recommended model ({RECOMMENDED_MODEL}); "
                                     "name one with --model")
         return RECOMMENDED_MODEL
     return Path(model_dir)

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from stereohead.errors import UserError
+
 __all__ = ["PoseFilter", "FilterSettings", "FilterOutput"]
 
 
@@ -61,16 +63,16 @@ class FilterSettings:
             values = np.atleast_1d(np.asarray(value, dtype=np.float64)) if not isinstance(value, str) else None
             if values is None or values.ndim != 1 or len(values) not in (1, 3) \
                     or not (np.all(np.isfinite(values)) and np.all(values > 0)):
-                raise ValueError(f"filter {name} must be a positive number or three (pan, tilt, roll), "
+                raise UserError(f"filter {name} must be a positive number or three (pan, tilt, roll), "
                                  f"got {value!r}")
             if len(values) == 3:
                 object.__setattr__(self, name, tuple(float(v) for v in values))
         for name in ("fps", "initial_velocity"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"filter {name} must be a positive number, got {value!r}")
+                raise UserError(f"filter {name} must be a positive number, got {value!r}")
         if isinstance(self.max_predicted, bool) or not isinstance(self.max_predicted, int) or self.max_predicted < 0:
-            raise ValueError(f"filter max_predicted must be a whole number >= 0, got {self.max_predicted!r}")
+            raise UserError(f"filter max_predicted must be a whole number >= 0, got {self.max_predicted!r}")
 
     def per_angle(self, name: str, n: int) -> np.ndarray:
         """``acceleration`` or ``measurement`` for each of ``n`` filtered angles (pan first)."""

@@ -26,6 +26,7 @@ ground-truth ``head_box`` of :mod:`stereohead.data.renders`.
 
 from __future__ import annotations
 
+from stereohead.errors import UserError
 from stereohead.frontend.detect.base import HeadDetection, HeadSizeModel, box_iou
 from stereohead.frontend.detect.disparity import DisparityHeadDetector, HeadCandidate
 from stereohead.frontend.detect.skin import (
@@ -54,5 +55,5 @@ def make_detector(name: str, rig: StereoRig, **options):
     try:
         cls = DETECTORS[name]
     except (KeyError, TypeError):
-        raise ValueError(f"unknown head detection method {name!r}; choose one of {', '.join(DETECTORS)}") from None
+        raise UserError(f"unknown head detection method {name!r}; choose one of {', '.join(DETECTORS)}") from None
     return cls(rig, **options)
