@@ -20,6 +20,7 @@ from typing import Sequence
 import numpy as np
 
 from stereohead.data import storage
+from stereohead.data.files import relative_names
 from stereohead.errors import InputNotFoundError, UserError
 from stereohead.eval.frames import GROUPS, FrameRecords, run_estimator_on, summarize_frames
 from stereohead.model.folder import VALIDATION_NAME, read_metadata
@@ -272,11 +273,12 @@ def validate_model(model_dir: str | os.PathLike | None, datasets: Sequence[str |
     if not failures and write_record:
         record = {"format": VALIDATION_FORMAT, "version": VALIDATION_VERSION, "passed": True,
                   "model_weights_sha256": metadata["weights"]["sha256"], "method": method,
-                  "datasets": [{"path": str(Path(ds.path).resolve()), "n": len(ds),
+                  "datasets": [{"path": name, "n": len(ds),
                                 "manifest_sha256": storage.sha256_file(Path(ds.path) / storage.MANIFEST_NAME),
                                 "scenario": ds.manifest["settings"].get("scenario"),
                                 "identities": ds.manifest["settings"].get("identities"),
-                                "rig": ds.rig.to_dict()} for ds in opened],
+                                "rig": ds.rig.to_dict()}
+                               for ds, name in zip(opened, relative_names([ds.path for ds in opened]))],
                   "thresholds": asdict(thresholds),
                   "results": {k: v for k, v in metrics.items() if not isinstance(v, dict)},
                   "sequences": metrics.get("sequences"), "speed": metrics["speed"],

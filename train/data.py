@@ -8,6 +8,7 @@ from typing import Sequence
 import numpy as np
 
 from stereohead.data import storage
+from stereohead.data.files import relative_names
 from stereohead.data.patterns import open_patterns
 from stereohead.errors import UserError
 
@@ -47,7 +48,7 @@ def load_pattern_sets(paths: Sequence[str | os.PathLike], kind: str,
         ds = open_patterns(path, kind=kind)
         a = ds.arrays(detected_only=True)
         parts.append({k: a[k] for k in fields})
-        sources.append({"path": str(ds.path.resolve()),
+        sources.append({"path": None,  # named below, relative to the folder the datasets share
                         "manifest_sha256": storage.sha256_file(ds.path / storage.MANIFEST_NAME),
                         "n": len(ds), "n_used": int(len(a["patterns"])),
                         # crop, detector and stereo settings: the estimator runs the front end the model saw
@@ -57,6 +58,8 @@ def load_pattern_sets(paths: Sequence[str | os.PathLike], kind: str,
                         "rig": ds.manifest.get("rig"),
                         "distance": (ds.manifest.get("source") or {}).get("distance"),
                         "scenario": (ds.manifest.get("source") or {}).get("scenario", [])})
+    for source, name in zip(sources, relative_names(paths)):
+        source["path"] = name
     arrays = {k: np.concatenate([p[k] for p in parts]) for k in fields}
     if len(arrays["patterns"]) == 0:
         raise UserError(f"no detected patterns in {', '.join(map(str, paths))}")

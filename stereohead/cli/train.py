@@ -209,6 +209,7 @@ def _add_ensemble(sub) -> None:
 
 def _cmd_ensemble(args) -> int:
 
+    from stereohead.data.files import relative_names
     from stereohead.model.loading import load_model
     from stereohead.train.ensemble import ensemble_models
     from stereohead.train.io import check_model_dir, save_model
@@ -218,7 +219,7 @@ def _cmd_ensemble(args) -> int:
     if len(set(sources)) != len(sources):
         raise UserError("a model folder is given twice; an ensemble of copies averages nothing")
     model = ensemble_models([load_model(d) for d in args.model_dirs], mirror_average=_mirror_average(args),
-                            shift_average=args.shift_average, sources=sources)
+                            shift_average=args.shift_average, sources=relative_names(sources))
     out = save_model(model, args.out, overwrite=args.overwrite)
     print(f"{out}: {model!r}")
     return 0

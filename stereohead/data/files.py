@@ -1,4 +1,4 @@
-"""Plain file handling of the dataset and model folders: atomic writes, fsync, checksums, folder locks.
+"""Plain file handling of the dataset and model folders: atomic writes, fsync, checksums, folder locks, names.
 
 Apart from :mod:`stereohead.data.storage` so that a module which only writes a file
 safely or checks a checksum (the estimator, the rig files, the model loader) does
@@ -21,10 +21,43 @@ try:  # POSIX advisory locks; without them (Windows) the single-writer check is 
 except ImportError:  # pragma: no cover
     fcntl = None  # type: ignore[assignment]
 
-__all__ = ["MANIFEST_NAME", "fsync_dir", "atomic_write", "sha256_file", "is_temp_artefact", "lock_folder"]
+__all__ = ["MANIFEST_NAME", "fsync_dir", "atomic_write", "sha256_file", "is_temp_artefact", "lock_folder",
+           "relative_names"]
 
 #: The manifest file of a dataset folder.
 MANIFEST_NAME = "manifest.json"
+
+
+def relative_names(paths: list[str | os.PathLike]) -> list[str]:
+    """The names of folders a record names, relative to the deepest folder that holds them all.
+
+    A model folder or a validation record names the datasets it was made from; an
+    absolute path would record the directories of the machine that made it, which
+    mean nothing on another (and would ship with the package). What tells the
+    datasets apart is their path below the folder they share (``train-truth``,
+    ``suite/portrait-random``); the manifest checksum recorded beside each says
+    exactly which data it was.
+
+    Parameters
+    ----------
+    paths : list of str or path-like
+        The folders, relative or absolute (relative ones are taken from the current
+        directory).
+
+    Returns
+    -------
+    list of str
+        POSIX-style relative names in the order given; one folder's name is its last
+        component. Empty for no paths.
+    """
+    full = [Path(os.path.abspath(p)) for p in paths]
+    if not full:
+        return []
+    try:  # the parents' common folder, so that a single dataset (or several siblings) keeps its own name
+        root = Path(os.path.commonpath([p.parent for p in full]))
+    except ValueError:  # no common folder (Windows drives): the folders' own names
+        return [p.name for p in full]
+    return [p.relative_to(root).as_posix() for p in full]
 
 
 def fsync_dir(path: Path) -> None:

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any, Callable
 import numpy as np
 
 from stereohead.data import storage
+from stereohead.data.files import relative_names
 from stereohead.data.patterns import CROPS, LABELS, PatternWriter, pattern_layout, write_pattern_shard
 from stereohead.data.renders import open_dataset, window_pixels
 from stereohead.errors import UserError
@@ -392,12 +393,11 @@ def measure_box_errors(datasets, detector: str = "disparity", progress: bool = T
     from stereohead.frontend.pipeline import FrontEnd
     from stereohead.patterns.box_errors import FALSE_CENTRE, FALSE_LOG_SIZE, BoxErrors, box_error
 
-    errors, heads, sources = [], 0, []
+    errors, heads = [], 0
     for path in datasets:
         ds = open_dataset(path)
         ds.require_full_frames("measuring the detector's box errors")
         frontend = FrontEnd(ds.rig, detector=detector, distance=source_distance_band(ds))
-        sources.append(str(Path(path).resolve()))
         sequence = None
         for sample in tqdm(ds, desc=f"box errors {Path(path).name}", unit="pair", disable=not progress,
                            file=sys.stderr):
@@ -415,4 +415,4 @@ def measure_box_errors(datasets, detector: str = "disparity", progress: bool = T
                     errors.append(error)
     if not errors:
         raise UserError("the detector found no head in these datasets; there is no box error to measure")
-    return BoxErrors(np.array(errors), len(errors), heads, detector, sources)
+    return BoxErrors(np.array(errors), len(errors), heads, detector, relative_names(datasets))

@@ -51,6 +51,18 @@ def test_a_locked_folder_cannot_be_locked_again_until_released(tmp_path):
 
 
 def test_storage_still_offers_the_same_helpers():
-    for name in files.__all__:
+    # the helpers storage held before files.py was split from it; later helpers live in files only
+    for name in ("MANIFEST_NAME", "fsync_dir", "atomic_write", "sha256_file", "is_temp_artefact", "lock_folder"):
         assert getattr(storage, name) is getattr(files, name)
         assert name in storage.__all__
+
+
+def test_relative_names_drop_the_folders_the_datasets_share(tmp_path, monkeypatch):
+    root = tmp_path / "data"
+    assert files.relative_names([root / "train-truth", root / "train-jitter"]) == ["train-truth", "train-jitter"]
+    assert files.relative_names([root / "suite" / "a", root / "b"]) == ["suite/a", "b"]
+    assert files.relative_names([root / "one"]) == ["one"]
+    assert files.relative_names([]) == []
+    monkeypatch.chdir(tmp_path)  # a relative path is taken from the current folder
+    assert files.relative_names(["data/x", root / "y"]) == ["x", "y"]
+    assert not any(os.path.isabs(n) for n in files.relative_names([root / "a", tmp_path / "elsewhere" / "b"]))

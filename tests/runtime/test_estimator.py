@@ -279,6 +279,7 @@ def test_validate_passes_records_and_the_record_gates_camera_use(renders, model_
     record = check_validated(model)
     weights = json.loads((model / "model.json").read_text())["weights"]["sha256"]
     assert record["model_weights_sha256"] == weights and record["thresholds"]["min_detection"] == 0.0
+    assert [d["path"] for d in record["datasets"]] == [renders.name]  # its name, not the machine's path
     ds = open_dataset(renders)
     assert rig_differences(record, ds.rig) == []
     from dataclasses import replace

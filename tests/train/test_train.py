@@ -237,7 +237,7 @@ def test_cli_train_and_export(tmp_path, capsys):
     assert main(argv) == 0
     meta = json.loads((out / "model.json").read_text())
     sources = meta["training"]["data"]
-    assert [s["path"] for s in sources] == [str((tmp_path / n).resolve()) for n in "ab"]
+    assert [s["path"] for s in sources] == ["a", "b"]  # names below the folder they share, no machine path
     assert sum(s["n_used"] for s in sources) == detected == meta["training"]["n_train"] + meta["training"]["n_val"]
     assert all(len(s["manifest_sha256"]) == 64 for s in sources)
     assert meta["training"]["validation"]["identities"] == [2, 5] and meta["training"]["config"]["seed"] == 3
