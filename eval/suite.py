@@ -1,8 +1,8 @@
 """The default validation suite: rendered once, cached, of people no default training run sees.
 
 ``stereohead validate MODEL`` without ``--data`` renders these datasets into a
-cache folder (``--suite-dir``, default ``$STEREOHEAD_CACHE/validation-suite-v3``
-or ``~/.cache/stereohead/validation-suite-v3``) and reuses them afterwards: the
+cache folder (``--suite-dir``, default ``validation-suite-v3`` in stereohead's
+cache folder, :func:`stereohead.cache.cache_root`) and reuses them afterwards: the
 renders are deterministic and resumable, so an interrupted first run resumes.
 
 The suite: identities 1000-1019 (training defaults to 0:80; earlier test sets
@@ -16,6 +16,9 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+
+from stereohead.cache import CACHE_ENV, cache_root
+from stereohead.errors import UserError
 
 __all__ = ["SUITE", "SUITE_VERSION", "default_suite_dir", "render_suite"]
 
@@ -37,9 +40,12 @@ SUITE = {
 
 
 def default_suite_dir() -> Path:
-    """Where the suite is cached unless ``--suite-dir`` says otherwise."""
-    root = os.environ.get("STEREOHEAD_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "stereohead")
-    return Path(root) / f"validation-suite-v{SUITE_VERSION}"
+    """Where the suite is cached unless ``--suite-dir`` says otherwise (a UserError when caching is off)."""
+    root = cache_root()
+    if root is None:
+        raise UserError(f"{CACHE_ENV}={os.environ.get(CACHE_ENV)!r} keeps no cache, so the default suite has no "
+                        "folder: give --suite-dir FOLDER (or --data DATASET ...)")
+    return root / f"validation-suite-v{SUITE_VERSION}"
 
 
 def render_suite(folder: str | os.PathLike | None = None, *, progress: bool = True, **overrides) -> list[Path]:

@@ -8,8 +8,11 @@ numpy's random streams, scipy's rotations). Any edit of the head code gives a
 new version folder, so a stale head is never served; old folders can simply be
 deleted.
 
-Where: ``$STEREOHEAD_HEAD_CACHE`` if set (``off`` disables the cache), else
-``$XDG_CACHE_HOME/stereohead/heads``, else ``~/.cache/stereohead/heads``. A
+Where: the ``heads/`` folder of stereohead's cache (:mod:`stereohead.cache`:
+``$STEREOHEAD_CACHE``, else ``$XDG_CACHE_HOME/stereohead``, else
+``~/.cache/stereohead``; ``STEREOHEAD_CACHE=off`` disables it). The variable
+this cache had of its own, ``$STEREOHEAD_HEAD_CACHE`` (the heads' folder itself,
+or ``off``), still works when set, with a warning that it is deprecated. A
 full-detail head takes about 8 MB (its textures are float32), a test-detail
 head about 0.6 MB. Entries are written atomically (temporary file, then
 ``os.replace``), so concurrent workers and killed runs leave only whole files,
@@ -31,14 +34,14 @@ import warnings
 from functools import lru_cache
 from pathlib import Path
 
+from stereohead.cache import CACHE_ENV, OFF, cache_root
 from stereohead.heads.assemble import HeadAsset, build_head
 from stereohead.heads.identity import sample_identity
 
-__all__ = ["CACHE_ENV", "head_cache_dir", "head_model_version", "cached_head"]
+__all__ = ["head_cache_dir", "head_model_version", "cached_head"]
 
-#: Environment variable naming the cache folder (``off``, ``none`` or ``0``: no cache).
-CACHE_ENV = "STEREOHEAD_HEAD_CACHE"
-_OFF = ("off", "none", "0", "")
+#: The former variable of the heads' own folder, deprecated for :data:`~stereohead.cache.CACHE_ENV`.
+OLD_CACHE_ENV = "STEREOHEAD_HEAD_CACHE"
 #: Packages whose versions can change a built head.
 _SHAPING_PACKAGES = ("anny", "numpy", "scipy")
 #: Cache folders this process found it cannot write and has warned about (one warning each, not one per head).
@@ -66,15 +69,21 @@ def head_model_version() -> str:
 
 def head_cache_dir() -> Path | None:
     """The folder of this head-model version's cache, or None when the cache is turned off."""
-    configured = os.environ.get(CACHE_ENV)
-    if configured is not None:
-        if configured.strip().lower() in _OFF:
+    configured = os.environ.get(OLD_CACHE_ENV)
+    if configured is not None:  # set by an older set-up: it still decides, and says what replaces it
+        _warn_deprecated()
+        if configured.strip().lower() in OFF:
             return None
-        root = Path(configured).expanduser()
-    else:
-        base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-        root = Path(base) / "stereohead" / "heads"
-    return root / head_model_version()
+        return Path(configured).expanduser() / head_model_version()
+    root = cache_root()
+    return None if root is None else root / "heads" / head_model_version()
+
+
+@lru_cache(maxsize=1)
+def _warn_deprecated() -> None:
+    """Say once per process that the heads' own variable gave way to the one cache variable."""
+    warnings.warn(f"{OLD_CACHE_ENV} is deprecated: set {CACHE_ENV} to stereohead's cache folder instead (the heads "
+                  f"go in its heads/ folder; {CACHE_ENV}=off keeps no cache)", FutureWarning, stacklevel=3)
 
 
 def _entry(root: Path, identity: int, detail: str) -> Path:

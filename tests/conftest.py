@@ -14,18 +14,20 @@ def mi():
 
 @pytest.fixture(scope="session", autouse=True)
 def _head_cache_in_tmp(tmp_path_factory):
-    """Built heads are cached in a folder of this test session, never in the user's cache."""
+    """Built heads (and anything else cached) go to a folder of this test session, never to the user's cache."""
     import os
 
-    from stereohead.heads.cache import CACHE_ENV
+    from stereohead.cache import CACHE_ENV
+    from stereohead.heads.cache import OLD_CACHE_ENV
 
-    before = os.environ.get(CACHE_ENV)
-    os.environ[CACHE_ENV] = str(tmp_path_factory.mktemp("head-cache"))
+    before = {name: os.environ.pop(name, None) for name in (CACHE_ENV, OLD_CACHE_ENV)}
+    os.environ[CACHE_ENV] = str(tmp_path_factory.mktemp("cache"))
     yield
-    if before is None:
-        os.environ.pop(CACHE_ENV, None)
-    else:
-        os.environ[CACHE_ENV] = before
+    for name, value in before.items():
+        if value is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = value
 
 
 @pytest.fixture(scope="session")

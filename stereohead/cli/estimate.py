@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from stereohead.cache import CACHE_ENV
 from stereohead.errors import UserError
 
 #: ``--track``: what each choice hands the estimator (None: its default, on with the filter).
@@ -156,8 +157,8 @@ def _add_validate(sub) -> None:
     p.add_argument("--data", nargs="+", default=None,
                    help="rendered datasets (default: the default suite, rendered once into --suite-dir)")
     p.add_argument("--report", default=None, help="report folder (default MODEL/validation-report)")
-    p.add_argument("--suite-dir", default=None, help="where the default suite is cached "
-                                                    "(default $STEREOHEAD_CACHE or ~/.cache/stereohead)")
+    p.add_argument("--suite-dir", default=None, help="where the default suite is cached (default: in stereohead's "
+                                                    f"cache folder, ${CACHE_ENV}, else ~/.cache/stereohead)")
     p.add_argument("--thresholds", default=None, help="TOML file with a [thresholds] table")
     p.add_argument("--max-pan-mae", type=float, default=None, help="largest pan MAE to pass, deg (default 12)")
     p.add_argument("--max-tilt-mae", type=float, default=None, help="largest tilt MAE to pass, deg (default 8)")

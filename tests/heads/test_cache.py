@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from stereohead.cache import CACHE_ENV
 from stereohead.heads.assemble import build_head
-from stereohead.heads.cache import CACHE_ENV, cached_head, head_cache_dir, head_model_version
+from stereohead.heads.cache import OLD_CACHE_ENV, _warn_deprecated, cached_head, head_cache_dir, head_model_version
 from stereohead.heads.identity import sample_identity
 
 
@@ -28,7 +29,7 @@ def _assert_same_head(a, b):
 def test_cache_is_keyed_and_serves_identical_heads(tmp_path, monkeypatch):
     monkeypatch.setenv(CACHE_ENV, str(tmp_path))
     root = head_cache_dir()
-    assert root == tmp_path / head_model_version() and len(head_model_version()) == 16
+    assert root == tmp_path / "heads" / head_model_version() and len(head_model_version()) == 16
     built = build_head(sample_identity(3), "test")
     cold = cached_head(3, "test")
     entry = root / "test" / "00000003.pkl"
@@ -52,6 +53,30 @@ def test_cache_can_be_turned_off_and_default_is_the_user_cache(tmp_path, monkeyp
     monkeypatch.delenv(CACHE_ENV)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert head_cache_dir() == tmp_path / "xdg" / "stereohead" / "heads" / head_model_version()
+
+
+def test_the_former_head_cache_variable_still_decides_and_warns_once(tmp_path, monkeypatch):
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "new"))
+    monkeypatch.setenv(OLD_CACHE_ENV, str(tmp_path / "old"))
+    _warn_deprecated.cache_clear()
+    with pytest.warns(FutureWarning, match=f"{OLD_CACHE_ENV} is deprecated: set {CACHE_ENV}"):
+        assert head_cache_dir() == tmp_path / "old" / head_model_version()  # the heads' folder itself, as before
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a second look says nothing more
+        monkeypatch.setenv(OLD_CACHE_ENV, "off")
+        assert head_cache_dir() is None
+
+
+def test_the_suite_shares_the_cache_folder_and_needs_one(tmp_path, monkeypatch):
+    from stereohead.errors import UserError
+    from stereohead.eval.suite import SUITE_VERSION, default_suite_dir
+
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path))
+    assert default_suite_dir() == tmp_path / f"validation-suite-v{SUITE_VERSION}"
+    assert head_cache_dir().parent.parent == default_suite_dir().parent  # one variable moves both
+    monkeypatch.setenv(CACHE_ENV, "off")
+    with pytest.raises(UserError, match="give --suite-dir"):
+        default_suite_dir()
 
 
 def _hashes(path: Path) -> dict:
