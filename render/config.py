@@ -16,7 +16,7 @@ from pathlib import Path
 from stereohead.distance import check_distance
 from stereohead.errors import InputNotFoundError, UserError
 from stereohead.render.window import WINDOWS, WindowPlan
-from stereohead.rig import StereoRig
+from stereohead.rig import DEFAULT_BASELINE_M, DEFAULT_FOCAL_LENGTH_MM, DEFAULT_SENSOR_WIDTH_MM, DEFAULT_SIZE, StereoRig
 from stereohead.scenes.lighting import load_presets
 from stereohead.scenes.poses import FPS, SAMPLERS, PoseRanges
 from stereohead.scenes.scenario import SCENARIOS, distance_band
@@ -58,7 +58,7 @@ class RenderConfig:
     lighting: list[str] = field(default_factory=lambda: ["daylight", "neon", "side-lamp"])
     lux: list[float] = field(default_factory=lambda: [230.0])
     scenario: list[str] = field(default_factory=lambda: ["portrait"])
-    resolution: tuple[int, int] = (320, 240)
+    resolution: tuple[int, int] = DEFAULT_SIZE
     spp: int = 16
     max_depth: int = 2  # direct light only; the presets carry fill sources for the bounce light (see README)
     # Light samples per camera sample with Mitsuba's direct integrator (needs max_depth 2); None: the
@@ -74,10 +74,10 @@ class RenderConfig:
     pan: tuple[float, float] = (-90.0, 90.0)
     tilt: tuple[float, float] = (-40.0, 40.0)
     roll: tuple[float, float] = (-20.0, 20.0)
-    baseline: float = 0.09
+    baseline: float = DEFAULT_BASELINE_M
     rig_orientation: str = "horizontal"
-    focal_length_mm: float | None = 6.0
-    sensor_width_mm: float | None = 6.66
+    focal_length_mm: float | None = DEFAULT_FOCAL_LENGTH_MM
+    sensor_width_mm: float | None = DEFAULT_SENSOR_WIDTH_MM
     # A rig file (stereohead calibrate / rig convert): the camera's rectified geometry replaces the
     # lens, resolution, baseline and orientation settings above (see rig()).
     rig_file: str | None = None

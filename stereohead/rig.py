@@ -23,8 +23,18 @@ import numpy as np
 
 from stereohead.errors import UserError
 
-#: Videre MEGA-D-like default: 6 mm lens on a 1/2" sensor, about 58 deg horizontal field of view.
+# The default rig, in the one place its figures stand (the rig's defaults, the render settings and
+# the render command's help take them from here): a Videre MEGA-D-like pair, a 6 mm lens on the
+# 6.66 mm active width of a 1/2" sensor (1280 px of 5.2 um), about 58 deg across, 9 cm apart, at 320x240.
+#: Image size (width, height) in pixels.
+DEFAULT_SIZE = (320, 240)
+#: Lens focal length, mm.
+DEFAULT_FOCAL_LENGTH_MM = 6.0
+#: Active sensor width, mm.
+DEFAULT_SENSOR_WIDTH_MM = 6.66
+#: Horizontal field of view of :meth:`StereoRig.from_fov`, deg (the lens and sensor above give 58.06).
 DEFAULT_HFOV_DEG = 58.0
+#: Distance between the optical centres, m.
 DEFAULT_BASELINE_M = 0.09
 
 
@@ -44,8 +54,8 @@ class StereoRig:
         Direction of the baseline, see module docstring.
     """
 
-    width: int = 320
-    height: int = 240
+    width: int = DEFAULT_SIZE[0]
+    height: int = DEFAULT_SIZE[1]
     fx: float = 0.0
     fy: float = 0.0
     cx: float = 0.0
@@ -66,8 +76,8 @@ class StereoRig:
     @classmethod
     def from_fov(
         cls,
-        width: int = 320,
-        height: int = 240,
+        width: int = DEFAULT_SIZE[0],
+        height: int = DEFAULT_SIZE[1],
         hfov_deg: float = DEFAULT_HFOV_DEG,
         baseline: float = DEFAULT_BASELINE_M,
         orientation: str = "horizontal",
@@ -81,10 +91,10 @@ class StereoRig:
     @classmethod
     def from_lens(
         cls,
-        width: int = 320,
-        height: int = 240,
-        focal_length_mm: float = 6.0,
-        sensor_width_mm: float = 6.66,
+        width: int = DEFAULT_SIZE[0],
+        height: int = DEFAULT_SIZE[1],
+        focal_length_mm: float = DEFAULT_FOCAL_LENGTH_MM,
+        sensor_width_mm: float = DEFAULT_SENSOR_WIDTH_MM,
         baseline: float = DEFAULT_BASELINE_M,
         orientation: str = "horizontal",
     ) -> "StereoRig":

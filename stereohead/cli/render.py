@@ -6,9 +6,10 @@ import os
 import time
 
 from stereohead.errors import UserError
+from stereohead.rig import DEFAULT_BASELINE_M, DEFAULT_FOCAL_LENGTH_MM, DEFAULT_SENSOR_WIDTH_MM, DEFAULT_SIZE
 
 RENDER_FLAGS = {
-    # flag: (config field, help)
+    # flag: (config field, help); the rig's defaults are stereohead.rig's figures, which the renderer uses too
     "--seed": ("seed", "dataset seed: sample i depends only on (settings, seed, i)"),
     "--lighting": ("lighting", "comma-separated lighting presets, e.g. daylight,neon,side-lamp"),
     "--lux": ("lux", "illuminance at the face in lux; a comma-separated list is sampled uniformly (e.g. 230,110,35)"),
@@ -16,7 +17,8 @@ RENDER_FLAGS = {
     "--distance": ("distance", "camera-to-head band LO:HI in metres for every scenario, e.g. 0.5:0.7 "
                                "(default: the scenario's: portrait 1.7:2.3, robot 2.5:4.5, studio 1.5:4, "
                                "desk 0.4:1.2)"),
-    "--resolution": ("resolution", "image size WIDTHxHEIGHT (320x240; 640x480)"),
+    "--resolution": ("resolution", f"image size WIDTHxHEIGHT (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}; "
+                                   "the paper's 640x480)"),
     "--spp": ("spp", "samples per pixel"),
     "--max-depth": ("max_depth", "path length of the path tracer"),
     "--emitter-samples": ("emitter_samples", "light samples per camera sample (Mitsuba's direct integrator, "
@@ -31,10 +33,10 @@ RENDER_FLAGS = {
     "--pan": ("pan", "pan range lo:hi in degrees (default -90:90)"),
     "--tilt": ("tilt", "tilt range lo:hi in degrees (default -40:40)"),
     "--roll": ("roll", "roll range lo:hi in degrees (default -20:20)"),
-    "--baseline": ("baseline", "stereo baseline in metres (default 0.09)"),
+    "--baseline": ("baseline", f"stereo baseline in metres (default {DEFAULT_BASELINE_M:g})"),
     "--rig-orientation": ("rig_orientation", "horizontal or vertical baseline"),
-    "--focal-length": ("focal_length_mm", "lens focal length in mm (default 6)"),
-    "--sensor-width": ("sensor_width_mm", "active sensor width in mm (default 6.66)"),
+    "--focal-length": ("focal_length_mm", f"lens focal length in mm (default {DEFAULT_FOCAL_LENGTH_MM:g})"),
+    "--sensor-width": ("sensor_width_mm", f"active sensor width in mm (default {DEFAULT_SENSOR_WIDTH_MM:g})"),
     "--rig": ("rig_file", "rig file (stereohead calibrate, rig convert): render through that camera's rectified "
                           "geometry (size, focal length, principal point, baseline, orientation) instead of "
                           "--resolution, --focal-length, --sensor-width, --baseline and --rig-orientation"),

@@ -55,3 +55,33 @@ def test_cli_prints_the_bad_setting_as_a_user_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "render setting lux" in err and "'bright'" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()
+
+
+def test_the_default_rig_has_one_set_of_figures_and_the_help_shows_them():
+    from pathlib import Path
+
+    from stereohead.cli import build_parser
+    from stereohead.rig import (
+        DEFAULT_BASELINE_M,
+        DEFAULT_FOCAL_LENGTH_MM,
+        DEFAULT_SENSOR_WIDTH_MM,
+        DEFAULT_SIZE,
+        StereoRig,
+    )
+
+    config = RenderConfig()
+    assert (config.resolution, config.baseline, config.focal_length_mm, config.sensor_width_mm) == \
+        (DEFAULT_SIZE, DEFAULT_BASELINE_M, DEFAULT_FOCAL_LENGTH_MM, DEFAULT_SENSOR_WIDTH_MM)
+    assert config.rig() == StereoRig.from_lens()
+    fields = {f.name: f.default for f in dataclasses.fields(StereoRig)}
+    assert (fields["width"], fields["height"], fields["baseline"]) == (*DEFAULT_SIZE, DEFAULT_BASELINE_M)
+    render = build_parser("render")._subparsers._group_actions[0].choices["render"]
+    helps = {a.option_strings[0]: a.help for a in render._actions if a.option_strings}
+    assert f"default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}" in helps["--resolution"]
+    assert f"default {DEFAULT_BASELINE_M:g})" in helps["--baseline"]
+    assert f"default {DEFAULT_FOCAL_LENGTH_MM:g})" in helps["--focal-length"]
+    assert f"default {DEFAULT_SENSOR_WIDTH_MM:g})" in helps["--sensor-width"]
+    # the settings table of docs/rendering.md says the same
+    docs = (Path(__file__).parents[2] / "docs" / "rendering.md").read_text()
+    assert f"| `--baseline` | {DEFAULT_BASELINE_M:g} |" in docs
+    assert f"| `--focal-length`, `--sensor-width` | {DEFAULT_FOCAL_LENGTH_MM:g}, {DEFAULT_SENSOR_WIDTH_MM:g} |" in docs
