@@ -9,7 +9,7 @@ Usage::
 
 Trains all three angle networks with the default :class:`TrainConfig` (or the
 flags) on ``--data`` pattern datasets, or else on ``--n`` synthetic patterns of
-the real size (:func:`stereohead.train.synthetic_patterns`, ``--identities``
+the real size (:func:`stereohead.train.synthetic.synthetic_patterns`, ``--identities``
 identities, 20% of them held out), and reports the wall time (target: < 3 min for
 50,000 patterns on two cores), patterns per second, and the validation MAE on the
 held-out identities. Then times :meth:`PoseModel.predict` on one pattern and on a

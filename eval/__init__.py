@@ -1,8 +1,13 @@
-"""Validation of trained pose models and of the estimator on held-out renders."""
+"""Validation of trained pose models and of the estimator on held-out renders.
 
-from stereohead.eval.evaluate import evaluate_patterns, format_report, plot_errors
-from stereohead.eval.lighting import format_lighting_transfer, lighting_transfer, plot_lighting_transfer
-from stereohead.model.metrics import angle_errors, error_table, summarize_errors
-
-__all__ = ["angle_errors", "summarize_errors", "error_table", "evaluate_patterns", "format_report", "plot_errors",
-           "lighting_transfer", "format_lighting_transfer", "plot_lighting_transfer"]
+Patterns: :mod:`~stereohead.eval.evaluate` (a model on pattern datasets) and
+:mod:`~stereohead.eval.lighting` (changed lighting). The full estimator:
+:mod:`~stereohead.eval.frames` (on rendered datasets), :mod:`~stereohead.eval.gate`
+(the validation gate and ``validation.json``) over :mod:`~stereohead.eval.suite`
+(the default suite). Experiments: :mod:`~stereohead.eval.sweep` (lighting sweeps, their
+rows :mod:`~stereohead.eval.sweep_results` and plots :mod:`~stereohead.eval.sweep_plots`)
+and :mod:`~stereohead.eval.protocol` (the paper's protocols) over
+:mod:`~stereohead.eval.store` (a content-keyed store); :mod:`~stereohead.eval.paper`
+holds the paper's figures. The error metrics themselves are
+:mod:`stereohead.model.metrics`, which training uses too.
+"""

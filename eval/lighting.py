@@ -2,7 +2,7 @@
 
 The paper trained on daylight recordings and tested under neon light with a side
 lamp; its Figure 3 gives the pan error of gray, depth and depth+gray inputs there.
-:func:`lighting_transfer` splits the scores of :func:`~stereohead.eval.evaluate_patterns`
+:func:`lighting_transfer` splits the scores of :func:`~stereohead.eval.evaluate.evaluate_patterns`
 into the training lights and the changed ones, per input kind, so that a sweep over
 kinds, lights or front-end settings is a loop over plain calls.
 """
@@ -26,7 +26,7 @@ def lighting_transfer(results: Mapping[str, dict], trained_on: Collection[str]) 
     ----------
     results : mapping of str to dict
         Input kind (``"gray"``, ``"depth"``, ``"depth+gray"``, or any name) to the output
-        of :func:`~stereohead.eval.evaluate_patterns` on the same test patterns.
+        of :func:`~stereohead.eval.evaluate.evaluate_patterns` on the same test patterns.
     trained_on : collection of str
         The lighting presets the nets were trained under.
 

@@ -17,35 +17,14 @@ Built from the CC0 MakeHuman assets shipped in the ``anny`` package::
 Coordinates are the head frame of :mod:`stereohead.pose` (metres; x = the
 person's left, y down, z away from the camera; the face looks along -z) with the
 origin at the neck pivot (MakeHuman's ``joint-head``, the head-neck joint).
+
+Modules: :mod:`~stereohead.heads.identity` (an identity drawn from an id),
+:mod:`~stereohead.heads.assemble` (the head built and posed),
+:mod:`~stereohead.heads.body` (posture and hands), :mod:`~stereohead.heads.cache`
+(built heads on disk), the parts (:mod:`~stereohead.heads.eyes`,
+:mod:`~stereohead.heads.hair`, :mod:`~stereohead.heads.glasses`), the MakeHuman
+assets (:mod:`~stereohead.heads.makehuman`, :mod:`~stereohead.heads.template`,
+:mod:`~stereohead.heads.skeleton`) and the textures
+(:mod:`~stereohead.heads.textures`, :mod:`~stereohead.heads.noise`,
+:mod:`~stereohead.heads.uvbake`).
 """
-
-from stereohead.heads.assemble import (
-    LANDMARK_NAMES,
-    PART_NAMES,
-    HeadAsset,
-    MeshPart,
-    PosedHead,
-    Stature,
-    build_head,
-    pose_head,
-)
-from stereohead.heads.body import GESTURES, Posture, pose_body, sample_posture
-from stereohead.heads.identity import HAIR_STYLES, HeadIdentity, sample_identity
-
-__all__ = [
-    "GESTURES",
-    "HAIR_STYLES",
-    "LANDMARK_NAMES",
-    "PART_NAMES",
-    "HeadAsset",
-    "HeadIdentity",
-    "MeshPart",
-    "PosedHead",
-    "Posture",
-    "Stature",
-    "build_head",
-    "pose_body",
-    "pose_head",
-    "sample_identity",
-    "sample_posture",
-]

@@ -101,7 +101,7 @@ class HeadIdentity:
     texture_seed : int
         Seed of the procedural textures.
     head_height : float
-        Chin (menton) to crown distance in metres; :func:`~stereohead.heads.build_head`
+        Chin (menton) to crown distance in metres; :func:`~stereohead.heads.assemble.build_head`
         scales the whole bust uniformly about the neck pivot to match it, so the
         shape targets set proportions and this sets size (adult anthropometry).
     """

@@ -30,7 +30,8 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "stereohead.frontend.stereo": ("StereoSettings", "DisparityMap", "compute_disparity", "depth_from_disparity"),
     "stereohead.frontend.refine": ("refine_disparity",),
     "stereohead.frontend.pattern": ("extract_pattern", "pattern_box"),
-    "stereohead.frontend.detect": ("HeadDetection", "make_detector", "DETECTORS"),
+    "stereohead.frontend.detect.base": ("HeadDetection",),
+    "stereohead.frontend.detect": ("make_detector", "DETECTORS"),
     "stereohead.model.loading": ("PoseModel", "load_model"),
     "stereohead.model.validation": ("check_validated",),
     # real cameras

@@ -1,8 +1,11 @@
 """Lazy re-exports: a package's public names, imported from their modules on first use.
 
-``import stereohead`` (and each subpackage) stays light this way: the command line
-starts without torch, OpenCV or Mitsuba, and a robot program that uses the
-estimator never loads the rendering or training side it does not touch.
+``import stereohead`` stays light this way: the command line starts without torch,
+OpenCV or Mitsuba, and a robot program that uses the estimator never loads the
+rendering or training side it does not touch. The top package is the one that
+re-exports; a subpackage's ``__init__`` is its docstring (and at most code of its
+own, such as the command line's ``main``), and its names are imported from their
+modules.
 """
 
 from __future__ import annotations

@@ -19,6 +19,7 @@ it), every import counted, also those inside functions:
   (``test_a_command_imports_only_its_own_group``).
 """
 
+import ast
 import importlib.util
 import subprocess
 import sys
@@ -114,6 +115,33 @@ def test_robot_side_never_imports_the_data_side():
     for m in robot:
         bad = sorted(t for t in graph[m] if t.startswith(DATA_SIDE))
         assert not bad, f"{m} imports {bad}"
+
+
+def test_every_init_is_its_packages_docstring_and_re_exports_nothing():
+    """One ``__init__`` style: the package's docstring, naming each of its modules, and no re-exports.
+
+    A name is imported from the module that defines it; the one table of re-exports is
+    ``stereohead``'s own (lazy, so that ``import stereohead`` stays light). An ``__init__``
+    may hold code of the package's own (the command line's ``main``, the detector registry).
+    """
+    layout = _layout()
+    files = layout.module_files()
+    inits = {m: f for m, f in files.items() if f.name == "__init__.py" and m != "stereohead"}
+    assert {"stereohead.cli", "stereohead.heads", "stereohead.frontend.detect", "stereohead.train"} <= set(inits)
+    for package, f in inits.items():
+        tree = ast.parse(f.read_text())
+        doc = ast.get_docstring(tree) or ""
+        children = [m.rsplit(".", 1)[1] for m in files if m.rsplit(".", 1)[0] == package]
+        unnamed = [c for c in children if not c.startswith("_") and f"{package}.{c}" not in doc]
+        assert not unnamed, f"{package}'s docstring does not name {unnamed}"
+        imported = {a.asname or a.name for node in tree.body if isinstance(node, (ast.Import, ast.ImportFrom))
+                    for a in node.names}
+        exported = {elt.value for node in tree.body if isinstance(node, ast.Assign)
+                    and any(getattr(t, "id", None) == "__all__" for t in node.targets)
+                    for elt in node.value.elts}
+        assert not exported & imported, f"{package} re-exports {sorted(exported & imported)}"
+        defined = {n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
+        assert "__getattr__" not in defined and "__getattr__" not in imported, f"{package} has a lazy table"
 
 
 def _run(code: str) -> str:

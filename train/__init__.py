@@ -5,7 +5,7 @@ angles, one net per angle (or one joint net), trained by back-propagation, and a
 small CNN (``network="cnn"``)::
 
     from stereohead import TrainConfig, load_model, open_patterns, save_model, train_pose_model
-    from stereohead.train import evaluate
+    from stereohead.train.core import evaluate
 
     a = open_patterns("data/train-patterns", kind="depth+gray").arrays(detected_only=True)
     model = train_pose_model(a["patterns"], a["pose"], a["identity"], TrainConfig(inputs="depth+gray"))
@@ -14,20 +14,13 @@ small CNN (``network="cnn"``)::
     model.predict(a["patterns"])             # (N, 3) pan, tilt, roll in degrees
     evaluate(model, a["patterns"], a["pose"])  # MAE and RMSE per angle
 
-``stereohead train``, ``ensemble`` and ``export`` wrap these. The networks and
-model loading themselves are robot-side code (:mod:`stereohead.model`). The names
-are imported on first use, so that :mod:`stereohead.train.config` (the defaults
-the command line shows) loads without torch.
+Modules: :mod:`~stereohead.train.config` (the settings; no torch, so that the
+command line shows the defaults without it), :mod:`~stereohead.train.core` (the
+loop), :mod:`~stereohead.train.data` (pattern datasets in),
+:mod:`~stereohead.train.io` (model folders out, with the learning curve of
+:mod:`~stereohead.train.plots`), :mod:`~stereohead.train.ensemble`,
+:mod:`~stereohead.train.export` (ONNX) and :mod:`~stereohead.train.synthetic`
+(known patterns for tests and benchmarks). ``stereohead train``, ``ensemble`` and
+``export`` wrap these. The networks and model loading themselves are robot-side
+code (:mod:`stereohead.model`).
 """
-
-from stereohead._lazy import lazy_exports
-
-__getattr__, __dir__, __all__ = lazy_exports(__name__, {
-    "stereohead.train.config": ("TrainConfig", "OPTIMIZERS", "SCHEDULES", "NETWORKS"),
-    "stereohead.train.core": ("train_pose_model", "split_identities", "evaluate"),
-    "stereohead.train.ensemble": ("ensemble_models",),
-    "stereohead.train.io": ("save_model",),
-    "stereohead.train.export": ("export_onnx",),
-    "stereohead.train.data": ("load_pattern_sets",),
-    "stereohead.train.synthetic": ("synthetic_patterns",),
-})

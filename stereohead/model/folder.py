@@ -1,6 +1,6 @@
 """The pose-model folder format, without torch: names, versions and ``model.json`` checks.
 
-A model folder (written by :func:`stereohead.train.save_model`, read by
+A model folder (written by :func:`stereohead.train.io.save_model`, read by
 :func:`stereohead.model.loading.load_model`)::
 
     MODEL_DIR/

@@ -110,7 +110,7 @@ class PoseModel:
         """The same trained nets with other test-time averaging (None: keep the model's).
 
         Test-time averaging does not touch the weights, so it can be tried on (and
-        saved with :func:`~stereohead.train.save_model` for) a trained model.
+        saved with :func:`~stereohead.train.io.save_model` for) a trained model.
         """
         inference = {"mirror_average": self.mirror_average if mirror_average is None else bool(mirror_average),
                      "shift_average": self.shift_average if shift_average is None

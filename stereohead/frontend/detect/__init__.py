@@ -9,9 +9,14 @@ Two methods, after the two seed papers (each module's docstring says how it work
     An adaptive skin colour model started from a Viola-Jones face, its blobs
     checked at their stereo depth (Seemann, Nickel and Stiefelhagen, section 2.1.1).
 
-What both share (:class:`HeadSizeModel`, :class:`HeadDetection`, :func:`box_iou`)
-is in :mod:`stereohead.frontend.detect.base`; this module is the one to import from, and
-holds the registry (:data:`DETECTORS`, :func:`make_detector`).
+What both share (:class:`~stereohead.frontend.detect.base.HeadSizeModel`,
+:class:`~stereohead.frontend.detect.base.HeadDetection`,
+:func:`~stereohead.frontend.detect.base.box_iou`) is in
+:mod:`stereohead.frontend.detect.base`, the disparity detector's measurements of a
+mass in :mod:`~stereohead.frontend.detect.candidate` and its face cue in
+:mod:`~stereohead.frontend.detect.face`. This package holds the registry of the
+methods (:data:`DETECTORS`, :data:`DEFAULT_DETECTOR`, :func:`make_detector`), its
+own code; the classes are imported from their modules.
 
 Both report "no head" (``found=False``) rather than inventing one. The disparity
 method cannot see a head where the matcher gives no disparity: left of the
@@ -27,22 +32,11 @@ ground-truth ``head_box`` of :mod:`stereohead.data.renders`.
 from __future__ import annotations
 
 from stereohead.errors import UserError
-from stereohead.frontend.detect.base import HeadDetection, HeadSizeModel, box_iou
-from stereohead.frontend.detect.disparity import DisparityHeadDetector, HeadCandidate
-from stereohead.frontend.detect.skin import (
-    FACE_BLOB_MODEL,
-    HAAR_FACE_MODEL,
-    SkinBlob,
-    SkinColourModel,
-    SkinHeadDetector,
-)
+from stereohead.frontend.detect.disparity import DisparityHeadDetector
+from stereohead.frontend.detect.skin import SkinHeadDetector
 from stereohead.rig import StereoRig
 
-__all__ = [
-    "HeadSizeModel", "HeadDetection", "HeadCandidate", "SkinColourModel", "SkinBlob", "DisparityHeadDetector",
-    "SkinHeadDetector", "FACE_BLOB_MODEL", "HAAR_FACE_MODEL", "DETECTORS", "DEFAULT_DETECTOR", "make_detector",
-    "box_iou",
-]
+__all__ = ["DETECTORS", "DEFAULT_DETECTOR", "make_detector"]
 
 DETECTORS = {"disparity": DisparityHeadDetector, "skin": SkinHeadDetector}
 #: The method that measured better (docs/benchmarks.md, "Stereo and detection"): on random-pose
