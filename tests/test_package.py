@@ -36,9 +36,9 @@ DATA_SIDE = tuple(f"stereohead.{s}" for s in STAGE_ORDER) + ("stereohead.data.pa
 
 
 def _layout():
-    """benchmarks/layout_figure.py, whose import graph the figure of docs/layout.md is drawn from."""
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "layout_figure.py"
-    spec = importlib.util.spec_from_file_location("layout_figure", path)
+    """benchmarks/layout.py, which reads the source's modules and imports and writes docs/layout.md from them."""
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "layout.py"
+    spec = importlib.util.spec_from_file_location("layout", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -47,6 +47,16 @@ def _layout():
 def _import_graph() -> dict[str, set[str]]:
     layout = _layout()
     return layout.module_imports(layout.module_files())
+
+
+def test_the_layout_page_is_what_the_code_gives_now():
+    layout = _layout()
+    files = layout.module_files()
+    page = (layout.ROOT / "docs" / "layout.md").read_text()
+    assert page == layout.layout_markdown(files), "docs/layout.md is stale: run python benchmarks/layout.py"
+    for module in files:  # every module has its row (a package, its section)
+        leaf = module.rsplit(".", 1)[-1]
+        assert f"| `{leaf}` |" in page or f"(`{module}`)" in page or f"`{module.replace('.', '/')}/`" in page
 
 
 def test_every_public_name_resolves_and_is_listed_in_the_api_page():
