@@ -27,7 +27,7 @@ import numpy as np
 
 from stereohead import Estimator
 from stereohead.data.renders import open_dataset
-from stereohead.frontend.detect import box_iou
+from stereohead.frontend.detect.base import box_iou
 
 MODES = {"full": False, "track": True}
 
