@@ -15,6 +15,7 @@ from pathlib import Path
 
 from stereohead.distance import check_distance
 from stereohead.errors import InputNotFoundError, UserError
+from stereohead.render.camera_effects import CAMERAS, CameraModel
 from stereohead.render.window import WINDOWS, WindowPlan
 from stereohead.rig import DEFAULT_BASELINE_M, DEFAULT_FOCAL_LENGTH_MM, DEFAULT_SENSOR_WIDTH_MM, DEFAULT_SIZE, StereoRig
 from stereohead.scenes.lighting import load_presets
@@ -93,6 +94,10 @@ class RenderConfig:
     # "oidn": Intel Open Image Denoise on each view's radiance (with albedo and normals) before the
     # sensor model; None: the renderer's own noise stays in the images.
     denoise: str | None = None
+    # "ideal": the sensor model alone (the renders of the shipped model); "real": camera effects drawn
+    # per sample from camera_ranges over the defaults of render/camera_effects.CameraModel.
+    camera: str = "ideal"
+    camera_ranges: dict | None = None  # overrides of CameraModel's ranges (camera "real" only)
     head_detail: str = "full"
     body: str = "whole"
     hands_near_face: float = 0.15  # share of samples with one hand at the face (whole bodies only)
@@ -170,6 +175,11 @@ class RenderConfig:
         if self.window is not None and self.window not in WINDOWS:
             raise UserError(f"window must be one of {', '.join(WINDOWS)} (or unset for full frames), "
                              f"not {self.window!r}")
+        if self.camera not in CAMERAS:
+            raise UserError(f"camera must be one of {', '.join(CAMERAS)}, not {self.camera!r}")
+        if self.camera_ranges is not None and self.camera != "real":
+            raise UserError("camera_ranges sets the ranges of camera \"real\"; set camera = \"real\" or drop them")
+        self.camera_model()  # names a bad range
         if self.orbit is not None and not -90.0 <= float(self.orbit) <= 90.0:
             raise UserError(f"orbit must be in [-90, 90] degrees, got {self.orbit}")
         PoseRanges(pan=self.pan, tilt=self.tilt, roll=self.roll)  # the convention's domain, naming the angle
@@ -206,6 +216,10 @@ class RenderConfig:
         return StereoRig.from_lens(w, h, self.focal_length_mm, self.sensor_width_mm, self.baseline,
                                    self.rig_orientation)
 
+    def camera_model(self) -> CameraModel | None:
+        """The ranges of the camera effects (None for camera "ideal": the sensor model alone)."""
+        return None if self.camera == "ideal" else CameraModel.from_settings(self.camera_ranges)
+
     def window_plan(self) -> WindowPlan | None:
         """How the samples' windows are cut (None for full frames)."""
         return None if self.window is None else WindowPlan.for_band(self.rig(), self.distance_band())
@@ -221,6 +235,9 @@ class RenderConfig:
             d.pop(k)
         if d["frame_rate"] == FPS:  # the setting is newer than most data: at its default, keys stay as they were
             d.pop("frame_rate")
+        if d["camera"] == "ideal":  # the same for the camera model (ideal has no ranges)
+            d.pop("camera")
+            d.pop("camera_ranges")
         for k, v in d.items():
             if isinstance(v, tuple):
                 d[k] = list(v)
@@ -291,6 +308,7 @@ _KINDS = {
     "tuple[int, int]": (_items(_is_int, 2), "a range lo:hi of integers or a list of two integers"),
     "tuple[float, float]": (_items(_is_number, 2), "a range lo:hi or a list of two numbers"),
     "tuple[float, float, float]": (_items(_is_number, 3), "three numbers, as a list or comma-separated"),
+    "dict": (lambda v: isinstance(v, dict), "a table"),
 }
 #: Settings whose words differ from their type's.
 _EXPECTED = {
@@ -298,6 +316,7 @@ _EXPECTED = {
     "grid_steps": "three numbers pan,tilt,roll (degrees)",
     "rig_file": "a file path",
     "lighting_file": "a file path",
+    "camera_ranges": "a table of camera-effect ranges ([render.camera_ranges] in TOML)",
 }
 #: Settings that name a file: a path object does as well as a string.
 _PATH_FIELDS = ("rig_file", "lighting_file")

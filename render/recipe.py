@@ -19,7 +19,7 @@ from stereohead.render.config import RenderConfig
 from stereohead.scenes.poses import SEQUENCE_SAMPLERS, PoseRanges, pose_for_index
 
 # Stream tags keep the generators of different aspects independent.
-_IDENTITY, _LIGHTING, _LUX, _SCENARIO, _SCENE, _RENDER, _NOISE = range(101, 108)
+_IDENTITY, _LIGHTING, _LUX, _SCENARIO, _SCENE, _RENDER, _NOISE, _CAMERA, _SHAKE = range(101, 110)
 
 
 def rng_for(seed: int, key: int, stream: int) -> np.random.Generator:
@@ -42,6 +42,9 @@ class SampleSpec:
     scene_seed: int  # room, placement and lights
     render_seed: int  # Mitsuba's sampler seed
     noise_seed: int  # sensor noise
+    # the camera model's draws (camera "real"): the camera (the same through a sequence), the frame's motion
+    camera_seed: int = 0
+    shake_seed: int = 0
 
 
 def pose_ranges(config: RenderConfig) -> PoseRanges:
@@ -73,4 +76,6 @@ def sample_spec(config: RenderConfig, index: int) -> SampleSpec:
         scene_seed=int(rng_for(seed, key, _SCENE).integers(2**31)),
         render_seed=int(rng_for(seed, index, _RENDER).integers(2**31)),
         noise_seed=int(rng_for(seed, index, _NOISE).integers(2**31)),
+        camera_seed=int(rng_for(seed, key, _CAMERA).integers(2**31)),
+        shake_seed=int(rng_for(seed, index, _SHAKE).integers(2**31)),
     )

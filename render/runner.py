@@ -50,9 +50,13 @@ def render_dataset(config: RenderConfig, progress: bool = True) -> dict:
     from tqdm import tqdm
 
     config = resolved_config(config)
+    extra = {"landmark_names": list(LANDMARK_NAMES), "sensor": SensorModel().to_dict()}
+    camera = config.camera_model()
+    if camera is not None:  # the ranges drawn from, defaults included (each sample's meta["camera"]: its draw)
+        extra["camera_model"] = camera.to_dict()
     writer = DatasetWriter(
         config.out, config.settings(), config.rig(), config.n, config.shard_size,
-        extra_meta={"landmark_names": list(LANDMARK_NAMES), "sensor": SensorModel().to_dict()},
+        extra_meta=extra,
         window=None if config.window is None else config.window_plan().to_dict(),
     )
     pending = writer.pending_shards()

@@ -10,12 +10,15 @@ past that the image gets darker. So a 35-lux frame is noisier (fewer
 electrons, more gain) and darker than a 230-lux one, not a scaled copy.
 
 Both cameras of the pair share one exposure and gain (a synchronised rig) and
-draw independent noise.
+draw independent noise. What real cameras add to this ideal one (colour casts,
+other response curves, vignetting, blur, JPEG, a calibration's residual,
+face-weighted metering) is :mod:`stereohead.render.camera_effects`.
 """
 
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -94,11 +97,26 @@ def radiance_to_luminance_units(rgb: np.ndarray) -> np.ndarray:
     return rgb * np.float32(683.0 / CIE_Y_NORMALIZATION)
 
 
-def auto_expose(left_nits: np.ndarray, model: SensorModel) -> Exposure:
+def auto_expose(left_nits: np.ndarray, model: SensorModel, face_box=None, face_weight: float = 0.0,
+                bias_ev: float = 0.0) -> Exposure:
     """Choose exposure time, gain and white balance from the left image (luminance units).
 
     Metering is centre-weighted (the middle half of the frame counts double), as most cameras
     do, on luminance clipped at ``METER_CLIP`` times the frame's median.
+
+    Parameters
+    ----------
+    left_nits : (H, W, 3) float
+        The left view in luminance units (:func:`radiance_to_luminance_units`).
+    model : SensorModel
+    face_box : (x0, y0, x1, y1) or None
+        The head's box in the image's pixels (exclusive ends; it may reach beyond the image).
+    face_weight : float
+        Share of the meter given to the mean of the head's box, as face-priority exposure
+        does, so that a lamp or window in view does not leave the face dark or blown out.
+        0 (and no box): the whole frame, as before.
+    bias_ev : float
+        Stops of exposure above (> 0) or below what the meter asks for.
     """
     h, w = left_nits.shape[:2]
     luma = left_nits @ LUMA
@@ -113,7 +131,12 @@ def auto_expose(left_nits: np.ndarray, model: SensorModel) -> Exposure:
     weights = np.ones((h, w), dtype=np.float32)
     weights[h // 4: 3 * h // 4, w // 4: 3 * w // 4] = 2.0
     mean_lum = float(max((luma * weights).sum() / weights.sum(), 1e-6))
+    face = _box_mean(luma, face_box) if face_weight > 0 else None
+    if face is not None:
+        mean_lum = float(max((1.0 - face_weight) * mean_lum + face_weight * face, 1e-6))
     needed = model.target_level * model.full_well / (model.electrons_per_nit_second * mean_lum)  # exposure * gain
+    if bias_ev:
+        needed *= 2.0 ** bias_ev
     exposure = float(np.clip(needed, model.min_exposure_s, model.max_exposure_s))
     gain = float(np.clip(needed / exposure, 1.0, model.max_gain))
     if model.white_balance == "gray-world":
@@ -122,6 +145,18 @@ def auto_expose(left_nits: np.ndarray, model: SensorModel) -> Exposure:
     else:
         wb = np.ones(3)
     return Exposure(exposure, gain, mean_lum, tuple(float(x) for x in wb))
+
+
+def _box_mean(image: np.ndarray, box) -> float | None:
+    """Mean of ``image`` inside ``box`` = (x0, y0, x1, y1), clipped to the image; None if nothing is left."""
+    if box is None:
+        return None
+    h, w = image.shape[:2]
+    x0, y0 = max(int(math.floor(box[0])), 0), max(int(math.floor(box[1])), 0)
+    x1, y1 = min(int(math.ceil(box[2])), w), min(int(math.ceil(box[3])), h)
+    if x1 <= x0 or y1 <= y0:
+        return None
+    return float(image[y0:y1, x0:x1].mean())
 
 
 def srgb_encode(linear: np.ndarray) -> np.ndarray:
@@ -154,13 +189,14 @@ def gaussian_noise(shape: tuple, rng: np.random.Generator) -> np.ndarray:
     return _noise_bank()[start:start + count].reshape(shape).copy()
 
 
-_LUT_MAX = 65535
+#: Full scale of the 16-bit linear levels that the tone curve's lookup table is indexed by.
+LUT_MAX = 65535
 #: 8-bit sRGB code of each 16-bit linear level: the tone curve and quantisation in one lookup.
-_SRGB_LUT = np.round(srgb_encode((np.arange(_LUT_MAX + 1) + 0.5) / _LUT_MAX) * 255.0).astype(np.uint8)
+_SRGB_LUT = np.round(srgb_encode((np.arange(LUT_MAX + 1) + 0.5) / LUT_MAX) * 255.0).astype(np.uint8)
 
 
 def capture(radiance: np.ndarray, exposure: Exposure, model: SensorModel,
-            rng: np.random.Generator | None) -> np.ndarray:
+            rng: np.random.Generator | None, lut: np.ndarray | None = None) -> np.ndarray:
     """One camera's 8-bit RGB image from its linear radiance image.
 
     Parameters
@@ -173,6 +209,9 @@ def capture(radiance: np.ndarray, exposure: Exposure, model: SensorModel,
     rng : numpy Generator or None
         Source of the noise; seed it from the sample index for determinism. None: no shot or
         read noise (what the renderer alone gives, for noise measurements).
+    lut : (65536,) uint8 or None
+        8-bit code of each 16-bit linear level (a camera's response curve,
+        :func:`stereohead.render.camera_effects.response_lut`); None: sRGB.
     """
     scale = np.float32(683.0 / CIE_Y_NORMALIZATION * model.electrons_per_nit_second * exposure.exposure_s)
     electrons = np.maximum(radiance.astype(np.float32) * scale, 0.0)
@@ -182,9 +221,9 @@ def capture(radiance: np.ndarray, exposure: Exposure, model: SensorModel,
         noise = gaussian_noise(electrons.shape, rng)
         noise *= np.sqrt(electrons + np.float32(model.read_noise ** 2))
         noisy += noise
-    noisy *= np.asarray(exposure.wb_gains, dtype=np.float32) * np.float32(exposure.gain / model.full_well * _LUT_MAX)
-    np.clip(noisy, 0, _LUT_MAX, out=noisy)
-    return _SRGB_LUT[noisy.astype(np.uint16)]
+    noisy *= np.asarray(exposure.wb_gains, dtype=np.float32) * np.float32(exposure.gain / model.full_well * LUT_MAX)
+    np.clip(noisy, 0, LUT_MAX, out=noisy)
+    return (_SRGB_LUT if lut is None else lut)[noisy.astype(np.uint16)]
 
 
 def capture_pair(left: np.ndarray, right: np.ndarray, model: SensorModel, rng: np.random.Generator,

@@ -21,10 +21,11 @@ from stereohead.heads.assemble import LANDMARK_NAMES, PART_NAMES, pose_head
 from stereohead.heads.body import NECK_YAW_LIMIT_DEG, body_turn, pose_body, sample_posture, settle_feet
 from stereohead.heads.cache import cached_head
 from stereohead.pose import matrix_to_pose
+from stereohead.render.camera_effects import CameraEffects, capture_real, expose, sample_effects, vignette
 from stereohead.render.config import RenderConfig
 from stereohead.render.recipe import SampleSpec, rng_for
 from stereohead.render.scene import Emitter, StereoScene, Surface
-from stereohead.render.sensor import SensorModel, auto_expose, capture_pair, radiance_to_luminance_units
+from stereohead.render.sensor import Exposure, SensorModel, auto_expose, capture_pair, radiance_to_luminance_units
 from stereohead.render.window import METER_SPP, metering_rig, projected_box
 from stereohead.rig import StereoRig
 from stereohead.scenes.frames import rot_z, second_camera_to_world
@@ -208,6 +209,7 @@ class Worker:
             if name not in self.presets:
                 raise ValueError(f"unknown lighting preset {name!r}; known: {', '.join(sorted(self.presets))}")
         self.sensor = SensorModel()
+        self.camera_model = config.camera_model()  # None: the sensor model alone
         self.rig_options = RigOptions(camera_height=config.camera_height, tilt_deg=config.camera_tilt)
         self._scenes: dict = {}
         self._heads = _LRU(256)
@@ -312,6 +314,22 @@ class Worker:
                                             aux=self.config.denoise is not None)
         return self._scenes[key]
 
+    def camera_effects(self, spec: SampleSpec) -> CameraEffects | None:
+        """The camera drawn for ``spec`` from the configured camera model (None for camera "ideal")."""
+        if self.camera_model is None:
+            return None
+        return sample_effects(self.camera_model, np.random.default_rng(spec.camera_seed),
+                              np.random.default_rng(spec.shake_seed))
+
+    def _meter_window(self, meter_left: np.ndarray, effects: CameraEffects | None, head_box) -> Exposure:
+        """The exposure of a window render, metered on the small full frame as the camera meters it."""
+        if effects is None:
+            return auto_expose(radiance_to_luminance_units(meter_left), self.sensor)
+        h, w = meter_left.shape[:2]
+        scale = w / self.rig.width
+        return expose(vignette(meter_left, effects.vignetting, (w, h)), self.sensor, effects,
+                      tuple(v * scale for v in head_box))
+
     # -- one sample -----------------------------------------------------------------------------
     def render_sample(self, spec: SampleSpec, orbit_deg: float | None = None) -> dict:
         """Render one sample; returns the dataset writer's sample dict.
@@ -329,13 +347,16 @@ class Worker:
         scene.update_lights(layout.emitters)
         scene.update_cameras(left_to_world, layout.right_to_world)
         window, exposure = None, None
+        effects = self.camera_effects(spec)
+        head_box = None if effects is None and self.window_plan is None else projected_box(
+            self.rig, head_points(layout, world_to_cam))
         if self.window_plan is not None:
             # Meter the whole frame, as the camera does, then render the head's window only.
             scene.set_view(self.metering_rig)
             scene.commit()
             meter_left, _ = scene.render(spec.render_seed, METER_SPP)
-            exposure = auto_expose(radiance_to_luminance_units(meter_left), self.sensor)
-            window = self.window_plan.window(self.rig, projected_box(self.rig, head_points(layout, world_to_cam)))
+            exposure = self._meter_window(meter_left, effects, head_box)
+            window = self.window_plan.window(self.rig, head_box)
             scene.set_view(self.rig.cropped(window))
         else:
             scene.set_view(self.rig)
@@ -355,8 +376,14 @@ class Worker:
                 mask[here] = faces[triangle[here]]
         classes = np.where(mask, CLASS_HEAD, np.where((surface >= 0) & (surface < layout.person_surfaces),
                                                       CLASS_BODY, CLASS_BACKGROUND)).astype(np.uint8)
-        left, right, exposure = capture_pair(left_lin, right_lin, self.sensor, np.random.default_rng(spec.noise_seed),
-                                             exposure)
+        noise = np.random.default_rng(spec.noise_seed)
+        if effects is None:
+            left, right, exposure = capture_pair(left_lin, right_lin, self.sensor, noise, exposure)
+        else:
+            origin = (0, 0) if window is None else window[:2]
+            box = np.asarray(head_box) - np.tile(origin, 2)
+            left, right, exposure = capture_real(left_lin, right_lin, effects, self.sensor, noise,
+                                                 (self.rig.width, self.rig.height), origin, box, exposure)
         self.last_radiance = (left_lin, right_lin, exposure)  # for noise measurements (benchmarks/render_noise.py)
         pose = spec.pose
         if orbit_deg:  # the head's rotation relative to the moved rig's left camera
@@ -376,6 +403,7 @@ class Worker:
                 "body_yaw_deg": float(placement.body_yaw_deg), "camera_to_world": left_to_world.round(6).tolist(),
                 "body": self.config.body, "posture": layout.posture, "backdrop": layout.room.backdrop,
                 **({"orbit_deg": float(orbit_deg)} if orbit_deg else {}),
+                **({"camera": effects.to_dict()} if effects is not None else {}),
             },
         }
         if window is not None:

@@ -49,6 +49,10 @@ RENDER_FLAGS = {
                            "default: full frames"),
     "--denoise": ("denoise", "oidn: Intel Open Image Denoise on each view's rendered radiance (with the albedo and "
                              "normals) before the sensor model; default: none"),
+    "--camera": ("camera", "camera model: ideal (the sensor model alone, default; the shipped model's renders) or "
+                           "real (colour casts, response curves, vignetting, blur, JPEG, a calibration's residual "
+                           "and face-weighted exposure drawn per sample; ranges in the config's "
+                           "[render.camera_ranges] table)"),
     "--head-detail": ("head_detail", "head model detail: full or test (small, fast)"),
     "--body": ("body", "whole: the whole person, seated or standing (default); bust: head and shoulders only"),
     "--hands-near-face": ("hands_near_face", "share of samples with one hand at the face (chin, ear, cheek, "
