@@ -215,11 +215,12 @@ def sample_effects(model: CameraModel, camera_rng: np.random.Generator,
         return draw(name, v, 0.0) * (1.0 if sign < 0.5 else -1.0)
 
     quality = draw("jpeg_quality", u[8], -1.0)
+    angle = 0.0 if model.motion_px is None else float(180.0 * m[1])
     return CameraEffects(
         warmth=draw("warmth", u[0], 0.0), tint=draw("tint", u[1], 0.0), vignetting=draw("vignetting", u[2], 0.0),
         gamma=draw("gamma", u[3], 1.0), contrast=draw("contrast", u[4], 0.0),
         defocus_left_px=draw("defocus_px", u[5], 0.0), defocus_right_px=draw("defocus_px", u[6], 0.0),
-        motion_px=draw("motion_px", m[0], 0.0), motion_angle_deg=float(180.0 * m[1]),
+        motion_px=draw("motion_px", m[0], 0.0), motion_angle_deg=angle,
         jpeg_quality=None if quality < 0 else int(round(quality)),
         row_offset_px=signed("row_offset_px", u[9], u[10]), rotation_deg=signed("rotation_deg", u[11], u[7]),
         face_weight=draw("face_weight", u[12], 0.0), exposure_bias_ev=draw("exposure_bias_ev", u[13], 0.0),
@@ -322,7 +323,10 @@ def residual_matrix(row_offset_px: float, rotation_deg: float, frame_size: tuple
 
 def calibration_residual(image: np.ndarray, row_offset_px: float, rotation_deg: float,
                          frame_size: tuple[int, int], origin: tuple[int, int] = (0, 0)) -> np.ndarray:
-    """The second view as a real calibration leaves it: moved by :func:`residual_matrix` (bilinear)."""
+    """The second view as a real calibration leaves it: moved by :func:`residual_matrix`.
+
+    Bilinear interpolation, at OpenCV's 1/32-pixel steps: finer than any residual a calibration leaves.
+    """
     import cv2
 
     if row_offset_px == 0 and rotation_deg == 0:

@@ -85,3 +85,26 @@ def test_the_default_rig_has_one_set_of_figures_and_the_help_shows_them():
     docs = (Path(__file__).parents[2] / "docs" / "rendering.md").read_text()
     assert f"| `--baseline` | {DEFAULT_BASELINE_M:g} |" in docs
     assert f"| `--focal-length`, `--sensor-width` | {DEFAULT_FOCAL_LENGTH_MM:g}, {DEFAULT_SENSOR_WIDTH_MM:g} |" in docs
+
+
+def test_camera_model_setting_from_toml_and_its_errors_name_the_key(tmp_path):
+    from stereohead.render.camera_effects import CameraModel
+
+    cfg = tmp_path / "render.toml"
+    cfg.write_text('[render]\ncamera = "real"\n\n[render.camera_ranges]\nvignetting = [0.0, 0.3]\n'
+                   'jpeg_quality = false\nrow_offset_px = 1.0\n')
+    c = load_config(cfg)
+    assert c.camera_model() == dataclasses.replace(CameraModel(), vignetting=(0.0, 0.3), jpeg_quality=None,
+                                                   row_offset_px=(1.0, 1.0))
+    assert c.settings()["camera"] == "real" and c.settings()["camera_ranges"]["vignetting"] == [0.0, 0.3]
+    # the default is the ideal camera, and its settings are those of data made before the camera model
+    assert load_config(None).camera_model() is None and "camera" not in load_config(None).settings()
+    for text, words in [('camera = "fancy"', "camera must be one of ideal, real, not 'fancy'"),
+                        ('camera = "real"\ncamera_ranges = {vignete = 0.1}', "unknown camera_ranges key 'vignete'"),
+                        ('camera = "real"\ncamera_ranges = {gamma = [0.1, 3.0]}', "camera_ranges.gamma"),
+                        ('camera_ranges = {gamma = 1.0}', 'set camera = "real"'),
+                        ('camera = "real"\ncamera_ranges = 3', "render setting camera_ranges: expected a table")]:
+        cfg.write_text(f"[render]\n{text}\n")
+        with pytest.raises(ValueError, match=words) as e:
+            load_config(cfg)
+        assert "\n" not in str(e.value)

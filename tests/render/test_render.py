@@ -124,6 +124,7 @@ def test_other_settings_into_same_folder_is_an_error(tiny_dataset, capsys):
     (["--distance", "0.9:0.5"], "distance band 0.9:0.5"),
     (["--distance", "near"], "lo:hi"),
     (["--orbit", "120"], "orbit"),
+    (["--camera", "webcam"], "camera must be one of ideal, real"),
 ])
 def test_bad_input_is_a_clear_error(flags, message, tmp_path, capsys, mi):
     code = main(["render", "--n", "1", "--out", str(tmp_path / "x"), "--quiet", *TINY_FLAGS, *flags])
@@ -151,6 +152,26 @@ def test_distance_band_is_recorded_and_old_datasets_still_match():
     d = load_config(None, scenario="desk,portrait")
     assert d.settings()["distance"] is None and d.distance_band() == (0.4, 2.3)  # the scenarios' bands together
     assert d.settings()["orbit"] is None
+
+
+def test_camera_real_changes_the_images_not_the_labels_and_records_its_draws(tiny_dataset, tmp_path):
+    real = tmp_path / "real"
+    render_dataset(load_config(n=2, out=str(real), camera="real", **TINY), progress=False)
+    ds, ideal = open_dataset(real), open_dataset(tiny_dataset)
+    assert ds.manifest["extra_meta"]["camera_model"]["row_offset_px"] == [0.3, 2.0]
+    assert "camera_model" not in ideal.manifest["extra_meta"] and ideal.manifest["settings"].get("camera") is None
+    for k in range(2):
+        s, t = ds[k], ideal[k]
+        np.testing.assert_array_equal(s.depth, t.depth)
+        np.testing.assert_array_equal(s.mask, t.mask)
+        assert not np.array_equal(s.left, t.left) and not np.array_equal(s.right, t.right)
+        drawn = s.meta["camera"]
+        assert 0.3 <= abs(drawn["row_offset_px"]) <= 2.0 and 50 <= drawn["jpeg_quality"] <= 95
+        assert "camera" not in t.meta
+    assert ds[0].meta["camera"] != ds[1].meta["camera"]
+    again = tmp_path / "again"
+    render_dataset(load_config(n=2, out=str(again), camera="real", **TINY), progress=False)
+    assert _shard_hashes(again) == _shard_hashes(real)
 
 
 def test_preview_writes_png(tiny_dataset, tmp_path):
