@@ -254,22 +254,27 @@ def _frame_grid(shape: tuple[int, int], frame_size: tuple[int, int], origin: tup
     return x, y
 
 
-def vignette(image: np.ndarray, strength: float, frame_size: tuple[int, int],
-             origin: tuple[int, int] = (0, 0)) -> np.ndarray:
-    """``image`` darkened towards the frame's corners, by ``strength`` at a corner.
+def vignette_gain(shape: tuple[int, int], strength: float, frame_size: tuple[int, int],
+                  origin: tuple[int, int] = (0, 0)) -> np.ndarray:
+    """The (H, W) float32 share of light kept at each pixel of an image of ``shape`` at ``origin`` of the frame.
 
     The fall-off is the cos^4 law's shape, ``(1 + k rho^2)^-2`` with ``rho`` the distance from
-    the frame's centre over the centre-to-corner distance, ``k`` set by ``strength``.
-    ``frame_size`` is the full frame's (width, height), ``origin`` the image's top-left in it.
+    the frame's centre over the centre-to-corner distance, ``k`` set so that a corner keeps
+    ``1 - strength``. ``frame_size`` is the full frame's (width, height).
     """
+    x, y = _frame_grid(shape, frame_size, origin)
+    corner2 = ((frame_size[0] - 1) / 2) ** 2 + ((frame_size[1] - 1) / 2) ** 2
+    k = np.float32(((1.0 - strength) ** -0.5 - 1.0) / corner2)
+    gain = np.add.outer(k * y * y, k * x * x) + np.float32(1.0)
+    return np.reciprocal(gain * gain, out=gain)
+
+
+def vignette(image: np.ndarray, strength: float, frame_size: tuple[int, int],
+             origin: tuple[int, int] = (0, 0)) -> np.ndarray:
+    """``image`` darkened towards the frame's corners (:func:`vignette_gain`), by ``strength`` at a corner."""
     if strength <= 0:
         return image
-    x, y = _frame_grid(image.shape[:2], frame_size, origin)
-    corner2 = ((frame_size[0] - 1) / 2) ** 2 + ((frame_size[1] - 1) / 2) ** 2
-    k = np.float32((1.0 - strength) ** -0.5 - 1.0)
-    rho2 = (y[:, None] ** 2 + x[None, :] ** 2) / np.float32(corner2)
-    gain = 1.0 / (1.0 + k * rho2) ** 2
-    return image * gain[..., None].astype(image.dtype)
+    return image * vignette_gain(image.shape[:2], strength, frame_size, origin)[..., None]
 
 
 def defocus(image: np.ndarray, sigma_px: float) -> np.ndarray:
@@ -345,10 +350,11 @@ def apply_optics(left: np.ndarray, right: np.ndarray, fx: CameraEffects, frame_s
                  origin: tuple[int, int] = (0, 0)) -> tuple[np.ndarray, np.ndarray]:
     """Both views' linear radiance through the drawn lenses: blur, vignetting, the calibration residual."""
     s = blur_scale(frame_size)
+    gain = None if fx.vignetting <= 0 else vignette_gain(left.shape[:2], fx.vignetting, frame_size, origin)[..., None]
     out = []
     for image, sigma in ((left, fx.defocus_left_px), (right, fx.defocus_right_px)):
         image = motion_blur(defocus(image, sigma * s), fx.motion_px * s, fx.motion_angle_deg)
-        out.append(vignette(image, fx.vignetting, frame_size, origin))
+        out.append(image if gain is None else image * gain)
     return out[0], calibration_residual(out[1], fx.row_offset_px, fx.rotation_deg, frame_size, origin)
 
 
