@@ -80,7 +80,8 @@ def main() -> None:
         "calibration residual (second view)": lambda: ce.calibration_residual(right, top["row_offset_px"],
                                                                               top["rotation_deg"], frame),
         "response curve (building its table)": lambda: ce.response_lut(model.gamma[1], model.contrast[1]),
-        "capture through it (both views)": lambda: [capture(v, exposure, sensor, None, lut=lut) for v in (left, right)],
+        "capture through it (both views)": lambda: [capture(v, exposure, sensor, rng, lut=lut) for rng in [
+            np.random.default_rng(0)] for v in (left, right)],
         "colour cast (gains)": lambda: ce.cast_gains(model.warmth[1], model.tint[1]),
         f"JPEG q{quality} (both views)": lambda: [ce.jpeg(v, quality) for v in (u8_left, u8_right)],
         "whole drawn camera (capture_real, metering included)": lambda: ce.capture_real(

@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/window_agreement.py --n 50 [--resolution 640x480] [--margins 8,16,24] [--spp 16]
+    python benchmarks/window_agreement.py --n 50 [--resolution 640x480] [--margins 8,16,24] [--spp 16] [--camera real]
 
 For ``--n`` samples of training people (portrait, the three presets, 230 / 110 / 35 lux)
 it renders each sample three ways with :class:`stereohead.render.worker.Worker`: the full
@@ -13,7 +13,8 @@ builder's chain (the front end's matcher for the rig and band, refinement, patte
 with the ground-truth box, and the benchmark reports, against the full frame's pattern:
 the gray channel's mean absolute difference (pattern units, 0-1) and the depth channel's
 in mm, over the cells that are head in both. A window that matches its frame as well as
-a second capture of the frame does is as good as the frame.
+a second capture of the frame does is as good as the frame. ``--camera real`` renders
+all three through the same drawn camera (``render/camera_effects.py``).
 """
 
 from __future__ import annotations
@@ -61,9 +62,11 @@ def main() -> None:
     ap.add_argument("--margins", default="8,16,24", help="matcher margins (px) of the windows to compare")
     ap.add_argument("--spp", type=int, default=16)
     ap.add_argument("--seed", type=int, default=21)
+    ap.add_argument("--camera", default="ideal", help="camera model of the renders: ideal or real")
     args = ap.parse_args()
     config = resolved_config(RenderConfig(resolution=parse_resolution(args.resolution), identities=(0, 80),
-                                          lux=[230.0, 110.0, 35.0], seed=args.seed, spp=args.spp, window="head"))
+                                          lux=[230.0, 110.0, 35.0], seed=args.seed, spp=args.spp, window="head",
+                                          camera=args.camera))
     mi = load_mitsuba(config.variant)
     worker = Worker(config, mi)
     rig = config.rig()
