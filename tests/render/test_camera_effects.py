@@ -83,7 +83,7 @@ def test_the_residual_rotates_about_the_full_frames_centre_also_in_a_window():
     m = residual_matrix(0.0, 0.2, (640, 480))
     centre = np.array([319.5, 239.5, 1.0])
     np.testing.assert_allclose(m @ centre, centre[:2], atol=1e-9)
-    corner = m @ np.array([639.0, 0.0, 1.0])  # a quarter of a degree turns the corner by about a pixel
+    corner = m @ np.array([639.0, 0.0, 1.0])  # the corner moves by its distance from the centre times the angle
     assert np.hypot(*(corner - [639.0, 0.0])) == pytest.approx(np.radians(0.2) * np.hypot(319.5, 239.5), rel=1e-6)
     # the window's map is the full frame's, taken at the window's place
     image = _texture((96, 128), seed=3)
