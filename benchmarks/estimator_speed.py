@@ -7,7 +7,8 @@ the estimator's default for frames of one camera), with each backend asked for. 
 starts a new track at each new sequence of the dataset. Prints frames/s (wall
 clock), the CPU milliseconds a frame (what counts when other work shares the
 machine), the share of time per stage, the share of frames found in a window about
-the last head, and the heads found (IoU >= 0.5 with the rendered box). Images are
+the last head, the heads found (IoU >= 0.5 with the rendered box) and the pan / tilt
+error on them (after the Kalman filter, the estimator's default). Images are
 decoded before the clock starts (a camera delivers them decoded). The process is
 pinned to one core and OpenCV and the network run on one thread.
 
@@ -33,24 +34,28 @@ MODES = {"full": False, "track": True}
 
 
 def run(est: Estimator, frames: list, warmup: int) -> dict:
-    """Time ``est`` over ``frames`` (left, right, sequence, head box), a new track at each new sequence."""
-    for left, right, _, _ in frames[:warmup]:
+    """Time ``est`` over ``frames`` (left, right, sequence, head box, pan, tilt), a new track at each sequence."""
+    for left, right, *_ in frames[:warmup]:
         est.process(left, right)
     stages: dict[str, float] = {}
     tracked = found = 0
+    errors = []
     last = None
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    for left, right, sequence, head_box in frames:
+    for left, right, sequence, head_box, pan, tilt in frames:
         if sequence != last:
             est.reset()
             last = sequence
         r = est.process(left, right)
         for k, v in r.timings.items():
             stages[k] = stages.get(k, 0.0) + v
-        tracked += bool(r.frontend is not None and r.frontend.tracked)
-        found += bool(r.found and box_iou(r.box, head_box) >= 0.5)
+        tracked += bool(r.frontend is not None and getattr(r.frontend, "tracked", False))
+        if r.found and box_iou(r.box, head_box) >= 0.5:
+            found += 1
+            errors.append((abs(r.pan - pan), abs(r.tilt - tilt)))
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-    return {"wall": wall, "cpu": cpu, "stages": stages, "tracked": tracked, "found": found}
+    mae = np.mean(errors, axis=0) if errors else (np.nan, np.nan)
+    return {"wall": wall, "cpu": cpu, "stages": stages, "tracked": tracked, "found": found, "mae": mae}
 
 
 def main() -> None:
@@ -78,11 +83,12 @@ def main() -> None:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     cv2.setNumThreads(1)
     print(f"{'dataset':<24}{'size':>9}{'backend':>8}{'mode':>6}{'frames/s':>10}{'ms':>7}{'cpu ms':>8}"
-          f"{'tracked':>9}{'found':>7}   share of time")
+          f"{'tracked':>9}{'found':>8}{'pan/tilt':>12}   share of time")
     for path in args.datasets:
         ds = open_dataset(path)
         n = min(args.frames, len(ds))
-        frames = [(s.left, s.right, s.sequence, np.asarray(s.head_box)) for s in (ds[i] for i in range(n))]
+        frames = [(s.left, s.right, s.sequence, np.asarray(s.head_box), s.pan, s.tilt)
+                  for s in (ds[i] for i in range(n))]
         for backend in args.backends.split(","):
             for mode in modes:
                 options = {"track": MODES[mode]} if can_track else {}
@@ -90,10 +96,10 @@ def main() -> None:
                 r = run(est, frames, args.warmup)
                 total = sum(r["stages"].values())
                 share = ", ".join(f"{k} {v / total:.0%}" for k, v in r["stages"].items())
-                found = f"{r['found']}/{n}"
+                found, mae = f"{r['found']}/{n}", r["mae"]
                 print(f"{str(path)[-24:]:<24}{f'{ds.rig.width}x{ds.rig.height}':>9}{est.backend:>8}{mode:>6}"
                       f"{n / r['wall']:>10.1f}{1e3 * r['wall'] / n:>7.1f}{1e3 * r['cpu'] / n:>8.1f}"
-                      f"{r['tracked'] / n:>9.0%}{found:>7}   {share}", flush=True)
+                      f"{r['tracked'] / n:>9.0%}{found:>8}{f'{mae[0]:.2f}/{mae[1]:.2f}':>12}   {share}", flush=True)
 
 
 if __name__ == "__main__":
