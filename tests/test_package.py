@@ -33,6 +33,7 @@ from stereohead.toml import tomllib
 #: The stages in the order data flows through them; heads and scenes are both inputs of render.
 STAGE_ORDER = {"heads": 0, "scenes": 0, "render": 1, "patterns": 2, "train": 3, "eval": 4}
 DATA_SIDE = tuple(f"stereohead.{s}" for s in STAGE_ORDER) + ("stereohead.data.patterns",)
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _layout():
@@ -188,6 +189,52 @@ print(' '.join(sorted(m for m in sys.modules if m.startswith('stereohead') or m 
     assert "stereohead.runtime.estimator" in loaded and "stereohead.frontend.pipeline" in loaded
     offending = [m for m in loaded if m.startswith(DATA_SIDE) or m in ("mitsuba", "drjit")]
     assert not offending
+
+
+def _pipeline_modules() -> list[str]:
+    """Import names of the packages of the ``pipeline`` extra (the rendering and training side)."""
+    import re
+
+    extra = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]["pipeline"]
+    names = [re.match(r"[A-Za-z0-9_.-]+", requirement).group(0) for requirement in extra]
+    return [{"colour-science": "colour"}.get(name, name) for name in names]
+
+
+def test_the_estimator_and_its_command_run_without_the_pipeline_extra(model_dir, tmp_path):
+    blocked = _pipeline_modules()
+    assert {"mitsuba", "drjit", "scipy", "matplotlib"} <= set(blocked)
+    core = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    assert not [r for r in core if r.split(">")[0].split("=")[0] in blocked]
+    code = f"""
+import importlib.abc, sys
+import numpy as np
+
+class Blocked(importlib.abc.MetaPathFinder):  # as if `pip install stereohead` had left them out
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in {blocked!r}:
+            raise ModuleNotFoundError(f"No module named {{name!r}} (not installed)")
+        return None
+
+sys.meta_path.insert(0, Blocked())
+from stereohead import Estimator, StereoRig
+from stereohead.cli import main
+rig = StereoRig.from_fov(160, 120, 58.0, 0.09)
+rng = np.random.default_rng(0)
+left = rng.integers(0, 255, (120, 160, 3), dtype=np.uint8)
+est = Estimator.load({str(model_dir)!r}, rig, backend="onnx")
+est.process(left, np.roll(left, -4, axis=1))
+from stereohead.camera.rigfile import save_rig
+save_rig({str(tmp_path / "rig.json")!r}, rig)
+import cv2
+cv2.imwrite({str(tmp_path / "l.png")!r}, left)
+cv2.imwrite({str(tmp_path / "r.png")!r}, np.roll(left, -4, axis=1))
+code = main(["estimate", "--left", {str(tmp_path / "l.png")!r}, "--right", {str(tmp_path / "r.png")!r},
+             "--rig", {str(tmp_path / "rig.json")!r}, "--model", {str(model_dir)!r}, "--out",
+             {str(tmp_path / "poses.csv")!r}, "--quiet"])
+print("exit", code)
+"""
+    assert _run(code).split()[-2:] == ["exit", "0"]
+    assert (tmp_path / "poses.csv").read_text().count("\n") == 2  # the header and the one frame
 
 
 def test_a_command_imports_only_its_own_group():
