@@ -126,7 +126,7 @@ class FrontEnd:
             track = TrackSettings()
         if track is not False and not isinstance(track, TrackSettings):
             raise ValueError(f"track must be a bool or a TrackSettings, not {track!r}")
-        if track and not getattr(self.detector, "searches_windows", False):
+        if track and not self.can_track(detector):
             raise ValueError(f"the {detector!r} detector cannot search a window of the frame; track needs "
                              "the disparity detector")
         self.track = track or None
@@ -136,6 +136,11 @@ class FrontEnd:
         self._window_options = {**detector_options, "face_cue": False}
         self._last: tuple[np.ndarray, float] | None = None
         self._tracked_frames = 0
+
+    @staticmethod
+    def can_track(detector: str) -> bool:
+        """Whether a head found by ``detector`` (a key of ``DETECTORS``) can be followed (``searches_windows``)."""
+        return bool(getattr(DETECTORS.get(detector), "searches_windows", False))
 
     def reset(self) -> None:
         """Forget what the detector and the depth fusion adapted to (start of a new sequence)."""
@@ -178,21 +183,7 @@ class FrontEnd:
         dmap = self.disparity(left, right)
         t1 = time.perf_counter()
         detection = self.detector.detect(left, dmap)
-        t2 = time.perf_counter()
-        pattern = None
-        if detection.found:
-            depth, pattern = self.pattern_at(left, right, dmap, detection.box)
-            if self.fusion is not None:
-                pattern = self.fusion.update(pattern)
-        else:
-            depth = depth_from_disparity(dmap.disparity, self.rig)
-            if self.fusion is not None:
-                self.fusion.reset()
-        if timings is not None:
-            timings.update(disparity=1e3 * (t1 - t0), detection=1e3 * (t2 - t1),
-                           pattern=1e3 * (time.perf_counter() - t2))
-        self._last = (detection.box, detection.depth) if detection.found else None
-        return FrontEndResult(dmap, depth, detection, pattern)
+        return self._finish(left, right, dmap, detection, (t0, t1, time.perf_counter()), timings, tracked=False)
 
     def _process_window(self, left: np.ndarray, right: np.ndarray, timings: dict | None) -> FrontEndResult | None:
         """The head searched in a window about the last one; None where the window holds none."""
@@ -212,15 +203,31 @@ class FrontEnd:
         mask = np.zeros(dmap.disparity.shape, bool)
         mask[y0:y1, x0:x1] = inside.mask
         detection = HeadDetection(True, box, mask, inside.depth, inside.score, inside.method)
-        t2 = time.perf_counter()
-        depth, pattern = self.pattern_at(left, right, dmap, box)
-        if self.fusion is not None:
-            pattern = self.fusion.update(pattern)
+        return self._finish(left, right, dmap, detection, (t0, t1, time.perf_counter()), timings, tracked=True)
+
+    def _finish(self, left: np.ndarray, right: np.ndarray, dmap: DisparityMap, detection: HeadDetection,
+                clock: tuple[float, float, float], timings: dict | None, tracked: bool) -> FrontEndResult:
+        """A frame's result from its match and detection.
+
+        The detection's pattern (fused over frames), the stage timings from ``clock``
+        (when matching, detection and the pattern started), and the head remembered for
+        the next frame's window.
+        """
+        t0, t1, t2 = clock
+        pattern = None
+        if detection.found:
+            depth, pattern = self.pattern_at(left, right, dmap, detection.box)
+            if self.fusion is not None:
+                pattern = self.fusion.update(pattern)
+        else:
+            depth = depth_from_disparity(dmap.disparity, self.rig)
+            if self.fusion is not None:
+                self.fusion.reset()
         if timings is not None:
             timings.update(disparity=1e3 * (t1 - t0), detection=1e3 * (t2 - t1),
                            pattern=1e3 * (time.perf_counter() - t2))
-        self._last = (box, detection.depth)
-        return FrontEndResult(dmap, depth, detection, pattern, tracked=True)
+        self._last = (detection.box, detection.depth) if detection.found else None
+        return FrontEndResult(dmap, depth, detection, pattern, tracked=tracked)
 
     def pattern_at(self, left: np.ndarray, right: np.ndarray, dmap: DisparityMap,
                    box: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

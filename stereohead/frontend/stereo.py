@@ -291,22 +291,37 @@ def _match_two_sizes(pair: tuple[np.ndarray, np.ndarray], settings: StereoSettin
     lies beyond the range, and is dropped.
     """
     split = settings.full_size_disparities
-    full = _match(pair, replace(settings, max_disparity=split, full_size_range=0))
+    full = _match(pair, _single_size(settings, split, 1))
     half_pair = tuple(cv2.pyrDown(image) for image in pair)
-    # A speckle is an area: a quarter of the pixels at half size; its disparity steps halve too.
-    half_settings = replace(settings, max_disparity=math.ceil(settings.num_disparities / 2), full_size_range=0,
-                            speckle_window=settings.speckle_window // 4,
-                            speckle_range=max(1, settings.speckle_range // 2))
-    half = _match(half_pair, half_settings)
-    rows, cols = full.shape
-    half = cv2.resize(half, (cols, rows), interpolation=cv2.INTER_NEAREST)
-    half *= 2.0
+    half = _match(half_pair, _single_size(settings, math.ceil(settings.num_disparities / 2), 2))
+    half = _to_full_size(half, 2)[:full.shape[0], :full.shape[1]]
     guard = np.float32(_SPLIT_GUARD_PX)
     near = half >= split - guard  # False where the half-size match has none (NaN)
     unconfirmed = (full >= split - guard) & ~(np.abs(full - half) <= 2 * guard)
     full[unconfirmed] = np.nan
     full[near] = half[near]
     return full
+
+
+def _single_size(settings: StereoSettings, max_disparity: int, scale: int, **fields) -> StereoSettings:
+    """``settings`` for one :func:`_match` of ``max_disparity`` disparities on the pair at ``1 / scale`` size.
+
+    A speckle is an area, so its window shrinks with the square of the size; its disparity
+    steps shrink with the size.
+    """
+    return replace(settings, max_disparity=max_disparity, full_size_range=0,
+                   speckle_window=settings.speckle_window // (scale * scale),
+                   speckle_range=max(1, settings.speckle_range // scale), **fields)
+
+
+def _to_full_size(disparity: np.ndarray, scale: int) -> np.ndarray:
+    """A disparity matched at ``1 / scale`` size, in full-size pixels: each value doubled per level, on its cells."""
+    if scale == 1:
+        return disparity
+    out = cv2.resize(disparity, (disparity.shape[1] * scale, disparity.shape[0] * scale),
+                     interpolation=cv2.INTER_NEAREST)
+    out *= np.float32(scale)
+    return out
 
 
 def window_disparity(
@@ -363,7 +378,7 @@ def window_disparity(
         raise ValueError(f"reach must be a positive number of pixels, not {reach!r}")
     rows, cols = left.shape[:2]
     x0, y0, x1, y1 = (int(v) for v in window)
-    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, cols), min(y1, rows)
+    clipped = x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, cols), min(y1, rows)
     if min(x1 - x0, y1 - y0) < settings.block_size * scale:
         raise ValueError(f"window {x0},{y0},{x1},{y1} holds less than a {settings.block_size} px matching "
                          f"block at 1/{scale} size")
@@ -391,24 +406,18 @@ def window_disparity(
         strips = [cv2.copyMakeBorder(image, 0, 0, -start, 0, cv2.BORDER_REPLICATE) for image in strips]
         sx0, sx1, start = sx0 - start, sx1 - start, 0
     crops = tuple(np.ascontiguousarray(image[:, start: sx1]) for image in strips)
-    window_settings = replace(settings, max_disparity=count, full_size_range=0, match_border=False,
-                              speckle_window=settings.speckle_window // (scale * scale),
-                              speckle_range=max(1, settings.speckle_range // scale))
-    found = _match(crops, window_settings)[:, count:]
+    found = _match(crops, _single_size(settings, count, scale, match_border=False))[:, count:]
     # A match into the copied columns (x - d < 0) sees nothing the second camera saw.
     columns = np.arange(x0 // scale, x0 // scale + found.shape[1], dtype=np.float32)
     found[(found >= count - 1.5) | (found > columns)] = np.nan
-    if scale > 1:
-        found = cv2.resize(found, (found.shape[1] * scale, found.shape[0] * scale),
-                           interpolation=cv2.INTER_NEAREST)
-        found *= np.float32(scale)
+    found = _to_full_size(found, scale)
     oy, ox = y0 - sy0 * scale, x0 - (x0 // scale) * scale
     disparity = np.full(shape, np.nan, np.float32)
     disparity[y0:y1, x0:x1] = found[oy: oy + y1 - y0, ox: ox + x1 - x0]
     if orientation == "vertical":
         disparity = cv2.rotate(disparity, cv2.ROTATE_90_CLOCKWISE)
     confidence = np.zeros_like(disparity)
-    wx0, wy0, wx1, wy1 = (int(v) for v in np.clip(window, 0, [cols, rows, cols, rows]))
+    wx0, wy0, wx1, wy1 = clipped
     gray_window = _to_gray(np.ascontiguousarray(left[wy0:wy1, wx0:wx1]))
     confidence[wy0:wy1, wx0:wx1] = matching_confidence(gray_window, disparity[wy0:wy1, wx0:wx1], settings)
     return DisparityMap(disparity, confidence)

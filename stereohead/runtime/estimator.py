@@ -32,7 +32,7 @@ import numpy as np
 from stereohead.data.files import MANIFEST_NAME
 from stereohead.errors import InputNotFoundError, UserError
 from stereohead.frontend.cog import COG_CONFIDENCE, cog_yaw
-from stereohead.frontend.detect import DEFAULT_DETECTOR, DETECTORS
+from stereohead.frontend.detect import DEFAULT_DETECTOR
 from stereohead.frontend.pattern import DEFAULT_ANCHOR
 from stereohead.frontend.pipeline import FrontEnd, FrontEndResult
 from stereohead.frontend.stereo import StereoSettings, morphological_feature, nearest_depth
@@ -263,7 +263,7 @@ class Estimator:
             anchor = model_pattern_anchor(self.model.metadata) or DEFAULT_ANCHOR
         kind = self.model.inputs if self.model is not None else "gray"
         if track is None:  # frames of one camera, one after another: what the filter is for too
-            track = filter is not False and getattr(DETECTORS.get(detector), "searches_windows", False)
+            track = filter is not False and FrontEnd.can_track(detector)
         self.frontend = FrontEnd(self.rig, stereo, detector=detector, kind=kind, anchor=anchor, distance=band,
                                  track=track)
         nd = self.frontend.stereo.num_disparities
