@@ -32,6 +32,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
                                    "depth_from_disparity"),
     "stereohead.frontend.refine": ("refine_disparity",),
     "stereohead.frontend.pattern": ("extract_pattern", "pattern_box"),
+    "stereohead.frontend.aim": ("Aim", "aimed_pose", "camera_pose"),
     "stereohead.frontend.detect.base": ("HeadDetection",),
     "stereohead.frontend.detect": ("make_detector", "DETECTORS"),
     "stereohead.model.loading": ("PoseModel", "load_model"),

@@ -42,6 +42,7 @@ STEREO_FLAGS = {
 
 
 def _add_patterns(sub) -> None:
+    from stereohead.frontend.aim import AIMS, DEFAULT_AIM
     from stereohead.frontend.pattern import ANCHORS, DEFAULT_ANCHOR
 
     p = sub.add_parser(
@@ -66,6 +67,10 @@ def _add_patterns(sub) -> None:
                         "default, least moved by stereo noise), percentile (the nose tip, the paper's), "
                         "nearest-cell or fit (the nearest cell of the pattern, smoothed or fitted); a model "
                         "trained on the patterns makes its estimator use the same")
+    p.add_argument("--aim", default=DEFAULT_AIM, choices=AIMS,
+                   help="the patterns' frame: camera (the crop as the camera sees it, the default) or head (the "
+                        "view of a virtual camera aimed at the head, poses against it; the estimator of a model "
+                        "trained on them takes the same view and turns its poses back to the camera's frame)")
     p.add_argument("--depth", default="stereo", choices=("stereo", "exact"),
                    help="the pattern's depth: stereo (the estimator's, the default) or exact (the renderer's, in "
                         "the same crop: to measure what stereo costs; no camera gives it)")
@@ -91,7 +96,8 @@ def _cmd_patterns(args) -> int:
     suffix = {"truth": "truth", "jitter": "jitter"}.get(args.crop, args.detector)
     out = args.out or f"{args.dataset.rstrip('/')}-patterns-{suffix}"
     stats = build_patterns(args.dataset, out, crop=args.crop, stereo=given, detector=args.detector,
-                           box_errors=args.box_errors, anchor=args.anchor, depth=args.depth, workers=args.workers,
+                           box_errors=args.box_errors, anchor=args.anchor, depth=args.depth, aim=args.aim,
+                           workers=args.workers,
                            progress=not args.quiet)
     print(f"{out}: {stats['patterns']} patterns ({stats['skipped']} already there, {stats['written']} built "
           f"in {stats['seconds']:.1f} s); detected {stats['detected']} ({stats['detected_share']:.1%})")

@@ -38,6 +38,7 @@ import numpy as np
 
 from stereohead.data import shards, storage
 from stereohead.data.renders import SAMPLE_FIELDS
+from stereohead.frontend.aim import AIMS, DEFAULT_AIM, check_aim
 from stereohead.frontend.pattern import (
     ANCHORS,
     CHANNELS,
@@ -64,10 +65,19 @@ CROPS = ("truth", "detector", "jitter")
 
 
 
-def pattern_layout(anchor: str = DEFAULT_ANCHOR) -> dict:
-    """The layout a pattern dataset stores, for depth ``anchor`` (:data:`~stereohead.frontend.pattern.ANCHORS`)."""
-    return {"height": PATTERN_HEIGHT, "width": PATTERN_WIDTH, "channels": list(CHANNELS),
-            "head_depth_range_m": HEAD_DEPTH_RANGE_M, "scaling": PATTERN_SCALING, "anchor": check_anchor(anchor)}
+def pattern_layout(anchor: str = DEFAULT_ANCHOR, aim: str = DEFAULT_AIM) -> dict:
+    """The layout a pattern dataset stores, for depth ``anchor`` and frame ``aim``.
+
+    ``anchor``: :data:`~stereohead.frontend.pattern.ANCHORS`; ``aim``:
+    :data:`~stereohead.frontend.aim.AIMS`. With ``aim="head"`` the patterns are the view
+    of a camera aimed at the head and their ``pose`` labels are against it; the default
+    camera frame is not written, so layouts from before the choice stay the same.
+    """
+    layout = {"height": PATTERN_HEIGHT, "width": PATTERN_WIDTH, "channels": list(CHANNELS),
+              "head_depth_range_m": HEAD_DEPTH_RANGE_M, "scaling": PATTERN_SCALING, "anchor": check_anchor(anchor)}
+    if check_aim(aim) != DEFAULT_AIM:
+        layout["aim"] = aim
+    return layout
 
 
 #: The pattern layout of the default anchor (checked on resume and by readers).
@@ -233,7 +243,8 @@ class PatternWriter(storage.ShardedWriter):
         if "pattern" in settings:
             given = settings["pattern"]
             anchor = given.get("anchor") if isinstance(given, dict) else None
-            layout = pattern_layout(anchor) if anchor in ANCHORS else None
+            aim = given.get("aim", DEFAULT_AIM) if isinstance(given, dict) else None
+            layout = pattern_layout(anchor, aim) if anchor in ANCHORS and aim in AIMS else None
             if layout is None or storage.canonical(given) != storage.canonical(layout):
                 raise ValueError(f"settings['pattern'] {given} is not a pattern layout of this stereohead "
                                  f"(e.g. {PATTERN_SPEC})")

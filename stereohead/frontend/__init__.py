@@ -5,6 +5,7 @@
 :mod:`~stereohead.frontend.refine` (sub-pixel refinement in the head box),
 :mod:`~stereohead.frontend.detect` (automatic head detection),
 :mod:`~stereohead.frontend.pattern` (the 24x32 gray and depth patterns),
+:mod:`~stereohead.frontend.aim` (patterns seen by a virtual camera aimed at the head),
 :mod:`~stereohead.frontend.fusion` (depth averaged over frames) and
 :mod:`~stereohead.frontend.cog` (the second paper's network-free yaw), composed for
 one camera by :class:`~stereohead.frontend.pipeline.FrontEnd`, which follows a found

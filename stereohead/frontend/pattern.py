@@ -32,7 +32,12 @@ network's input vector of 768 or 1536 values.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from stereohead.frontend.aim import Aim
 
 __all__ = [
     "PATTERN_HEIGHT", "PATTERN_WIDTH", "PATTERN_ASPECT", "PATTERN_SCALING", "CHANNELS", "KINDS",
@@ -105,18 +110,29 @@ def pattern_box(box: np.ndarray) -> np.ndarray:
     return np.array([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2])
 
 
-def _sample_grid(box: np.ndarray, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+def _sample_grid(box: np.ndarray, shape: tuple[int, int], aim: "Aim | None" = None):
     """Nearest image pixel (row, column) of the ``s x s`` samples in every pattern pixel.
 
-    Returns the sample rows (32 s,), columns (24 s,), which samples lie inside the
-    image ((32 s, 24 s) bool) and ``s``.
+    Returns the sample rows and columns (broadcasting to (32 s, 24 s)), which samples
+    lie inside the image ((32 s, 24 s) bool), the factor from each sample's depth to the
+    pattern's (None: the image's own depth) and ``s``. With ``aim`` the samples are those
+    of the aimed camera's view of the box (:class:`~stereohead.frontend.aim.Aim`).
     """
-    x0, y0, x1, y1 = pattern_box(box)
+    x0, y0, x1, y1 = pattern_box(box if aim is None else aim.box(box))
     s = max(1, int(np.ceil((x1 - x0) / PATTERN_WIDTH - 1e-9)))
-    cols = np.floor(x0 + (np.arange(PATTERN_WIDTH * s) + 0.5) * (x1 - x0) / (PATTERN_WIDTH * s)).astype(np.intp)
-    rows = np.floor(y0 + (np.arange(PATTERN_HEIGHT * s) + 0.5) * (y1 - y0) / (PATTERN_HEIGHT * s)).astype(np.intp)
-    inside = (rows[:, None] >= 0) & (rows[:, None] < shape[0]) & (cols[None, :] >= 0) & (cols[None, :] < shape[1])
-    return np.clip(rows, 0, shape[0] - 1), np.clip(cols, 0, shape[1] - 1), inside, s
+    xs = x0 + (np.arange(PATTERN_WIDTH * s) + 0.5) * (x1 - x0) / (PATTERN_WIDTH * s)
+    ys = y0 + (np.arange(PATTERN_HEIGHT * s) + 0.5) * (y1 - y0) / (PATTERN_HEIGHT * s)
+    if aim is None:
+        rows, cols = np.floor(ys).astype(np.intp)[:, None], np.floor(xs).astype(np.intp)[None, :]
+        scale = None
+    else:  # the aimed camera's sample positions (pixel edges) through the homography to the image's pixels
+        u, v = aim.to_image(*np.meshgrid(xs - 0.5, ys - 0.5))
+        rows, cols = np.floor(v + 0.5).astype(np.intp), np.floor(u + 0.5).astype(np.intp)
+    inside = (rows >= 0) & (rows < shape[0]) & (cols >= 0) & (cols < shape[1])
+    rows, cols = np.clip(rows, 0, shape[0] - 1), np.clip(cols, 0, shape[1] - 1)
+    if aim is not None:
+        scale = aim.depth_scale(*np.broadcast_arrays(rows, cols))
+    return rows, cols, inside, scale, s
 
 
 def _pattern_sums(values: np.ndarray, s: int) -> np.ndarray:
@@ -182,7 +198,7 @@ def _depth_one(anchor: str, z: np.ndarray, head_samples: np.ndarray, z_nose: flo
 
 
 def extract_pattern(image_rgb: np.ndarray, depth: np.ndarray, box: np.ndarray,
-                    kind: str = "depth+gray", anchor: str = DEFAULT_ANCHOR) -> np.ndarray:
+                    kind: str = "depth+gray", anchor: str = DEFAULT_ANCHOR, aim: "Aim | None" = None) -> np.ndarray:
     """The network input pattern of the head in ``box``.
 
     Parameters
@@ -200,6 +216,10 @@ def extract_pattern(image_rgb: np.ndarray, depth: np.ndarray, box: np.ndarray,
         Which depth the depth channel maps to 1, one of :data:`ANCHORS`. Patterns made
         with different anchors are different inputs: a net must see the one it was
         trained with.
+    aim : Aim, optional
+        Sample the head as a virtual camera aimed at it sees it (:mod:`stereohead.frontend.aim`):
+        the image through the aim's homography, the depth as the aimed camera's z. None
+        (default): the box as the camera sees it.
 
     Returns
     -------
@@ -212,8 +232,10 @@ def extract_pattern(image_rgb: np.ndarray, depth: np.ndarray, box: np.ndarray,
     depth = np.asarray(depth)
     if image.ndim not in (2, 3) or image.shape[:2] != depth.shape:
         raise ValueError(f"image {image.shape} and depth {depth.shape} must be (H, W[, 3]) and (H, W)")
-    rows, cols, inside, s = _sample_grid(np.asarray(box), depth.shape)
-    z = np.where(inside, depth[rows[:, None], cols[None, :]], np.nan).astype(np.float64)
+    rows, cols, inside, scale, s = _sample_grid(np.asarray(box), depth.shape, aim)
+    z = np.where(inside, depth[rows, cols], np.nan).astype(np.float64)
+    if scale is not None:
+        z = z * scale
     out = np.zeros((len(channels), PATTERN_HEIGHT, PATTERN_WIDTH), np.float32)
     valid = np.isfinite(z) & (z > 0)
     h, w = z.shape
@@ -236,7 +258,7 @@ def extract_pattern(image_rgb: np.ndarray, depth: np.ndarray, box: np.ndarray,
             z_one = _depth_one(anchor, z, head_samples, z_nose, mean_z, head)
             out[c][head] = np.clip(1.0 - (mean_z[head] - z_one) / HEAD_DEPTH_RANGE_M, 0.0, 1.0)
         else:
-            pixels = image[rows[:, None], cols[None, :]]
+            pixels = image[rows, cols]
             gray = pixels if pixels.ndim == 2 else pixels @ np.array([0.299, 0.587, 0.114])
             mean_gray = _pattern_sums(np.where(head_samples, gray, 0.0), s) / count
             # Rounded to 1/16 gray level: equal means stay ties whatever the summation order.

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stereohead.errors import UserError
+from stereohead.frontend.aim import DEFAULT_AIM, Aim, check_aim
 from stereohead.frontend.detect import DEFAULT_DETECTOR, DETECTORS, make_detector
 from stereohead.frontend.detect.base import HeadDetection
 from stereohead.frontend.fusion import PatternFusion
@@ -51,6 +52,10 @@ class FrontEndResult:
     tracked : bool
         The head was found in a window about the last frame's head (``track``), not by a
         full detection; ``dmap`` then holds disparity in that window only.
+    aim : (3, 3) array or None
+        For ``aim="head"``: the rotation from the camera aimed at the head, whose view the
+        pattern is, to the camera (:func:`~stereohead.frontend.aim.camera_pose` turns a pose
+        against it back); None for ``aim="camera"`` or when no head was found.
     """
 
     dmap: DisparityMap
@@ -58,6 +63,7 @@ class FrontEndResult:
     detection: HeadDetection
     pattern: np.ndarray | None
     tracked: bool = False
+    aim: np.ndarray | None = None
 
 
 class FrontEnd:
@@ -79,6 +85,10 @@ class FrontEnd:
         Depth anchor of the patterns (:data:`stereohead.frontend.pattern.ANCHORS`); it must be
         the one the pose network was trained with (``"percentile"`` for nets trained on
         pattern datasets whose manifest records no anchor).
+    aim : {"camera", "head"}
+        The frame of the patterns (:mod:`stereohead.frontend.aim`): the crop as the camera
+        sees it (default), or the view of a virtual camera aimed at the head, against which
+        a network trained on such patterns gives the pose; also the one it was trained with.
     fuse : int
         Frames over which the depth channel is averaged (:class:`~stereohead.frontend.fusion.PatternFusion`);
         1 (default) gives single-frame patterns, as pattern datasets hold.
@@ -107,7 +117,7 @@ class FrontEnd:
     def __init__(self, rig: StereoRig, stereo: StereoSettings | None = None,
                  detector: str = DEFAULT_DETECTOR, kind: str = "depth+gray", anchor: str = DEFAULT_ANCHOR,
                  fuse: int = 1, distance: tuple[float, float] | None = None,
-                 track: bool | TrackSettings = False, **detector_options):
+                 track: bool | TrackSettings = False, aim: str = DEFAULT_AIM, **detector_options):
         if not isinstance(rig, StereoRig):
             raise TypeError(f"rig must be a StereoRig, got {type(rig).__name__}")
         self.rig = rig
@@ -118,6 +128,7 @@ class FrontEnd:
             detector_options = {**band_options(self.distance), **detector_options}
         self.kind = kind
         self.anchor = check_anchor(anchor)
+        self.aim = check_aim(aim)
         # Only the depth channel is fused; a gray-only pattern has none.
         channels = check_kind(kind)
         self.fusion = PatternFusion(fuse, depth_channel=channels.index("depth")) if "depth" in channels else None
@@ -214,8 +225,9 @@ class FrontEnd:
         the next frame's window.
         """
         t0, t1, t2 = clock
-        pattern = None
+        pattern = aim = None
         if detection.found:
+            aim = self.aim_at(detection.box)
             depth, pattern = self.pattern_at(left, right, dmap, detection.box)
             if self.fusion is not None:
                 pattern = self.fusion.update(pattern)
@@ -227,16 +239,26 @@ class FrontEnd:
             timings.update(disparity=1e3 * (t1 - t0), detection=1e3 * (t2 - t1),
                            pattern=1e3 * (time.perf_counter() - t2))
         self._last = (detection.box, detection.depth) if detection.found else None
-        return FrontEndResult(dmap, depth, detection, pattern, tracked=tracked)
+        return FrontEndResult(dmap, depth, detection, pattern, tracked=tracked,
+                              aim=None if aim is None else aim.rotation)
+
+    def aim_at(self, box: np.ndarray, rig: StereoRig | None = None) -> Aim | None:
+        """The virtual camera the pattern of the head in ``box`` is taken in (None for ``aim="camera"``).
+
+        ``rig``: the rig of the images ``box`` is in, when they are a window of this front
+        end's (:meth:`StereoRig.cropped <stereohead.rig.StereoRig.cropped>`); default the front end's rig.
+        """
+        return None if self.aim == "camera" else Aim.at_box(self.rig if rig is None else rig, box)
 
     def pattern_at(self, left: np.ndarray, right: np.ndarray, dmap: DisparityMap,
-                   box: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                   box: np.ndarray, rig: StereoRig | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Depth and pattern of the head in ``box`` (x0, y0, x1, y1, exclusive ends) of a matched pair.
 
         The one chain from a match to a pattern: sub-pixel refinement in the box
         (detection works on the raw match), depth, pattern. :meth:`process` calls it
         with the detector's box; pattern datasets of ground-truth crops with the
-        rendered box.
+        rendered box. ``rig``: the rig of the images when they are a window of this front
+        end's (the aimed camera's geometry needs it, see :meth:`aim_at`).
 
         Returns
         -------
@@ -249,4 +271,4 @@ class FrontEnd:
         if self.stereo.refine_window:
             disparity = refine_disparity(left, right, dmap.disparity, box, self.stereo, self.rig.orientation)
         depth = depth_from_disparity(disparity, self.rig)  # once a frame, from the disparity the pattern reads
-        return depth, extract_pattern(left, depth, box, self.kind, anchor=self.anchor)
+        return depth, extract_pattern(left, depth, box, self.kind, anchor=self.anchor, aim=self.aim_at(box, rig))

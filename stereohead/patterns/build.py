@@ -33,6 +33,7 @@ from stereohead.data.files import relative_names
 from stereohead.data.patterns import CROPS, LABELS, PatternWriter, pattern_layout, write_pattern_shard
 from stereohead.data.renders import open_dataset, window_pixels
 from stereohead.errors import UserError
+from stereohead.frontend.aim import DEFAULT_AIM, aimed_pose
 from stereohead.frontend.pattern import CHANNELS, DEFAULT_ANCHOR, PATTERN_HEIGHT, PATTERN_WIDTH
 from stereohead.frontend.stereo import nearest_depth
 from stereohead.scenes.scenario import distance_band
@@ -89,7 +90,8 @@ class _ShardBuilder:
     """Turns source shards into pattern shards; one per process (a worker's state)."""
 
     def __init__(self, source: str, out: str, crop: str, stereo: dict, detector: str | None,
-                 box_errors: dict | None = None, anchor: str = DEFAULT_ANCHOR, depth: str = "stereo"):
+                 box_errors: dict | None = None, anchor: str = DEFAULT_ANCHOR, depth: str = "stereo",
+                 aim: str = DEFAULT_AIM):
         from stereohead.frontend.detect import DEFAULT_DETECTOR
         from stereohead.frontend.pipeline import FrontEnd
         from stereohead.frontend.stereo import StereoSettings
@@ -101,38 +103,46 @@ class _ShardBuilder:
         self.stereo = StereoSettings.from_dict(stereo)
         self.box_errors = None if box_errors is None else BoxErrors.from_dict(box_errors)
         self.frontend = FrontEnd(self.source.rig, self.stereo, detector=detector or DEFAULT_DETECTOR,
-                                 distance=source_distance_band(self.source), anchor=anchor)
+                                 distance=source_distance_band(self.source), anchor=anchor, aim=aim)
 
-    def _exact_pattern(self, left: np.ndarray, exact_depth: np.ndarray, box: np.ndarray) -> np.ndarray:
+    def _exact_pattern(self, left: np.ndarray, exact_depth: np.ndarray, box: np.ndarray, aim) -> np.ndarray:
         from stereohead.frontend.pattern import extract_pattern
 
-        return extract_pattern(left, exact_depth, box, "depth+gray", anchor=self.frontend.anchor)
+        return extract_pattern(left, exact_depth, box, "depth+gray", anchor=self.frontend.anchor, aim=aim)
 
     def _truth_pattern(self, left: np.ndarray, right: np.ndarray, box: np.ndarray, index: int,
-                       exact_depth: np.ndarray | None = None):
+                       exact_depth: np.ndarray | None = None, window=None):
+        """The pattern of the rendered box (moved for ``crop="jitter"``), the box and the aim (or None).
+
+        ``window``: where these images lie in the frame, for a windowed dataset.
+        """
         from stereohead.frontend.stereo import compute_disparity
         from stereohead.patterns.box_errors import jittered_box
 
         if not (box[0] >= 0 and box[2] > box[0] and box[3] > box[1]):
-            return None, box
+            return None, box, None
         if self.crop == "jitter":
             rng = np.random.default_rng([_JITTER_STREAM, int(index)])
             box = jittered_box(box, self.box_errors, rng, (left.shape[1], left.shape[0]))
+        rig = self.source.rig if window is None else self.source.rig.cropped(window)
+        aim = self.frontend.aim_at(box, rig)
         if exact_depth is not None:
-            return self._exact_pattern(left, exact_depth, box), box
+            return self._exact_pattern(left, exact_depth, box, aim), box, aim
         # A head window is a crop of both views (the same rows and columns), so it has the frame's
         # disparities: match it as it is, whatever its size.
         dmap = compute_disparity(left, right, settings=self.stereo, orientation=self.source.rig.orientation)
-        _, pattern = self.frontend.pattern_at(left, right, dmap, box)
-        return pattern, box
+        _, pattern = self.frontend.pattern_at(left, right, dmap, box, rig)
+        return pattern, box, aim
 
     def _detector_pattern(self, left: np.ndarray, right: np.ndarray, exact_depth: np.ndarray | None = None):
         result = self.frontend.process(left, right)
         if not result.detection.found:
-            return None, None
+            return None, None, None
+        box = result.detection.box
+        aim = self.frontend.aim_at(box)
         if exact_depth is not None:  # the detector's box, the renderer's depth
-            return self._exact_pattern(left, exact_depth, result.detection.box), result.detection.box
-        return result.pattern, result.detection.box
+            return self._exact_pattern(left, exact_depth, box, aim), box, aim
+        return result.pattern, box, aim
 
     def __call__(self, task: tuple[int, int, int, str], on_sample: Callable[[], None] | None = None):
         """Build and write pattern shard ``index`` from source shard ``index``; returns the shard info."""
@@ -146,6 +156,7 @@ class _ShardBuilder:
         patterns = np.zeros((stop - start, len(CHANNELS), PATTERN_HEIGHT, PATTERN_WIDTH), np.float32)
         boxes = np.full((stop - start, 4), -1, np.int32)
         detected = np.zeros(stop - start, bool)
+        poses = np.array(a["pose"], copy=True)  # against the aimed camera where the patterns are its view
         sequence = None
         for j in range(stop - start):
             if self.crop == "detector":
@@ -153,17 +164,20 @@ class _ShardBuilder:
                     self.frontend.reset()
                 sequence = a["sequence"][j]
                 exact = a["depth"][j] if self.depth == "exact" else None
-                pattern, box = self._detector_pattern(a["left"][j], a["right"][j], exact)
+                pattern, box, aim = self._detector_pattern(a["left"][j], a["right"][j], exact)
             else:
                 window = a["window"][j] if "window" in a else None
                 left, right = (window_pixels(a[k][j], window) for k in ("left", "right"))
                 exact = window_pixels(a["depth"][j], window) if self.depth == "exact" else None
-                pattern, box = self._truth_pattern(left, right, a["head_box"][j], int(a["index"][j]), exact)
+                pattern, box, aim = self._truth_pattern(left, right, a["head_box"][j], int(a["index"][j]), exact,
+                                                        window)
             if pattern is not None:
                 patterns[j], boxes[j], detected[j] = pattern, box, True
+                if aim is not None:
+                    poses[j] = aimed_pose(poses[j], aim.rotation)
             if on_sample is not None:
                 on_sample()
-        arrays = {"pattern": patterns, **{k: a[k] for k in LABELS}, "detected": detected, "box": boxes,
+        arrays = {"pattern": patterns, **{k: a[k] for k in LABELS}, "pose": poses, "detected": detected, "box": boxes,
                   "source_index": a["index"]}
         return write_pattern_shard(self.out, index, start, stop, arrays, source_sha256=source_sha256)
 
@@ -245,7 +259,7 @@ def _open_source(source: str | os.PathLike):
 
 def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: str = "truth",
                    stereo=None, detector: str = "disparity", box_errors=None, anchor: str = DEFAULT_ANCHOR,
-                   depth: str = "stereo", workers: int = 1, progress: bool = True,
+                   depth: str = "stereo", aim: str = DEFAULT_AIM, workers: int = 1, progress: bool = True,
                    preview: bool = True) -> dict[str, Any]:
     """Build (or resume building) the pattern dataset of a rendered dataset.
 
@@ -282,6 +296,11 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
         The pattern's depth from the estimator's stereo (the default), or the renderer's
         exact depth in the same crop (:data:`DEPTHS`; recorded in the settings). The
         estimator only ever has stereo: exact-depth patterns measure what stereo costs.
+    aim : {"camera", "head"}
+        The patterns' frame (:mod:`stereohead.frontend.aim`): the crop as the camera sees it
+        (the default), or the view of a virtual camera aimed at the head, with the ``pose``
+        labels against that camera; recorded in the pattern layout, so that a model trained
+        on the patterns makes its estimator take the same view and turn its poses back.
     workers : int
         Processes building shards in parallel; the shards are the same for any number.
         More than one starts processes with ``spawn``: a calling script needs the
@@ -317,7 +336,7 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
     if depth not in DEPTHS:
         raise UserError(f"unknown depth source {depth!r}; choose one of {', '.join(DEPTHS)}")
     settings = {"crop": crop, "detector": detector if crop == "detector" else None, "stereo": stereo.to_dict(),
-                "pattern": pattern_layout(anchor)}
+                "pattern": pattern_layout(anchor, aim)}
     if depth != "stereo":  # absent for stereo: the settings of sets made before the choice
         settings["depth"] = depth
     if crop == "jitter":
@@ -336,7 +355,7 @@ def build_patterns(source: str | os.PathLike, out: str | os.PathLike, *, crop: s
     bar = tqdm(total=len(src), initial=len(src) - todo, unit="pair", desc="patterns", disable=not progress,
                dynamic_ncols=True, file=sys.stderr)
     args = (str(src.path), str(out), crop, stereo.to_dict(), settings["detector"], settings.get("box_errors"), anchor,
-            depth)
+            depth, aim)
     t0 = time.perf_counter()
 
     def record(info: dict, counted: bool) -> None:

@@ -31,6 +31,7 @@ import numpy as np
 
 from stereohead.data.files import MANIFEST_NAME
 from stereohead.errors import InputNotFoundError, UserError
+from stereohead.frontend.aim import DEFAULT_AIM, camera_pose
 from stereohead.frontend.cog import COG_CONFIDENCE, cog_yaw
 from stereohead.frontend.detect import DEFAULT_DETECTOR
 from stereohead.frontend.pattern import DEFAULT_ANCHOR
@@ -42,7 +43,8 @@ from stereohead.runtime.coverage import CoverageMonitor, TrainedCamera
 from stereohead.runtime.tracking import FilterSettings, PoseFilter
 
 __all__ = ["Estimator", "EstimateResult", "METHODS", "BACKENDS", "CSV_COLUMNS", "RECOMMENDED_MODEL",
-           "as_rig", "model_stereo_settings", "model_pattern_anchor"]
+           "as_rig", "model_stereo_settings", "model_pattern_anchor",
+           "model_pattern_aim"]
 
 #: ``network``: the pose network on the pattern; ``cog``: the second paper's centre-of-gravity yaw (pan only).
 METHODS = ("network", "cog")
@@ -176,6 +178,17 @@ def model_stereo_settings(metadata: dict) -> StereoSettings | None:
     return None if stereo is None else StereoSettings.from_dict(stereo)
 
 
+def model_pattern_aim(metadata: dict) -> str | None:
+    """The frame of the patterns a model was trained on (:mod:`stereohead.frontend.aim`; None: mixed).
+
+    A model that records no patterns, or a pattern layout without an aim, is in the camera's
+    frame, as all were before the choice.
+    """
+    aims = [((s or {}).get("pattern") or {}).get("aim", DEFAULT_AIM)
+            for s in _data_settings(metadata.get("training", {}) or {})]
+    return _agreed(aims) if aims else DEFAULT_AIM
+
+
 def model_pattern_anchor(metadata: dict) -> str | None:
     """The depth anchor of the patterns a model was trained on (None: unrecorded or mixed).
 
@@ -206,8 +219,10 @@ class Estimator:
     stereo : StereoSettings, optional
         Matcher settings; default: those the model's training patterns were made
         with (:func:`model_stereo_settings`), else the rig's defaults
-        (:meth:`StereoSettings.for_rig`). The depth anchor likewise follows the
-        model's patterns (:func:`model_pattern_anchor`).
+        (:meth:`StereoSettings.for_rig`). The depth anchor and the patterns' frame likewise
+        follow the model's patterns (:func:`model_pattern_anchor`, :func:`model_pattern_aim`):
+        a model trained on patterns aimed at the head gives poses against that aim, which
+        :meth:`process` turns back into the camera's frame.
     detector : str
         Head detector (``stereohead.frontend.detect.DETECTORS``).
     backend : {"auto", "onnx", "torch"}
@@ -259,13 +274,18 @@ class Estimator:
                 # are matched as in training; the nearer heads the rest is for are large.
                 stereo = StereoSettings.from_dict({**stereo.to_dict(), "max_disparity": needed,
                                                    "full_size_range": stereo.full_size_disparities})
+        aim = DEFAULT_AIM
         if self.model is not None:
             anchor = model_pattern_anchor(self.model.metadata) or DEFAULT_ANCHOR
+            aim = model_pattern_aim(self.model.metadata)
+            if aim is None:
+                raise UserError("the model was trained on patterns of both frames (aim camera and head); "
+                                "an estimator can take one view")
         kind = self.model.inputs if self.model is not None else "gray"
         if track is None:  # frames of one camera, one after another: what the filter is for too
             track = filter is not False and FrontEnd.can_track(detector)
         self.frontend = FrontEnd(self.rig, stereo, detector=detector, kind=kind, anchor=anchor, distance=band,
-                                 track=track)
+                                 track=track, aim=aim)
         nd = self.frontend.stereo.num_disparities
         self.coverage = CoverageMonitor(trained, self.rig, self.rig.disparity_focal * self.rig.baseline / nd,
                                         float(getattr(self.frontend.detector, "max_depth", math.inf)), nd,
@@ -339,6 +359,8 @@ class Estimator:
         if det.found:
             if self.method == "network":
                 raw = self._predict(front.pattern[None])[0].astype(np.float64)
+                if front.aim is not None:  # the pose against the camera aimed at the head, in the camera's frame
+                    raw = camera_pose(raw, front.aim)
             else:
                 feature = morphological_feature(front.dmap, COG_CONFIDENCE)
                 raw[0] = cog_yaw(feature, det.box, head_mask=det.mask)

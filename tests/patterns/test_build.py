@@ -24,6 +24,7 @@ from stereohead.data.errors import DatasetMismatchError, NotADatasetError
 from stereohead.data.files import MANIFEST_NAME
 from stereohead.data.patterns import PatternWriter, open_patterns
 from stereohead.data.renders import DatasetWriter, open_dataset, write_shard
+from stereohead.errors import UserError
 from stereohead.frontend.detect.base import box_iou
 from stereohead.frontend.pattern import CHANNELS, DEFAULT_ANCHOR, PATTERN_HEIGHT, PATTERN_WIDTH, extract_pattern
 from stereohead.frontend.stereo import StereoSettings
@@ -347,6 +348,50 @@ def test_the_papers_nose_tip_anchor_is_chosen_recorded_and_followed(source, refe
     model = train_pose_model(arrays["patterns"], arrays["pose"], arrays["identity"],
                              TrainConfig(inputs="depth+gray", hidden=4, epochs=1, val_identities=0), sources=sources)
     assert model_pattern_anchor(model.metadata) == "percentile"
+
+
+def test_patterns_aimed_at_the_head_carry_poses_against_the_aim_and_their_model_turns_them_back(
+        source, reference, tmp_path):
+    from stereohead import Estimator
+    from stereohead.frontend.aim import Aim, aimed_pose, camera_pose
+    from stereohead.runtime.estimator import model_pattern_aim
+    from stereohead.train.config import TrainConfig
+    from stereohead.train.core import train_pose_model
+    from stereohead.train.data import load_pattern_sets
+
+    out = tmp_path / "aimed"
+    build(source, out, aim="head")
+    aimed, plain, src = open_patterns(out), open_patterns(reference), open_dataset(source)
+    assert aimed.manifest["settings"]["pattern"]["aim"] == "head"
+    assert "aim" not in plain.manifest["settings"]["pattern"]  # layouts from before the choice stay the same
+    for i in range(N):
+        a, b, s = aimed[i], plain[i], src[i]
+        if not a.detected:
+            np.testing.assert_array_equal(a.pose, s.pose)
+            continue
+        rotation = Aim.at_box(RIG, s.head_box).rotation
+        np.testing.assert_allclose(a.pose, aimed_pose(s.pose, rotation), atol=1e-4)
+        np.testing.assert_allclose(camera_pose(a.pose, rotation), s.pose, atol=1e-3)
+        assert not np.allclose(a.pose, s.pose, atol=0.5)  # these heads are off the axis
+        head = (a.pattern[0] > 0) & (b.pattern[0] > 0)
+        assert head.sum() > 0.8 * (b.pattern[0] > 0).sum()  # the same head, seen from a little further round
+    with pytest.raises(DatasetMismatchError):
+        build(source, reference, aim="head")
+    # a model trained on them gives poses against the aim, which its estimator turns back
+    arrays, sources = load_pattern_sets([out], "depth+gray")
+    model = train_pose_model(arrays["patterns"], arrays["pose"], arrays["identity"],
+                             TrainConfig(inputs="depth+gray", hidden=4, epochs=1, val_identities=0), sources=sources)
+    assert model_pattern_aim(model.metadata) == "head"
+    with pytest.raises(UserError, match="mix aims"):
+        load_pattern_sets([out, reference], "depth+gray")
+    estimator = Estimator(RIG, model, filter=False, stereo=STEREO, distance=(0.7, 1.2))
+    assert estimator.frontend.aim == "head"
+    s = src[0]
+    result = estimator.process(s.left, s.right)
+    assert result.found and result.frontend.aim is not None
+    net = model.predict(result.frontend.pattern[None])[0]
+    np.testing.assert_allclose(result.raw, camera_pose(net, result.frontend.aim), atol=1e-4)
+    assert not np.allclose(result.raw, net, atol=0.1)
 
 
 def test_exact_depth_patterns_use_the_renderers_depth_in_the_same_crop(source, reference, tmp_path):
