@@ -11,7 +11,14 @@ stages a little and the renders not at all (their time is in Dr.Jit), so the Pyt
 shares are upper bounds.
 
     python benchmarks/render_profile.py [--n 20] [--window head] [--resolution 640x480] [--threads 2]
-        [--camera ideal] [--top 0] [--out SCRATCH]
+        [--camera ideal] [--spp 16] [--emitter-samples E] [--denoise oidn] [--identities 0:80]
+        [--top 0] [--out SCRATCH]
+
+``mi.render`` is split by Dr.Jit's kernel history into the kernels' run time, their code
+generation, and the rest: Mitsuba tracing the integrator into a kernel on every call, which
+grows with the number of BSDF instances in the scene and does not shrink with the image.
+With ``--identities`` of a few people every head is built during the warm-up, so the figures
+are the steady state of a long run.
 """
 
 from __future__ import annotations
@@ -52,6 +59,9 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2, help="Dr.Jit threads")
     ap.add_argument("--camera", default="ideal")
     ap.add_argument("--identities", default="0:80")
+    ap.add_argument("--spp", type=int, default=16)
+    ap.add_argument("--emitter-samples", type=int, default=None)
+    ap.add_argument("--denoise", default=None)
     ap.add_argument("--top", type=int, default=0, help="also print the N functions of most own time")
     ap.add_argument("--out", default=None, help="scratch folder for the shard (default: a temporary one)")
     args = ap.parse_args()
@@ -60,16 +70,22 @@ def main() -> None:
         window = None if args.window == "none" else args.window
         total = args.n + args.warmup
         config = resolved_config(load_config(None, window=window, resolution=args.resolution, camera=args.camera,
-                                             identities=args.identities, n=total, shard_size=total, out=out))
+                                             identities=args.identities, n=total, shard_size=total, out=out,
+                                             spp=args.spp, emitter_samples=args.emitter_samples,
+                                             denoise=args.denoise))
         DatasetWriter(config.out, config.settings(), config.rig(), config.n, config.shard_size,
                       extra_meta={"landmark_names": list(LANDMARK_NAMES)},
                       window=None if config.window is None else config.window_plan().to_dict())
         init_process(config, args.threads)
+        import drjit as dr
+
         from stereohead.render import shard
 
         worker = shard._worker
         samples = [worker.render_sample(sample_spec(config, i)) for i in range(args.warmup)]
         pair_before = worker.timing.render
+        dr.set_flag(dr.JitFlag.KernelHistory, True)
+        dr.kernel_history_clear()
         profile = cProfile.Profile()
         t0 = time.perf_counter()
         profile.enable()
@@ -79,6 +95,9 @@ def main() -> None:
         write_shard(out, 0, 0, total, samples)
         write_seconds = (time.perf_counter() - write_started) * args.n / total
         profile.disable()
+        history = dr.kernel_history()  # ms of each kernel launched: run time and code generation
+        kernel_seconds = sum(k.get("execution_time", 0.0) for k in history) / 1e3
+        codegen_seconds = sum(k.get("codegen_time", 0.0) for k in history) / 1e3
         pair_seconds = worker.timing.render - pair_before  # the pair's own render (and denoising), not the metering
         wall = time.perf_counter() - t0 - (time.perf_counter() - write_started) + write_seconds
     stats = pstats.Stats(profile)
@@ -94,6 +113,11 @@ def main() -> None:
         if stage in cumulative:
             seconds = cumulative[stage]
             print(f"{stage:<40}{seconds:>8.2f}{1e3 * seconds / args.n:>11.1f}{seconds / wall:>8.0%}")
+    render_seconds = cumulative.get("mi.render (metering and pair)", 0.0)
+    split = (("  of it kernels running", kernel_seconds), ("  of it kernel code generation", codegen_seconds),
+             ("  of it tracing (the rest)", render_seconds - kernel_seconds - codegen_seconds))
+    for label, seconds in split:
+        print(f"{label:<40}{seconds:>8.2f}{1e3 * seconds / args.n:>11.1f}{seconds / wall:>8.0%}")
     print(f"{'  of it the pair (no metering render)':<40}{pair_seconds:>8.2f}{1e3 * pair_seconds / args.n:>11.1f}"
           f"{pair_seconds / wall:>8.0%}")
     print(f"{'shard encode and write':<40}{write_seconds:>8.2f}{1e3 * write_seconds / args.n:>11.1f}"

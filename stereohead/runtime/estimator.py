@@ -75,7 +75,8 @@ class EstimateResult:
         the filter is on; NaN when there is nothing to say (no head and no track;
         ``cog`` gives pan only).
     raw : (3,) float64
-        This frame's own angles before the filter (NaN when no head was found).
+        This frame's own angles before the filter, in the camera's frame like the filtered
+        ones (a model aimed at the head has had its answer turned back); NaN when no head was found.
     box : (4,) int or None
         Head box ``x0, y0, x1, y1`` (exclusive ends) in the left image.
     depth : float
