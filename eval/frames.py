@@ -178,7 +178,9 @@ def summarize_frames(rec: FrameRecords) -> dict:
     dict
         The overall figures (:func:`_score` keys: ``pan_mae``, ``tilt_mae``,
         ``roll_mae``, RMSEs, ``drr10``, ``drr20``, ``detection_rate``, ...),
-        ``groups`` (group -> value -> the same figures), ``sequences`` (Kalman on
+        ``groups`` (group -> value -> the same figures), ``random_poses`` (the
+        same figures, pooled over the frames that are not of rendered sequences:
+        each scored alone; only when there are some), ``sequences`` (Kalman on
         and off: MAE, jitter, answered frames; only frames of rendered sequences),
         ``speed`` (ms per frame, frames/s, share of time per stage).
     """
@@ -189,6 +191,8 @@ def summarize_frames(rec: FrameRecords) -> dict:
         out["groups"][g] = {str(v): _score(rec.estimate[labels == v], rec.truth[labels == v], rec.found[labels == v],
                                            rec.iou[labels == v]) for v in sorted(set(labels.tolist()))}
     seq = rec.is_sequence
+    if (~seq).any():
+        out["random_poses"] = _score(rec.estimate[~seq], rec.truth[~seq], rec.found[~seq], rec.iou[~seq])
     if seq.any():
         on = _score(rec.estimate[seq], rec.truth[seq], rec.found[seq], rec.iou[seq])
         off = _score(rec.raw[seq], rec.truth[seq], rec.found[seq], rec.iou[seq])

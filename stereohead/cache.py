@@ -3,7 +3,7 @@
 ``$STEREOHEAD_CACHE`` if set, else ``$XDG_CACHE_HOME/stereohead``, else
 ``~/.cache/stereohead``; ``STEREOHEAD_CACHE=off`` (or ``none``, ``0``, empty)
 keeps no cache. Each user of the cache takes a folder of its own below it
-(``heads/``, ``validation-suite-v3/``), so that one variable moves or turns off
+(``heads/``, ``validation-suite-v4/``), so that one variable moves or turns off
 all of them. Imports nothing but the standard library.
 """
 

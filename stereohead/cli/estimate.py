@@ -156,13 +156,22 @@ def _add_validate(sub) -> None:
     p.add_argument("model_dir", nargs="?", default=None, help="model folder (default: the recommended model)")
     p.add_argument("--data", nargs="+", default=None,
                    help="rendered datasets (default: the default suite, rendered once into --suite-dir)")
+    p.add_argument("--suite", type=int, default=None, metavar="VERSION",
+                   help="without --data: the default suite's version (default: the newest, each random-pose "
+                        "set gated by its own thresholds, written in the suite's thresholds file; 3: the shipped "
+                        "model's record, one gate by the threshold flags)")
     p.add_argument("--report", default=None, help="report folder (default MODEL/validation-report)")
     p.add_argument("--suite-dir", default=None, help="where the default suite is cached (default: in stereohead's "
                                                     f"cache folder, ${CACHE_ENV}, else ~/.cache/stereohead)")
-    p.add_argument("--thresholds", default=None, help="TOML file with a [thresholds] table")
+    p.add_argument("--thresholds", default=None,
+                   help="TOML file with a [thresholds] table; for a suite with per-set thresholds, a file of "
+                        "that suite's form (a table per set) read instead of its own")
+    # the flags set a gate over all frames: for --data and suite 3 (suite 4's limits are its file's)
     p.add_argument("--max-pan-mae", type=float, default=None, help="largest pan MAE to pass, deg (default 12)")
     p.add_argument("--max-tilt-mae", type=float, default=None, help="largest tilt MAE to pass, deg (default 8)")
     p.add_argument("--min-detection", type=float, default=None, help="smallest detection rate to pass (default 0.9)")
+    p.add_argument("--max-false-detection", type=float, default=None,
+                   help="largest share of frames answered from a box that is not the head (default 1: no limit)")
     p.add_argument("--method", choices=METHODS, default="network")
     p.add_argument("--backend", choices=BACKENDS, default="auto")
     p.add_argument("--no-record", action="store_true", help="do not write MODEL/validation.json on a pass")
@@ -170,21 +179,47 @@ def _add_validate(sub) -> None:
     p.set_defaults(func=_cmd_validate)
 
 
+def _validation_inputs(args):
+    """The datasets, the gate and the suite version (None: the user's datasets) that ``args`` ask for."""
+    from stereohead.eval.gate import Thresholds
+    from stereohead.eval.suite import SUITE_VERSION, render_suite, suite_thresholds, thresholds_file
+
+    given = {"max_pan_mae": args.max_pan_mae, "max_tilt_mae": args.max_tilt_mae, "min_detection": args.min_detection,
+             "max_false_detection": args.max_false_detection}
+    flags = [f"--{k.replace('_', '-')}" for k, v in given.items() if v is not None]
+    if args.data and args.suite is not None:
+        raise UserError("--suite picks the default suite; with --data DATASET ... drop it")
+    version = None if args.data else (SUITE_VERSION if args.suite is None else args.suite)
+    if version is not None and thresholds_file(version) is not None:
+        if flags:
+            raise UserError(f"suite v{version} gates each set by its own thresholds ({thresholds_file(version)}); "
+                            f"{', '.join(flags)} apply to --data or --suite 3")
+        gate = suite_thresholds(version, args.thresholds)
+    else:
+        gate = (Thresholds.from_toml(args.thresholds, **given) if args.thresholds
+                else Thresholds(**{k: v for k, v in given.items() if v is not None}))
+    data = args.data or render_suite(args.suite_dir, version=version, progress=not args.quiet)
+    return data, gate, version
+
+
 def _cmd_validate(args) -> int:
-    from stereohead.eval.gate import Thresholds, validate_model
-    from stereohead.eval.suite import render_suite
+    from stereohead.eval.gate import Thresholds, set_failures, validate_model
     from stereohead.runtime.estimator import RECOMMENDED_MODEL, resolve_model_dir
 
     folder = resolve_model_dir(args.model_dir)
-    given = {"max_pan_mae": args.max_pan_mae, "max_tilt_mae": args.max_tilt_mae, "min_detection": args.min_detection}
-    thresholds = (Thresholds.from_toml(args.thresholds, **given) if args.thresholds
-                  else Thresholds(**{k: v for k, v in given.items() if v is not None}))
-    data = args.data or render_suite(args.suite_dir, progress=not args.quiet)
+    data, gate, version = _validation_inputs(args)
     report = Path(args.report) if args.report else (Path("validation-report") if folder == RECOMMENDED_MODEL
                                                     else folder / "validation-report")
-    result = validate_model(folder, data, report, thresholds, method=args.method, backend=args.backend,
-                            write_record=not args.no_record, progress=not args.quiet)
+    result = validate_model(folder, data, report, gate, method=args.method, backend=args.backend,
+                            write_record=not args.no_record, progress=not args.quiet, suite=version)
     m = result.metrics
+    if not isinstance(gate, Thresholds):
+        by_set, missed = m["groups"]["dataset"], set_failures(m, gate)
+        for name in gate:
+            s = by_set[name]
+            print(f"{name}: pan / tilt MAE {s['pan_mae']:.2f} / {s['tilt_mae']:.2f} deg, head found in "
+                  f"{s['detection_rate']:.1%}, false {s['false_detection_rate']:.1%} of {s['n_frames']} frames: "
+                  + ("pass" if not missed[name] else "FAIL"))
     print(f"{folder}: pan / tilt / roll MAE {m['pan_mae']:.2f} / {m['tilt_mae']:.2f} / {m['roll_mae']:.2f} deg, "
           f"pan within 10 / 20 deg {m['drr10']:.1%} / {m['drr20']:.1%}, head found in {m['detection_rate']:.1%} "
           f"of {m['n_frames']} frames; {m['speed']['frames_per_s']:.1f} frames/s")

@@ -317,16 +317,40 @@ def test_validate_command_fails_with_exit_1_and_refuses_known_people(renders, mo
         Thresholds.from_toml(toml)
 
 
+def test_validate_gates_each_set_by_its_own_thresholds(renders, model_dir, tmp_path):
+    import shutil
+
+    model = tmp_path / "m"
+    shutil.copytree(model_dir, model)
+    with pytest.raises(ValueError, match="the thresholds name elsewhere, not among the datasets"):
+        validate_model(model, [renders], tmp_path / "r0", {"elsewhere": Thresholds()}, progress=False)
+    strict = {renders.name: Thresholds(max_pan_mae=0.001)}
+    result = validate_model(model, [renders], tmp_path / "r1", strict, progress=False)
+    assert not result.passed and result.failures[0].startswith(f"{renders.name}: pan_mae")
+    assert result.record_path is None and not (model / "validation.json").exists()
+    lax = {renders.name: Thresholds(max_pan_mae=180, max_tilt_mae=90, min_detection=0.0)}
+    result = validate_model(model, [renders], tmp_path / "r2", lax, progress=False, suite=4)
+    record = check_validated(model)
+    assert result.passed and record["suite"] == 4
+    assert record["thresholds"] == {renders.name: {"max_pan_mae": 180, "max_tilt_mae": 90, "min_detection": 0.0,
+                                                   "max_false_detection": 1.0}}
+    assert record["by_dataset"][renders.name]["n_frames"] == 12
+    assert record["by_dataset"][renders.name]["pan_mae"] == pytest.approx(result.metrics["pan_mae"])  # one dataset
+    metrics = json.loads((tmp_path / "r2" / "metrics.json").read_text())
+    assert metrics["sets"] == {renders.name: {"passed": True, "failures": []}}
+
+
 def test_default_suite_renders_unseen_people_once(mi, tmp_path):
     from stereohead.eval.suite import SUITE, render_suite
 
-    small = {"n": 2, "spp": 2, "head_detail": "test"}
+    small = {"n": 1, "spp": 2, "head_detail": "test"}
     paths = render_suite(tmp_path / "suite", progress=False, **small)
     assert [p.name for p in paths] == list(SUITE)
     for p, settings in zip(paths, SUITE.values()):
         ds = open_dataset(p)
-        assert len(ds) == 2 and ds.manifest["settings"]["identities"] == [1000, 1020]
+        assert len(ds) == 1 and ds.manifest["settings"]["identities"] == [1000, 1020]
         assert ds.manifest["settings"]["scenario"] == [settings["scenario"]]
+        assert ds.manifest["settings"].get("camera", "ideal") == settings.get("camera", "ideal")
         assert (ds.rig.width, ds.rig.height) == tuple(int(v) for v in settings["resolution"].split("x"))
     stamp = [(p / "manifest.json").stat().st_mtime_ns for p in paths]
     assert render_suite(tmp_path / "suite", progress=False, **small) == paths   # cached: nothing rendered again
