@@ -17,8 +17,9 @@ with the true box), least squares give
 
 A pose that keeps its scale has ``a = 1`` and ``b = 0``; a net that reports the pose against
 the ray has ``b = 1`` for pan (a head facing the camera from the side shows a frontal crop).
-Printed per dataset and over all: the two fits, the azimuth and elevation spread, and the
-slope of estimated on true pan within |pan| bands (0-30, 30-60, 60-90 deg).
+Printed per dataset and over all: pan and tilt MAE over the heads found, the two fits, the
+azimuth and elevation spread, and the slope of estimated on true pan within |pan| bands
+(0-30, 30-60, 60-90 deg).
 """
 
 from __future__ import annotations
@@ -78,7 +79,9 @@ def summarise(rows: list) -> dict:
     if len(a) < 5:
         return {"n": int(len(a))}
     pan, tilt, pan_est, tilt_est, azimuth, elevation = a.T
-    return {"n": int(len(a)), "pan_fit": fit(pan_est, pan, azimuth), "tilt_fit": fit(tilt_est, tilt, elevation),
+    return {"n": int(len(a)), "pan_mae": float(np.mean(np.abs(pan_est - pan))),
+            "tilt_mae": float(np.mean(np.abs(tilt_est - tilt))),
+            "pan_fit": fit(pan_est, pan, azimuth), "tilt_fit": fit(tilt_est, tilt, elevation),
             "azimuth_spread": float(np.std(azimuth)), "elevation_spread": float(np.std(elevation)),
             "pan_slopes": band_slopes(pan_est, pan)}
 
@@ -100,7 +103,8 @@ def main(argv=None) -> int:
             print(f"{r['dataset']}: {r['n']} heads found, too few to fit")
             continue
         pf, tf, sl = r["pan_fit"], r["tilt_fit"], r["pan_slopes"]
-        print(f"{r['dataset']}: {r['n']} heads; pan_est = {pf['a']:.2f} pan {pf['b']:+.2f} azimuth {pf['c']:+.1f} "
+        print(f"{r['dataset']}: {r['n']} heads, pan / tilt MAE {r['pan_mae']:.2f} / {r['tilt_mae']:.2f}; "
+              f"pan_est = {pf['a']:.2f} pan {pf['b']:+.2f} azimuth {pf['c']:+.1f} "
               f"(rms {pf['rms']:.1f}; azimuth spread {r['azimuth_spread']:.1f} deg); tilt_est = {tf['a']:.2f} tilt "
               f"{tf['b']:+.2f} elevation {tf['c']:+.1f} (rms {tf['rms']:.1f}; elevation spread "
               f"{r['elevation_spread']:.1f} deg); pan slope by |pan| "

@@ -16,7 +16,9 @@ shares are upper bounds.
 
 ``mi.render`` is split by Dr.Jit's kernel history into the kernels' run time, their code
 generation, and the rest: Mitsuba tracing the integrator into a kernel on every call, which
-grows with the number of BSDF instances in the scene and does not shrink with the image.
+grows with the number of BSDF instances in the scene and does not shrink with the image, and
+compiling the kernels of window sizes met for the first time (none once the kernel cache
+holds them: run a configuration twice to see the steady state).
 With ``--identities`` of a few people every head is built during the warm-up, so the figures
 are the steady state of a long run.
 """
@@ -115,7 +117,7 @@ def main() -> None:
             print(f"{stage:<40}{seconds:>8.2f}{1e3 * seconds / args.n:>11.1f}{seconds / wall:>8.0%}")
     render_seconds = cumulative.get("mi.render (metering and pair)", 0.0)
     split = (("  of it kernels running", kernel_seconds), ("  of it kernel code generation", codegen_seconds),
-             ("  of it tracing (the rest)", render_seconds - kernel_seconds - codegen_seconds))
+             ("  of it tracing, compiling (the rest)", render_seconds - kernel_seconds - codegen_seconds))
     for label, seconds in split:
         print(f"{label:<40}{seconds:>8.2f}{1e3 * seconds / args.n:>11.1f}{seconds / wall:>8.0%}")
     print(f"{'  of it the pair (no metering render)':<40}{pair_seconds:>8.2f}{1e3 * pair_seconds / args.n:>11.1f}"
