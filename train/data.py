@@ -11,7 +11,7 @@ from stereohead.data import storage
 from stereohead.data.files import relative_names
 from stereohead.data.patterns import open_patterns
 from stereohead.errors import UserError
-from stereohead.frontend.aim import DEFAULT_AIM
+from stereohead.frontend.aim import layout_aim
 
 __all__ = ["load_pattern_sets"]
 
@@ -63,7 +63,7 @@ def load_pattern_sets(paths: Sequence[str | os.PathLike], kind: str,
         source["path"] = name
     # The poses of patterns aimed at the head are against the aim, the others against the camera:
     # one network learns one of them.
-    aims = {(s["settings"].get("pattern") or {}).get("aim", DEFAULT_AIM) for s in sources}
+    aims = {layout_aim(s["settings"].get("pattern")) for s in sources}
     if len(aims) > 1:
         raise UserError(f"the pattern datasets mix aims ({', '.join(sorted(aims))}): their poses are in other "
                         "frames; build them all with the same --aim")

@@ -38,7 +38,7 @@ import numpy as np
 
 from stereohead.data import shards, storage
 from stereohead.data.renders import SAMPLE_FIELDS
-from stereohead.frontend.aim import AIMS, DEFAULT_AIM, check_aim
+from stereohead.frontend.aim import AIMS, DEFAULT_AIM, check_aim, layout_aim
 from stereohead.frontend.pattern import (
     ANCHORS,
     CHANNELS,
@@ -243,7 +243,7 @@ class PatternWriter(storage.ShardedWriter):
         if "pattern" in settings:
             given = settings["pattern"]
             anchor = given.get("anchor") if isinstance(given, dict) else None
-            aim = given.get("aim", DEFAULT_AIM) if isinstance(given, dict) else None
+            aim = layout_aim(given) if isinstance(given, dict) else None
             layout = pattern_layout(anchor, aim) if anchor in ANCHORS and aim in AIMS else None
             if layout is None or storage.canonical(given) != storage.canonical(layout):
                 raise ValueError(f"settings['pattern'] {given} is not a pattern layout of this stereohead "

@@ -27,7 +27,7 @@ import numpy as np
 from stereohead.pose import matrix_to_pose, pose_to_matrix
 from stereohead.rig import StereoRig
 
-__all__ = ["AIMS", "DEFAULT_AIM", "Aim", "check_aim", "aim_rotation", "aimed_pose", "camera_pose"]
+__all__ = ["AIMS", "DEFAULT_AIM", "Aim", "check_aim", "layout_aim", "aim_rotation", "aimed_pose", "camera_pose"]
 
 #: Frames a pattern and its pose can be taken in: ``camera`` (the camera's own axes) or ``head``
 #: (a virtual camera aimed at the head's box centre).
@@ -40,6 +40,11 @@ def check_aim(aim: str) -> str:
     if aim not in AIMS:
         raise ValueError(f"unknown aim {aim!r}; choose one of {', '.join(AIMS)}")
     return aim
+
+
+def layout_aim(layout: dict | None) -> str:
+    """The aim of a recorded pattern layout: the camera's frame where it names none (all layouts before the choice)."""
+    return (layout or {}).get("aim", DEFAULT_AIM)
 
 
 def aim_rotation(rig: StereoRig, point) -> np.ndarray:
@@ -123,10 +128,10 @@ class Aim:
         """
         x0, y0, x1, y1 = (float(v) - 0.5 for v in box)
         cu, cv = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
-        x, y = self.from_image(np.array([x0, x1, cu, cu]), np.array([cv, cv, y0, y1]))
+        # the ends of the two middle lines, then the centre
+        x, y = self.from_image(np.array([x0, x1, cu, cu, cu]), np.array([cv, cv, y0, y1, cv]))
         half_w, half_h = 0.5 * np.hypot(x[1] - x[0], y[1] - y[0]), 0.5 * np.hypot(x[3] - x[2], y[3] - y[2])
-        cx, cy = self.from_image(np.array([cu]), np.array([cv]))
-        return np.array([cx[0] - half_w, cy[0] - half_h, cx[0] + half_w, cy[0] + half_h]) + 0.5
+        return np.array([x[4] - half_w, y[4] - half_h, x[4] + half_w, y[4] + half_h]) + 0.5
 
     def depth_scale(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Factor from a pixel's depth (camera z) to the aimed camera's z of the same point."""

@@ -124,14 +124,12 @@ def _sample_grid(box: np.ndarray, shape: tuple[int, int], aim: "Aim | None" = No
     ys = y0 + (np.arange(PATTERN_HEIGHT * s) + 0.5) * (y1 - y0) / (PATTERN_HEIGHT * s)
     if aim is None:
         rows, cols = np.floor(ys).astype(np.intp)[:, None], np.floor(xs).astype(np.intp)[None, :]
-        scale = None
     else:  # the aimed camera's sample positions (pixel edges) through the homography to the image's pixels
         u, v = aim.to_image(*np.meshgrid(xs - 0.5, ys - 0.5))
         rows, cols = np.floor(v + 0.5).astype(np.intp), np.floor(u + 0.5).astype(np.intp)
     inside = (rows >= 0) & (rows < shape[0]) & (cols >= 0) & (cols < shape[1])
     rows, cols = np.clip(rows, 0, shape[0] - 1), np.clip(cols, 0, shape[1] - 1)
-    if aim is not None:
-        scale = aim.depth_scale(*np.broadcast_arrays(rows, cols))
+    scale = None if aim is None else aim.depth_scale(*np.broadcast_arrays(rows, cols))
     return rows, cols, inside, scale, s
 
 

@@ -227,8 +227,7 @@ class FrontEnd:
         t0, t1, t2 = clock
         pattern = aim = None
         if detection.found:
-            aim = self.aim_at(detection.box)
-            depth, pattern = self.pattern_at(left, right, dmap, detection.box)
+            depth, pattern, aim = self.pattern_at(left, right, dmap, detection.box)
             if self.fusion is not None:
                 pattern = self.fusion.update(pattern)
         else:
@@ -251,8 +250,8 @@ class FrontEnd:
         return None if self.aim == "camera" else Aim.at_box(self.rig if rig is None else rig, box)
 
     def pattern_at(self, left: np.ndarray, right: np.ndarray, dmap: DisparityMap,
-                   box: np.ndarray, rig: StereoRig | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Depth and pattern of the head in ``box`` (x0, y0, x1, y1, exclusive ends) of a matched pair.
+                   box: np.ndarray, rig: StereoRig | None = None) -> tuple[np.ndarray, np.ndarray, Aim | None]:
+        """Depth, pattern and aim of the head in ``box`` (x0, y0, x1, y1, exclusive ends) of a matched pair.
 
         The one chain from a match to a pattern: sub-pixel refinement in the box
         (detection works on the raw match), depth, pattern. :meth:`process` calls it
@@ -266,9 +265,12 @@ class FrontEnd:
             Left-camera depth in metres (NaN where invalid), refined in and around the box.
         pattern : (C, 32, 24) float32
             The pattern of this front end's ``kind`` (not fused over frames).
+        aim : Aim or None
+            The virtual camera the pattern is the view of (:meth:`aim_at`; None for ``aim="camera"``).
         """
         disparity = dmap.disparity
         if self.stereo.refine_window:
             disparity = refine_disparity(left, right, dmap.disparity, box, self.stereo, self.rig.orientation)
         depth = depth_from_disparity(disparity, self.rig)  # once a frame, from the disparity the pattern reads
-        return depth, extract_pattern(left, depth, box, self.kind, anchor=self.anchor, aim=self.aim_at(box, rig))
+        aim = self.aim_at(box, rig)
+        return depth, extract_pattern(left, depth, box, self.kind, anchor=self.anchor, aim=aim), aim

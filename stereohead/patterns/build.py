@@ -33,7 +33,7 @@ from stereohead.data.files import relative_names
 from stereohead.data.patterns import CROPS, LABELS, PatternWriter, pattern_layout, write_pattern_shard
 from stereohead.data.renders import open_dataset, window_pixels
 from stereohead.errors import UserError
-from stereohead.frontend.aim import DEFAULT_AIM, aimed_pose
+from stereohead.frontend.aim import DEFAULT_AIM, Aim, aimed_pose
 from stereohead.frontend.pattern import CHANNELS, DEFAULT_ANCHOR, PATTERN_HEIGHT, PATTERN_WIDTH
 from stereohead.frontend.stereo import nearest_depth
 from stereohead.scenes.scenario import distance_band
@@ -125,13 +125,13 @@ class _ShardBuilder:
             rng = np.random.default_rng([_JITTER_STREAM, int(index)])
             box = jittered_box(box, self.box_errors, rng, (left.shape[1], left.shape[0]))
         rig = self.source.rig if window is None else self.source.rig.cropped(window)
-        aim = self.frontend.aim_at(box, rig)
         if exact_depth is not None:
+            aim = self.frontend.aim_at(box, rig)
             return self._exact_pattern(left, exact_depth, box, aim), box, aim
         # A head window is a crop of both views (the same rows and columns), so it has the frame's
         # disparities: match it as it is, whatever its size.
         dmap = compute_disparity(left, right, settings=self.stereo, orientation=self.source.rig.orientation)
-        _, pattern = self.frontend.pattern_at(left, right, dmap, box, rig)
+        _, pattern, aim = self.frontend.pattern_at(left, right, dmap, box, rig)
         return pattern, box, aim
 
     def _detector_pattern(self, left: np.ndarray, right: np.ndarray, exact_depth: np.ndarray | None = None):
@@ -139,7 +139,7 @@ class _ShardBuilder:
         if not result.detection.found:
             return None, None, None
         box = result.detection.box
-        aim = self.frontend.aim_at(box)
+        aim = None if result.aim is None else Aim(self.frontend.rig, result.aim)
         if exact_depth is not None:  # the detector's box, the renderer's depth
             return self._exact_pattern(left, exact_depth, box, aim), box, aim
         return result.pattern, box, aim

@@ -31,7 +31,7 @@ import numpy as np
 
 from stereohead.data.files import MANIFEST_NAME
 from stereohead.errors import InputNotFoundError, UserError
-from stereohead.frontend.aim import DEFAULT_AIM, camera_pose
+from stereohead.frontend.aim import DEFAULT_AIM, camera_pose, layout_aim
 from stereohead.frontend.cog import COG_CONFIDENCE, cog_yaw
 from stereohead.frontend.detect import DEFAULT_DETECTOR
 from stereohead.frontend.pattern import DEFAULT_ANCHOR
@@ -179,14 +179,18 @@ def model_stereo_settings(metadata: dict) -> StereoSettings | None:
     return None if stereo is None else StereoSettings.from_dict(stereo)
 
 
+def _pattern_layouts(metadata: dict) -> list[dict | None]:
+    """The pattern layout of each dataset a model was trained on (None where unrecorded)."""
+    return [(s or {}).get("pattern") for s in _data_settings(metadata.get("training", {}) or {})]
+
+
 def model_pattern_aim(metadata: dict) -> str | None:
     """The frame of the patterns a model was trained on (:mod:`stereohead.frontend.aim`; None: mixed).
 
     A model that records no patterns, or a pattern layout without an aim, is in the camera's
     frame, as all were before the choice.
     """
-    aims = [((s or {}).get("pattern") or {}).get("aim", DEFAULT_AIM)
-            for s in _data_settings(metadata.get("training", {}) or {})]
+    aims = [layout_aim(layout) for layout in _pattern_layouts(metadata)]
     return _agreed(aims) if aims else DEFAULT_AIM
 
 
@@ -196,11 +200,8 @@ def model_pattern_anchor(metadata: dict) -> str | None:
     Pattern datasets made before the anchor was recorded used the nearest-point
     percentile anchor, so a recorded pattern layout without one means ``"percentile"``.
     """
-    anchors = []
-    for s in _data_settings(metadata.get("training", {}) or {}):
-        pattern = (s or {}).get("pattern")
-        anchors.append(None if pattern is None else pattern.get("anchor", "percentile"))
-    return _agreed(anchors)
+    return _agreed([None if layout is None else layout.get("anchor", "percentile")
+                    for layout in _pattern_layouts(metadata)])
 
 
 class Estimator:
