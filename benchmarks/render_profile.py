@@ -12,6 +12,7 @@ shares are upper bounds.
 
     python benchmarks/render_profile.py [--n 20] [--window head] [--resolution 640x480] [--threads 2]
         [--camera ideal] [--spp 16] [--emitter-samples E] [--denoise oidn] [--identities 0:80]
+        [--scenario portrait,robot] [--lighting daylight] [--lux 230,35] [--seed S] [--window-lead head]
         [--top 0] [--out SCRATCH]
 
 ``mi.render`` is split by Dr.Jit's kernel history into the kernels' run time, their code
@@ -64,6 +65,11 @@ def main() -> None:
     ap.add_argument("--spp", type=int, default=16)
     ap.add_argument("--emitter-samples", type=int, default=None)
     ap.add_argument("--denoise", default=None)
+    ap.add_argument("--scenario", default=None, help="scenarios, comma-separated (default: the renderer's)")
+    ap.add_argument("--lighting", default=None, help="lighting presets, comma-separated (default: all)")
+    ap.add_argument("--lux", default=None, help="illuminances, comma-separated (default: the renderer's)")
+    ap.add_argument("--seed", type=int, default=None)
+    ap.add_argument("--window-lead", default=None, help="head or search (render/window.py LEADS)")
     ap.add_argument("--top", type=int, default=0, help="also print the N functions of most own time")
     ap.add_argument("--out", default=None, help="scratch folder for the shard (default: a temporary one)")
     args = ap.parse_args()
@@ -74,7 +80,9 @@ def main() -> None:
         config = resolved_config(load_config(None, window=window, resolution=args.resolution, camera=args.camera,
                                              identities=args.identities, n=total, shard_size=total, out=out,
                                              spp=args.spp, emitter_samples=args.emitter_samples,
-                                             denoise=args.denoise))
+                                             denoise=args.denoise, scenario=args.scenario,
+                                             lighting=args.lighting, lux=args.lux, seed=args.seed,
+                                             window_lead=args.window_lead))
         DatasetWriter(config.out, config.settings(), config.rig(), config.n, config.shard_size,
                       extra_meta={"landmark_names": list(LANDMARK_NAMES)},
                       window=None if config.window is None else config.window_plan().to_dict())
@@ -124,6 +132,12 @@ def main() -> None:
           f"{pair_seconds / wall:>8.0%}")
     print(f"{'shard encode and write':<40}{write_seconds:>8.2f}{1e3 * write_seconds / args.n:>11.1f}"
           f"{write_seconds / wall:>8.0%}")
+    windows = [s["window"] for s in samples[args.warmup:] if "window" in s]
+    if windows:
+        pixels = [(int(w[2]) - int(w[0])) * (int(w[3]) - int(w[1])) for w in windows]
+        mean, frame = sum(pixels) / len(pixels), config.rig().width * config.rig().height
+        print(f"windows: {mean:,.0f} pixels a view on average ({min(pixels):,}-{max(pixels):,}), "
+              f"{mean / frame:.0%} of the frame")
     if args.top:
         stats.sort_stats("tottime").print_stats(args.top)
 

@@ -2,13 +2,17 @@
 
 Usage::
 
-    python benchmarks/window_agreement.py --n 50 [--resolution 640x480] [--margins 8,16,24] [--spp 16] [--camera real]
+    python benchmarks/window_agreement.py --n 50 [--resolution 640x480] [--margins 8,16,24] [--leads head,search]
+        [--fewer-samples on,off] [--spp 16] [--camera real] [--scenario portrait,robot,studio,desk]
 
-For ``--n`` samples of training people (portrait, the three presets, 230 / 110 / 35 lux)
-it renders each sample three ways with :class:`stereohead.render.worker.Worker`: the full
-frame, the same full frame with other render and sensor-noise seeds (the floor: two
-captures of one scene differ by their noise), and the head window (``--window head``)
-with each matcher margin of ``--margins``. Every capture goes through the pattern
+For ``--n`` samples of training people (``--scenario``, default portrait; the three presets,
+230 / 110 / 35 lux) it renders each sample three ways with
+:class:`stereohead.render.worker.Worker`: the full frame, the same full frame with other
+render and sensor-noise seeds (the floor: two captures of one scene differ by their noise),
+and the head window (``--window head``) with each matcher margin of ``--margins`` and each
+lead of ``--leads`` (what the window holds beside the head: the head's own disparity, or
+the matcher's whole search range; ``render/window.py``), with and without
+``--fewer-samples`` for the heads the matcher works on at half size. Every capture goes through the pattern
 builder's chain (the front end's matcher for the rig and band, refinement, pattern)
 with the ground-truth box, and the benchmark reports, against the full frame's pattern:
 the gray channel's mean absolute difference (pattern units, 0-1) and the depth channel's
@@ -63,47 +67,70 @@ def main() -> None:
     ap.add_argument("--spp", type=int, default=16)
     ap.add_argument("--seed", type=int, default=21)
     ap.add_argument("--camera", default="ideal", help="camera model of the renders: ideal or real")
+    ap.add_argument("--leads", default="head", help="window leads to compare: head, search or both")
+    ap.add_argument("--scenario", default="portrait", help="scenarios, comma-separated")
+    ap.add_argument("--fewer-samples", default="on",
+                    help="on, off or both: heads matched at half size rendered with fewer samples (a head lead's plan)")
     args = ap.parse_args()
     config = resolved_config(RenderConfig(resolution=parse_resolution(args.resolution), identities=(0, 80),
                                           lux=[230.0, 110.0, 35.0], seed=args.seed, spp=args.spp, window="head",
-                                          camera=args.camera))
+                                          camera=args.camera, scenario=args.scenario.split(",")))
     mi = load_mitsuba(config.variant)
     worker = Worker(config, mi)
     rig = config.rig()
     frontend = FrontEnd(rig, distance=config.distance_band())
-    plans = {int(m): dataclasses.replace(config.window_plan(), margin_px=int(m)) for m in args.margins.split(",")}
-    rows: dict[str, list] = {"second capture": [], **{f"window, margin {m} px": [] for m in plans}}
-    pixels: dict[int, list] = {m: [] for m in plans}
-    seconds: dict[str, float] = {"full": 0.0, **{f"window {m}": 0.0 for m in plans}}
+    plans = {}
+    for lead in args.leads.split(","):
+        base = dataclasses.replace(config, window_lead=lead).window_plan()
+        for fewer in args.fewer_samples.split(",") if base.full_size_px else ["off"]:
+            for m in args.margins.split(","):
+                name = f"window, lead {lead}, margin {m} px" + (", fewer spp at half size" if fewer == "on" else "")
+                plans[name] = dataclasses.replace(base, margin_px=int(m),
+                                                  full_size_px=base.full_size_px if fewer == "on" else 0)
+    rows: dict[str, list] = {"second capture": [], **{name: [] for name in plans}}
+    pixels: dict[str, list] = {name: [] for name in plans}
+    seconds: dict[str, float] = {"second capture": 0.0, **{name: 0.0 for name in plans}}
     for i in range(args.n):
         spec = sample_spec(config, i)
         worker.window_plan = None
         t = time.perf_counter()
         full = worker.render_sample(spec)
-        seconds["full"] += time.perf_counter() - t
+        seconds["second capture"] += time.perf_counter() - t
         reference = pattern_of(frontend, full, False)
         other = worker.render_sample(dataclasses.replace(spec, render_seed=spec.render_seed + 1,
                                                          noise_seed=spec.noise_seed + 1))
-        rows["second capture"].append(differences(reference, pattern_of(frontend, other, False)))
-        for m, plan in plans.items():
+        rows["second capture"].append((*differences(reference, pattern_of(frontend, other, False)), spec.scenario))
+        for name, plan in plans.items():
             worker.window_plan = plan
             t = time.perf_counter()
             window = worker.render_sample(spec)
-            seconds[f"window {m}"] += time.perf_counter() - t
+            seconds[name] += time.perf_counter() - t
             x0, y0, x1, y1 = window["window"]
-            pixels[m].append((x1 - x0) * (y1 - y0))
-            rows[f"window, margin {m} px"].append(differences(reference, pattern_of(frontend, window, True)))
+            pixels[name].append((x1 - x0) * (y1 - y0))
+            rows[name].append((*differences(reference, pattern_of(frontend, window, True)), spec.scenario))
         print(f"sample {i + 1}/{args.n}", flush=True)
     print(f"\n{args.n} samples at {args.resolution}, {args.spp} spp; against the full frame's pattern:")
     print("| capture | gray, mean abs. | depth, mm (mean; median) | window px (mean) | s a pair |")
     print("|---|---|---|---|---|")
     for name, values in rows.items():
-        v = np.array(values)
-        m = int(name.split()[-2]) if name.startswith("window") else None
-        px = f"{np.mean(pixels[m]):.0f}" if m is not None else f"{rig.width * rig.height}"
-        s = seconds[f"window {m}"] if m is not None else seconds["full"]
+        v = np.array([value[:2] for value in values], float)
+        px = f"{np.mean(pixels[name]):.0f}" if name in pixels else f"{rig.width * rig.height}"
+        s = seconds[name]
         print(f"| {name} | {np.nanmean(v[:, 0]):.4f} | {np.nanmean(v[:, 1]):.2f}; {np.nanmedian(v[:, 1]):.2f} | "
               f"{px} | {s / args.n:.2f} |")
+
+    scenarios = sorted({value[2] for value in rows["second capture"]})
+    if len(scenarios) > 1:
+        print("\nBy scenario, gray mean abs. / depth mm (mean):")
+        print("| capture | " + " | ".join(f"{sc} ({sum(v[2] == sc for v in rows['second capture'])})"
+                                         for sc in scenarios) + " |")
+        print("|---|" + "---|" * len(scenarios))
+        for name, values in rows.items():
+            cells = []
+            for sc in scenarios:
+                v = np.array([value[:2] for value in values if value[2] == sc], float)
+                cells.append(f"{np.nanmean(v[:, 0]):.4f} / {np.nanmean(v[:, 1]):.2f}")
+            print(f"| {name} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ from pathlib import Path
 from stereohead.distance import check_distance
 from stereohead.errors import InputNotFoundError, UserError
 from stereohead.render.camera_effects import CAMERAS, CameraModel
-from stereohead.render.window import WINDOWS, WindowPlan
+from stereohead.render.window import LEADS, WINDOWS, WindowPlan
 from stereohead.rig import DEFAULT_BASELINE_M, DEFAULT_FOCAL_LENGTH_MM, DEFAULT_SENSOR_WIDTH_MM, DEFAULT_SIZE, StereoRig
 from stereohead.scenes.lighting import load_presets
 from stereohead.scenes.poses import FPS, SAMPLERS, PoseRanges
@@ -32,7 +32,9 @@ DENOISERS = ("oidn",)
 RIG_FILE_FIELDS = ("resolution", "baseline", "rig_orientation", "focal_length_mm", "sensor_width_mm")
 BACKENDS = ("local", "ray")
 #: Fields that do not change what sample i looks like (how and where it is rendered).
-RUN_ONLY_FIELDS = ("n", "out", "workers", "threads", "backend", "address")
+#: Fields left out of the manifest's settings: how a run is carried out, or (``window_lead``)
+#: recorded in the manifest's window plan instead.
+RUN_ONLY_FIELDS = ("n", "out", "workers", "threads", "backend", "address", "window_lead")
 
 
 def _range(value, name: str) -> tuple[float, float]:
@@ -91,6 +93,10 @@ class RenderConfig:
     orbit: float | None = None
     # "head": render only each sample's head window of both views (render/window.py); None: full frames.
     window: str | None = None
+    # What a head window holds beside the head for the second view (render/window.py LEADS): the
+    # head's own disparity ("head"), or the whole search range ("search", the windows of earlier
+    # datasets; a resumed one keeps its own).
+    window_lead: str = "head"
     # "oidn": Intel Open Image Denoise on each view's radiance (with albedo and normals) before the
     # sensor model; None: the renderer's own noise stays in the images.
     denoise: str | None = None
@@ -172,6 +178,8 @@ class RenderConfig:
             self.distance = check_distance(self.distance)
         if self.denoise is not None and self.denoise not in DENOISERS:
             raise UserError(f"denoise must be one of {', '.join(DENOISERS)} (or unset), not {self.denoise!r}")
+        if self.window_lead not in LEADS:
+            raise UserError(f"window_lead must be one of {', '.join(LEADS)}, not {self.window_lead!r}")
         if self.window is not None and self.window not in WINDOWS:
             raise UserError(f"window must be one of {', '.join(WINDOWS)} (or unset for full frames), "
                              f"not {self.window!r}")
@@ -222,7 +230,8 @@ class RenderConfig:
 
     def window_plan(self) -> WindowPlan | None:
         """How the samples' windows are cut (None for full frames)."""
-        return None if self.window is None else WindowPlan.for_band(self.rig(), self.distance_band())
+        return None if self.window is None else WindowPlan.for_band(self.rig(), self.distance_band(),
+                                                                    lead=self.window_lead)
 
     def distance_band(self) -> tuple[float, float]:
         """The camera-to-head band the data covers, m: ``distance``, else its scenarios' bands together."""

@@ -12,8 +12,9 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import sys
+from pathlib import Path
 
-from stereohead.data.renders import DatasetWriter
+from stereohead.data.renders import DatasetWriter, read_manifest
 from stereohead.heads.assemble import LANDMARK_NAMES
 from stereohead.render.config import RenderConfig
 from stereohead.render.mitsuba_env import choose_variant
@@ -50,6 +51,10 @@ def render_dataset(config: RenderConfig, progress: bool = True) -> dict:
     from tqdm import tqdm
 
     config = resolved_config(config)
+    if config.window is not None and (Path(config.out) / "manifest.json").is_file():
+        recorded = read_manifest(config.out).get("window")
+        if recorded is not None and "lead" not in recorded:  # windows holding the search range (the earlier ones)
+            config = config.replace(window_lead="search")
     extra = {"landmark_names": list(LANDMARK_NAMES), "sensor": SensorModel().to_dict()}
     camera = config.camera_model()
     if camera is not None:  # the ranges drawn from, defaults included (each sample's meta["camera"]: its draw)

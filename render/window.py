@@ -9,9 +9,16 @@ so labels, depth, the rig and the disparities are those of the full frame.
 
 The window of one sample (:meth:`WindowPlan.window`) is the head's box, projected
 from the posed head mesh before rendering, widened by :attr:`WindowPlan.box_margin`
-on every side (a box with a detector's error still lies inside), by the matcher's
-search range on the side the second view's head lies (the left for a horizontal
-rig, the top for a vertical one), and by :attr:`WindowPlan.margin_px` all round;
+on every side (a box with a detector's error still lies inside), by a *lead* on the
+side the second view's head lies (the left for a horizontal rig, the top for a
+vertical one), and by :attr:`WindowPlan.margin_px` all round. The lead
+(:attr:`WindowPlan.lead`) is either the head's own disparity, widened for what may
+stand in front of the face (``"head"``, the default): the second view's head lies
+that far to the side, and the matcher's border matching
+(``StereoSettings.match_border``) gives pixels nearer the window's edge than the
+search range their disparity; or the matcher's whole search range (``"search"``,
+the windows of earlier datasets). Far heads have a small disparity, so the head's
+own lead makes their windows a fraction of the search range's;
 its size is rounded up to :data:`SIZE_STEP_PX` so that Mitsuba meets few film sizes
 (each new one compiles its kernels once). Both views get the same window: the
 same pixel rows and columns of each camera.
@@ -45,6 +52,17 @@ PIVOT_TO_CENTRE_M = 0.05
 BOX_MARGIN = (0.15, 0.3)
 #: Pixels all round the window for the matcher: its block, aggregation paths and fill.
 MATCH_MARGIN_PX = 16
+#: What the window holds beside the head for the second view (:attr:`WindowPlan.lead`).
+LEADS = ("head", "search")
+#: A ``"head"`` lead is the nearest head point's disparity times ``1 +`` this, plus :data:`LEAD_PAD_PX`:
+#: a hand in front of the face stands nearer than the head.
+LEAD_SHARE = 0.35
+LEAD_PAD_PX = 4
+#: A window whose head the matcher matches at half size (its disparity beyond the full-size part
+#: of the search range, ``StereoSettings.full_size_range``) is rendered with the samples a pixel
+#: divided by this: each pixel of the half-size match averages 2x2 of the window's, so it sees
+#: the render noise of a head matched at full size with all the samples.
+HALF_SIZE_SPP_DIVISOR = 4
 #: Window sizes are multiples of this many pixels.
 SIZE_STEP_PX = 16
 #: The metering frame is the full frame scaled by this factor, rendered with this many samples per pixel.
@@ -72,45 +90,100 @@ class WindowPlan:
     capacity : (width, height)
         The largest window of the dataset (its stored image size): the window of the
         biggest head at the band's near end.
+    lead : {"head", "search"}
+        What the window holds beside the head for the second view: the head's own
+        disparity (:data:`LEAD_SHARE`, :data:`LEAD_PAD_PX`; at most ``search_px``), or the
+        whole search range. Plans recorded before the choice existed are ``"search"``.
+    full_size_px : int
+        The part of the search range the matcher works on at full size; a head whose
+        disparity lies beyond it is matched at half size and its window rendered with
+        fewer samples a pixel (:meth:`spp`). 0: the whole range at full size (and plans
+        recorded before this existed).
     """
 
     search_px: int
     capacity: tuple[int, int]
     margin_px: int = MATCH_MARGIN_PX
     box_margin: tuple[float, float] = BOX_MARGIN
+    lead: str = "head"
+    full_size_px: int = 0
+
+    def __post_init__(self) -> None:
+        if self.lead not in LEADS:
+            raise ValueError(f"window lead must be one of {LEADS}, not {self.lead!r}")
+        if not (isinstance(self.full_size_px, (int, np.integer)) and self.full_size_px >= 0):
+            raise ValueError(f"full_size_px must be an int >= 0, not {self.full_size_px!r}")
 
     @classmethod
     def for_band(cls, rig: StereoRig, band: tuple[float, float], margin_px: int = MATCH_MARGIN_PX,
-                 box_margin: tuple[float, float] = BOX_MARGIN) -> "WindowPlan":
-        """The plan for heads ``band = (lo, hi)`` metres from ``rig``, searched as the front end searches them."""
-        search = StereoSettings.for_rig(rig, nearest_depth(band)).num_disparities
+                 box_margin: tuple[float, float] = BOX_MARGIN, lead: str = "head") -> "WindowPlan":
+        """The plan for heads ``band = (lo, hi)`` metres from ``rig``, searched as the front end searches them.
+
+        A ``"head"`` lead also renders the heads the matcher matches at half size with
+        fewer samples (:attr:`full_size_px`); a ``"search"`` one is the earlier windows' plan.
+        """
+        stereo = StereoSettings.for_rig(rig, nearest_depth(band))
+        search = stereo.num_disparities
+        full_size = stereo.full_size_disparities if lead == "head" and stereo.full_size_disparities < search else 0
         near = max(float(band[0]) - PIVOT_TO_CENTRE_M, HEAD_EXTENT_M)
         extent = HEAD_EXTENT_M * max(rig.fx, rig.fy) / near
-        plan = cls(search, (rig.width, rig.height), int(margin_px), tuple(float(m) for m in box_margin))
-        w, h = plan._size(extent, extent, rig.orientation)
+        plan = cls(search, (rig.width, rig.height), int(margin_px), tuple(float(m) for m in box_margin), lead,
+                   full_size)
+        # the capacity holds the whole search range beside the biggest head, whatever the lead
+        w, h = plan._size(extent, extent, rig.orientation, search)
         return replace(plan, capacity=(min(w, rig.width), min(h, rig.height)))
 
-    def _size(self, box_w: float, box_h: float, orientation: str = "horizontal") -> tuple[int, int]:
+    def _size(self, box_w: float, box_h: float, orientation: str = "horizontal",
+              lead_px: int | None = None) -> tuple[int, int]:
+        lead_px = self.search_px if lead_px is None else lead_px
         w = box_w * (1 + 2 * self.box_margin[0]) + 2 * self.margin_px
         h = box_h * (1 + 2 * self.box_margin[1]) + 2 * self.margin_px
         if orientation == "horizontal":
-            w += self.search_px
+            w += lead_px
         else:
-            h += self.search_px
+            h += lead_px
         return _round_up(w, SIZE_STEP_PX), _round_up(h, SIZE_STEP_PX)
 
-    def window(self, rig: StereoRig, head_box) -> tuple[int, int, int, int]:
+    def lead_px(self, rig: StereoRig, nearest_m: float | None = None) -> int:
+        """Pixels the window holds beside the head for the second view.
+
+        ``nearest_m``: depth of the head's nearest point in the camera, metres; without it
+        (or with a ``"search"`` lead) the whole search range. Never more than :attr:`search_px`.
+        """
+        if self.lead == "search" or nearest_m is None:
+            return self.search_px
+        if not (math.isfinite(nearest_m) and nearest_m > 0):
+            raise ValueError(f"the head's nearest depth must be a positive number of metres, not {nearest_m!r}")
+        disparity = rig.disparity_focal * rig.baseline / float(nearest_m)
+        return min(self.search_px, int(math.ceil(disparity * (1 + LEAD_SHARE) + LEAD_PAD_PX)))
+
+    def spp(self, rig: StereoRig, centre_m: float, spp: int) -> int:
+        """Samples a pixel for the window of a head whose centre is ``centre_m`` metres away.
+
+        ``spp`` divided by :data:`HALF_SIZE_SPP_DIVISOR` (at least 1) where the head's
+        disparity lies beyond :attr:`full_size_px` (the matcher works on it at half size), else ``spp``.
+        """
+        if not self.full_size_px:
+            return int(spp)
+        if not (math.isfinite(centre_m) and centre_m > 0):
+            raise ValueError(f"the head's depth must be a positive number of metres, not {centre_m!r}")
+        disparity = rig.disparity_focal * rig.baseline / float(centre_m)
+        return max(1, int(spp) // HALF_SIZE_SPP_DIVISOR) if disparity > self.full_size_px else int(spp)
+
+    def window(self, rig: StereoRig, head_box, nearest_m: float | None = None) -> tuple[int, int, int, int]:
         """The window ``(x0, y0, x1, y1)`` (exclusive ends) of the frame for a head in ``head_box``.
 
         ``head_box`` is ``(x0, y0, x1, y1)`` in full-frame pixels (it may reach beyond the
-        frame). The window lies inside the frame and is at most :attr:`capacity`.
+        frame); ``nearest_m`` the depth of the head's nearest point (:meth:`lead_px`). The
+        window lies inside the frame and is at most :attr:`capacity`.
         """
         bx0, by0, bx1, by1 = (float(v) for v in head_box)
-        w, h = self._size(bx1 - bx0, by1 - by0, rig.orientation)
+        lead = self.lead_px(rig, nearest_m)
+        w, h = self._size(bx1 - bx0, by1 - by0, rig.orientation, lead)
         w, h = min(w, self.capacity[0]), min(h, self.capacity[1])
-        # the head's part of the window: the box with its margins, the search range before it
-        lead_x = self.search_px if rig.orientation == "horizontal" else 0
-        lead_y = self.search_px if rig.orientation == "vertical" else 0
+        # the head's part of the window: the box with its margins, the lead before it
+        lead_x = lead if rig.orientation == "horizontal" else 0
+        lead_y = lead if rig.orientation == "vertical" else 0
         cx = 0.5 * (bx0 + bx1) - 0.5 * lead_x
         cy = 0.5 * (by0 + by1) - 0.5 * lead_y
         x0 = int(np.clip(round(cx - w / 2), 0, rig.width - w))
@@ -118,16 +191,24 @@ class WindowPlan:
         return x0, y0, x0 + w, y0 + h
 
     def to_dict(self) -> dict:
-        """The plan as plain data for a manifest."""
+        """The plan as plain data for a manifest.
+
+        A ``"search"`` lead and a 0 ``full_size_px`` are left out, as in plans recorded before they existed.
+        """
         d = asdict(self)
         d["capacity"], d["box_margin"] = list(self.capacity), list(self.box_margin)
+        if self.lead == "search":
+            del d["lead"]
+        if not self.full_size_px:
+            del d["full_size_px"]
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "WindowPlan":
         """Inverse of :meth:`to_dict`."""
         return cls(int(d["search_px"]), tuple(int(v) for v in d["capacity"]), int(d["margin_px"]),
-                   tuple(float(v) for v in d["box_margin"]))
+                   tuple(float(v) for v in d["box_margin"]), str(d.get("lead", "search")),
+                   int(d.get("full_size_px", 0)))
 
 
 def projected_box(rig: StereoRig, points_cam: np.ndarray) -> tuple[float, float, float, float]:

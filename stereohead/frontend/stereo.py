@@ -236,7 +236,7 @@ def compute_disparity(
         pair = tuple(cv2.rotate(image, cv2.ROTATE_90_COUNTERCLOCKWISE) for image in pair)
     nd = settings.num_disparities
     rows, cols = pair[0].shape[:2]
-    if cols <= nd:
+    if cols <= nd and not settings.match_border:  # border matching widens the pair by the search range
         along = "height" if orientation == "vertical" else "width"
         raise ValueError(f"image {along} {cols} px must exceed the search range num_disparities={nd}")
     if min(rows, cols) < settings.block_size:

@@ -223,6 +223,13 @@ def _check_windows(src, crop: str, stereo) -> None:
         raise UserError(f"{src.path} holds head windows, and the detector needs full frames; use --crop jitter "
                          "(ground-truth boxes with the detector's measured box error) or --crop truth")
     search_px = int(src.manifest["window"]["search_px"])
+    if src.manifest["window"].get("lead", "search") == "head":
+        # The window holds the head's own disparity beside it, not the search range: only a
+        # matcher that matches the border band gives the pixels there their disparity.
+        if not stereo.match_border:
+            raise UserError(f"{src.path}'s windows hold the head's own disparity beside it, not the search "
+                             "range; they need the border matched: drop --match-border off")
+        return
     if stereo.num_disparities > search_px:
         raise UserError(f"{src.path}'s windows hold a search range of {search_px} px beside the head; "
                          f"the matcher's {stereo.num_disparities} px do not fit: lower --max-disparity or "

@@ -113,6 +113,21 @@ def test_match_border_finds_the_left_band_where_the_second_camera_sees():
         assert np.mean(np.abs(dmap.disparity[inner] - plain.disparity[inner]) <= 0.25) >= 0.97
 
 
+def test_a_pair_narrower_than_the_search_range_is_matched_with_the_border_band():
+    # A head window holds the head's own disparity beside it, not the whole search range.
+    d = 12.0
+    left = random_texture(seed=9)
+    right = warp_to_right(left, d)
+    narrow = (slice(None), slice(0, 3 * RANGE // 2))  # wider than d, narrower than 2 RANGE
+    pair = (np.ascontiguousarray(left[narrow]), np.ascontiguousarray(right[narrow]))
+    dmap = compute_disparity(*pair, 2 * RANGE)
+    band = np.zeros(pair[0].shape, bool)
+    band[8:H - 8, int(d) + 4: pair[0].shape[1] - 8] = True
+    assert share_within(dmap.disparity, plane(d)[narrow], band) >= 0.95
+    with pytest.raises(ValueError, match="must exceed the search range"):
+        compute_disparity(*pair, 2 * RANGE, match_border=False)
+
+
 def test_slanted_plane_recovered_within_half_pixel():
     left = random_texture(seed=1)
     a, b, c = 6.0, 0.02, 0.015  # d from 6 px (top left) to about 16 px (bottom right)
@@ -288,7 +303,7 @@ def test_compute_disparity_rejects_bad_input():
     with pytest.raises(ValueError, match="blocksize"):
         compute_disparity(left, left, RANGE, blocksize=7)
     with pytest.raises(ValueError, match="num_disparities"):
-        compute_disparity(left[:, :40], left[:, :40], 64)
+        compute_disparity(left[:, :40], left[:, :40], 64, match_border=False)
     with pytest.raises(ValueError, match="use_colour"):
         compute_disparity(left, left, RANGE, use_colour=True)
 

@@ -45,7 +45,7 @@ def test_rig_crop_projects_points_to_the_frame_pixel_minus_the_offset():
 
 def test_window_holds_the_widened_box_and_the_search_range_and_stays_in_the_frame():
     rig = StereoRig.from_fov(640, 480)
-    plan = WindowPlan.for_band(rig, (1.7, 2.3))
+    plan = WindowPlan.for_band(rig, (1.7, 2.3), lead="search")
     box = (300.0, 200.0, 370.0, 310.0)
     x0, y0, x1, y1 = plan.window(rig, box)
     mx, my = plan.box_margin
@@ -66,6 +66,89 @@ def test_window_holds_the_widened_box_and_the_search_range_and_stays_in_the_fram
     assert (meter.width, meter.height) == (80, 60)
     np.testing.assert_allclose(meter.project(np.array([[0.2, 0.1, 2.0]])) * 8 + 3.5,
                                rig.project(np.array([[0.2, 0.1, 2.0]])), atol=1e-9)
+
+
+def test_a_head_lead_holds_the_heads_own_disparity_and_is_narrower_for_a_far_head():
+    from stereohead.render.window import LEAD_PAD_PX, LEAD_SHARE
+
+    rig = StereoRig.from_fov(640, 480)
+    head, search = (WindowPlan.for_band(rig, (0.4, 4.5), lead=lead) for lead in ("head", "search"))
+    assert head.capacity == search.capacity  # the stored size holds either
+    box = (300.0, 200.0, 340.0, 250.0)  # a head about 3.5 m away
+    nearest = 3.4
+    disparity = rig.disparity_focal * rig.baseline / nearest
+    x0, y0, x1, y1 = head.window(rig, box, nearest)
+    mx = head.box_margin[0]
+    assert x0 <= box[0] - 40 * mx - disparity * (1 + LEAD_SHARE) - LEAD_PAD_PX - head.margin_px
+    assert x1 >= box[2] + 40 * mx + head.margin_px
+    sx0, _, sx1, _ = search.window(rig, box, nearest)
+    assert x1 - x0 < 0.6 * (sx1 - sx0)  # the search range is most of a far head's search-lead window
+    assert (y0, y1) == search.window(rig, box, nearest)[1::2]
+    # a near head's lead reaches the whole search range and no further; without a depth it is the whole range
+    assert head.lead_px(rig, 0.2) == head.search_px == head.lead_px(rig, None)
+    assert head.lead_px(rig, nearest) < head.search_px
+    # a plan recorded before the lead was a choice reads as the search range's
+    assert "lead" not in search.to_dict() and head.to_dict()["lead"] == "head"
+    assert WindowPlan.from_dict(search.to_dict()) == search and WindowPlan.from_dict(head.to_dict()) == head
+    with pytest.raises(ValueError, match="window lead must be one of"):
+        WindowPlan(64, (320, 240), lead="body")
+
+
+def test_heads_the_matcher_matches_at_half_size_get_fewer_samples():
+    from stereohead.frontend.stereo import StereoSettings
+    from stereohead.render.window import HALF_SIZE_SPP_DIVISOR
+
+    rig = StereoRig.from_fov(640, 480)
+    plan = WindowPlan.for_band(rig, (0.4, 4.5))
+    stereo = StereoSettings.for_rig(rig, 0.35)
+    assert plan.full_size_px == stereo.full_size_disparities < stereo.num_disparities
+    split_m = rig.disparity_focal * rig.baseline / plan.full_size_px  # nearer than this: matched at half size
+    assert plan.spp(rig, 0.9 * split_m, 16) == 16 // HALF_SIZE_SPP_DIVISOR
+    assert plan.spp(rig, 1.1 * split_m, 16) == 16 and plan.spp(rig, 0.5, 2) == 1
+    # a band matched wholly at full size, and the earlier windows' plan, keep every sample
+    assert WindowPlan.for_band(rig, (1.5, 4.5)).spp(rig, 1.5, 16) == 16
+    assert WindowPlan.for_band(rig, (0.4, 4.5), lead="search").spp(rig, 0.5, 16) == 16
+    assert WindowPlan.from_dict(plan.to_dict()) == plan
+    assert "full_size_px" not in WindowPlan.for_band(rig, (1.5, 4.5)).to_dict()
+    with pytest.raises(ValueError, match="positive number of metres"):
+        plan.spp(rig, float("nan"), 16)
+    with pytest.raises(ValueError, match="window_lead must be one of"):
+        load_config(window="head", window_lead="body")
+
+
+def test_resuming_a_dataset_of_search_lead_windows_keeps_its_windows(mi, tmp_path):
+    import json
+
+    out = tmp_path / "old"
+    small = {**SMALL, "shard_size": 1, "scenario": "portrait,desk"}
+    render_dataset(load_config(n=1, window="head", window_lead="search", out=str(out), **small), progress=False)
+    assert "lead" not in json.loads((out / "manifest.json").read_text())["window"]  # as written before the choice
+    render_dataset(load_config(n=2, window="head", out=str(out), **small), progress=False)
+    ds = open_dataset(out)
+    plan = WindowPlan.from_dict(ds.manifest["window"])
+    assert plan.lead == "search" and len(ds) == 2
+    for s in ds:
+        x0, _, x1, _ = s.window
+        box_w = float(s.head_box[2] - s.head_box[0])
+        assert x1 - x0 >= box_w + plan.search_px + 2 * plan.margin_px or x1 - x0 == plan.capacity[0]
+
+
+def test_a_near_heads_window_is_rendered_with_fewer_samples_and_says_so(mi, tmp_path):
+    from stereohead.render.window import HALF_SIZE_SPP_DIVISOR
+
+    out = tmp_path / "desk"
+    config = load_config(n=2, window="head", out=str(out), **{**SMALL, "scenario": "desk", "spp": 8})
+    render_dataset(config, progress=False)
+    ds = open_dataset(out)
+    plan = WindowPlan.from_dict(ds.manifest["window"])
+    rig = ds.rig
+    assert plan.full_size_px > 0
+    half = []
+    for s in ds:
+        centre = s.landmarks["head_centre"]["3d"][2]
+        half.append(rig.disparity_focal * rig.baseline / centre > plan.full_size_px)
+        assert s.meta.get("spp", 8) == (8 // HALF_SIZE_SPP_DIVISOR if half[-1] else 8)
+    assert any(half)  # a desk head is that near
 
 
 def test_window_is_the_crop_of_its_frame(window_and_frame):
@@ -123,6 +206,11 @@ def test_windowed_dataset_round_trip_and_patterns(mi, tmp_path, capsys):
         assert abs((bj[1] + bj[3]) / 2 - (bt[1] + bt[3]) / 2) <= 0.1 * h + 1
     assert main(["patterns", str(out), "--crop", "detector", "--out", str(tmp_path / "det"), "--quiet"]) == 2
     assert "the detector needs full frames" in capsys.readouterr().err
+    # the windows hold the head's own disparity beside it: the border band must be matched
+    assert ds.manifest["window"]["lead"] == "head"
+    assert main(["patterns", str(out), "--match-border", "off", "--out", str(tmp_path / "nb"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "need the border matched" in err and "Traceback" not in err
 
 
 def test_denoised_radiance_is_smoother_and_keeps_its_level(mi):
