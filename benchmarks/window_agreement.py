@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/window_agreement.py --n 50 [--resolution 640x480] [--margins 8,16,24] [--leads head,search]
-        [--fewer-samples on,off] [--spp 16] [--camera real] [--scenario portrait,robot,studio,desk]
+        [--spp 16] [--camera real] [--scenario portrait,robot,studio,desk]
 
 For ``--n`` samples of training people (``--scenario``, default portrait; the three presets,
 230 / 110 / 35 lux) it renders each sample three ways with
@@ -11,8 +11,7 @@ For ``--n`` samples of training people (``--scenario``, default portrait; the th
 render and sensor-noise seeds (the floor: two captures of one scene differ by their noise),
 and the head window (``--window head``) with each matcher margin of ``--margins`` and each
 lead of ``--leads`` (what the window holds beside the head: the head's own disparity, or
-the matcher's whole search range; ``render/window.py``), with and without
-``--fewer-samples`` for the heads the matcher works on at half size. Every capture goes through the pattern
+the matcher's whole search range; ``render/window.py``). Every capture goes through the pattern
 builder's chain (the front end's matcher for the rig and band, refinement, pattern)
 with the ground-truth box, and the benchmark reports, against the full frame's pattern:
 the gray channel's mean absolute difference (pattern units, 0-1) and the depth channel's
@@ -69,8 +68,6 @@ def main() -> None:
     ap.add_argument("--camera", default="ideal", help="camera model of the renders: ideal or real")
     ap.add_argument("--leads", default="head", help="window leads to compare: head, search or both")
     ap.add_argument("--scenario", default="portrait", help="scenarios, comma-separated")
-    ap.add_argument("--fewer-samples", default="on",
-                    help="on, off or both: heads matched at half size rendered with fewer samples (a head lead's plan)")
     args = ap.parse_args()
     config = resolved_config(RenderConfig(resolution=parse_resolution(args.resolution), identities=(0, 80),
                                           lux=[230.0, 110.0, 35.0], seed=args.seed, spp=args.spp, window="head",
@@ -79,14 +76,9 @@ def main() -> None:
     worker = Worker(config, mi)
     rig = config.rig()
     frontend = FrontEnd(rig, distance=config.distance_band())
-    plans = {}
-    for lead in args.leads.split(","):
-        base = dataclasses.replace(config, window_lead=lead).window_plan()
-        for fewer in args.fewer_samples.split(",") if base.full_size_px else ["off"]:
-            for m in args.margins.split(","):
-                name = f"window, lead {lead}, margin {m} px" + (", fewer spp at half size" if fewer == "on" else "")
-                plans[name] = dataclasses.replace(base, margin_px=int(m),
-                                                  full_size_px=base.full_size_px if fewer == "on" else 0)
+    plans = {f"window, lead {lead}, margin {m} px": dataclasses.replace(
+        dataclasses.replace(config, window_lead=lead).window_plan(), margin_px=int(m))
+        for lead in args.leads.split(",") for m in args.margins.split(",")}
     rows: dict[str, list] = {"second capture": [], **{name: [] for name in plans}}
     pixels: dict[str, list] = {name: [] for name in plans}
     seconds: dict[str, float] = {"second capture": 0.0, **{name: 0.0 for name in plans}}

@@ -58,11 +58,6 @@ LEADS = ("head", "search")
 #: a hand in front of the face stands nearer than the head.
 LEAD_SHARE = 0.35
 LEAD_PAD_PX = 4
-#: A window whose head the matcher matches at half size (its disparity beyond the full-size part
-#: of the search range, ``StereoSettings.full_size_range``) is rendered with the samples a pixel
-#: divided by this: each pixel of the half-size match averages 2x2 of the window's, so it sees
-#: the render noise of a head matched at full size with all the samples.
-HALF_SIZE_SPP_DIVISOR = 4
 #: Window sizes are multiples of this many pixels.
 SIZE_STEP_PX = 16
 #: The metering frame is the full frame scaled by this factor, rendered with this many samples per pixel.
@@ -94,11 +89,6 @@ class WindowPlan:
         What the window holds beside the head for the second view: the head's own
         disparity (:data:`LEAD_SHARE`, :data:`LEAD_PAD_PX`; at most ``search_px``), or the
         whole search range. Plans recorded before the choice existed are ``"search"``.
-    full_size_px : int
-        The part of the search range the matcher works on at full size; a head whose
-        disparity lies beyond it is matched at half size and its window rendered with
-        fewer samples a pixel (:meth:`spp`). 0: the whole range at full size (and plans
-        recorded before this existed).
     """
 
     search_px: int
@@ -106,29 +96,19 @@ class WindowPlan:
     margin_px: int = MATCH_MARGIN_PX
     box_margin: tuple[float, float] = BOX_MARGIN
     lead: str = "head"
-    full_size_px: int = 0
 
     def __post_init__(self) -> None:
         if self.lead not in LEADS:
             raise ValueError(f"window lead must be one of {LEADS}, not {self.lead!r}")
-        if not (isinstance(self.full_size_px, (int, np.integer)) and self.full_size_px >= 0):
-            raise ValueError(f"full_size_px must be an int >= 0, not {self.full_size_px!r}")
 
     @classmethod
     def for_band(cls, rig: StereoRig, band: tuple[float, float], margin_px: int = MATCH_MARGIN_PX,
                  box_margin: tuple[float, float] = BOX_MARGIN, lead: str = "head") -> "WindowPlan":
-        """The plan for heads ``band = (lo, hi)`` metres from ``rig``, searched as the front end searches them.
-
-        A ``"head"`` lead also renders the heads the matcher matches at half size with
-        fewer samples (:attr:`full_size_px`); a ``"search"`` one is the earlier windows' plan.
-        """
-        stereo = StereoSettings.for_rig(rig, nearest_depth(band))
-        search = stereo.num_disparities
-        full_size = stereo.full_size_disparities if lead == "head" and stereo.full_size_disparities < search else 0
+        """The plan for heads ``band = (lo, hi)`` metres from ``rig``, searched as the front end searches them."""
+        search = StereoSettings.for_rig(rig, nearest_depth(band)).num_disparities
         near = max(float(band[0]) - PIVOT_TO_CENTRE_M, HEAD_EXTENT_M)
         extent = HEAD_EXTENT_M * max(rig.fx, rig.fy) / near
-        plan = cls(search, (rig.width, rig.height), int(margin_px), tuple(float(m) for m in box_margin), lead,
-                   full_size)
+        plan = cls(search, (rig.width, rig.height), int(margin_px), tuple(float(m) for m in box_margin), lead)
         # the capacity holds the whole search range beside the biggest head, whatever the lead
         w, h = plan._size(extent, extent, rig.orientation, search)
         return replace(plan, capacity=(min(w, rig.width), min(h, rig.height)))
@@ -157,19 +137,6 @@ class WindowPlan:
         disparity = rig.disparity_focal * rig.baseline / float(nearest_m)
         return min(self.search_px, int(math.ceil(disparity * (1 + LEAD_SHARE) + LEAD_PAD_PX)))
 
-    def spp(self, rig: StereoRig, centre_m: float, spp: int) -> int:
-        """Samples a pixel for the window of a head whose centre is ``centre_m`` metres away.
-
-        ``spp`` divided by :data:`HALF_SIZE_SPP_DIVISOR` (at least 1) where the head's
-        disparity lies beyond :attr:`full_size_px` (the matcher works on it at half size), else ``spp``.
-        """
-        if not self.full_size_px:
-            return int(spp)
-        if not (math.isfinite(centre_m) and centre_m > 0):
-            raise ValueError(f"the head's depth must be a positive number of metres, not {centre_m!r}")
-        disparity = rig.disparity_focal * rig.baseline / float(centre_m)
-        return max(1, int(spp) // HALF_SIZE_SPP_DIVISOR) if disparity > self.full_size_px else int(spp)
-
     def window(self, rig: StereoRig, head_box, nearest_m: float | None = None) -> tuple[int, int, int, int]:
         """The window ``(x0, y0, x1, y1)`` (exclusive ends) of the frame for a head in ``head_box``.
 
@@ -193,22 +160,19 @@ class WindowPlan:
     def to_dict(self) -> dict:
         """The plan as plain data for a manifest.
 
-        A ``"search"`` lead and a 0 ``full_size_px`` are left out, as in plans recorded before they existed.
+        A ``"search"`` lead is left out, as in plans recorded before the choice existed.
         """
         d = asdict(self)
         d["capacity"], d["box_margin"] = list(self.capacity), list(self.box_margin)
         if self.lead == "search":
             del d["lead"]
-        if not self.full_size_px:
-            del d["full_size_px"]
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "WindowPlan":
         """Inverse of :meth:`to_dict`."""
         return cls(int(d["search_px"]), tuple(int(v) for v in d["capacity"]), int(d["margin_px"]),
-                   tuple(float(v) for v in d["box_margin"]), str(d.get("lead", "search")),
-                   int(d.get("full_size_px", 0)))
+                   tuple(float(v) for v in d["box_margin"]), str(d.get("lead", "search")))
 
 
 def projected_box(rig: StereoRig, points_cam: np.ndarray) -> tuple[float, float, float, float]:

@@ -346,7 +346,7 @@ class Worker:
         scene.update_surfaces(layout.surfaces, layout.texture_keys)
         scene.update_lights(layout.emitters)
         scene.update_cameras(left_to_world, layout.right_to_world)
-        window, exposure, spp = None, None, self.config.spp
+        window, exposure = None, None
         effects = self.camera_effects(spec)
         head_cam = head_points(layout, world_to_cam)
         head_box = None if effects is None and self.window_plan is None else projected_box(self.rig, head_cam)
@@ -358,15 +358,13 @@ class Worker:
             exposure = self._meter_window(meter_left, effects, head_box)
             in_front = head_cam[head_cam[:, 2] > 1e-3, 2]
             window = self.window_plan.window(self.rig, head_box, float(in_front.min()) if len(in_front) else None)
-            centre = layout.landmarks_world[LANDMARK_NAMES.index("head_centre")]
-            spp = self.window_plan.spp(self.rig, float((world_to_cam[:3, :3] @ centre + world_to_cam[:3, 3])[2]), spp)
             scene.set_view(self.rig.cropped(window))
         else:
             scene.set_view(self.rig)
         scene.commit()
         view = scene.view
         t1 = time.perf_counter()
-        left_lin, right_lin = scene.render(spec.render_seed, spp)
+        left_lin, right_lin = scene.render(spec.render_seed, self.config.spp)
         if self.config.denoise == "oidn":
             left_lin, right_lin = (denoise_radiance(image, *aux) for image, aux in zip((left_lin, right_lin),
                                                                                       scene.last_aux))
@@ -406,7 +404,6 @@ class Worker:
                 "body_yaw_deg": float(placement.body_yaw_deg), "camera_to_world": left_to_world.round(6).tolist(),
                 "body": self.config.body, "posture": layout.posture, "backdrop": layout.room.backdrop,
                 **({"orbit_deg": float(orbit_deg)} if orbit_deg else {}),
-                **({"spp": spp} if spp != self.config.spp else {}),
                 **({"camera": effects.to_dict()} if effects is not None else {}),
             },
         }

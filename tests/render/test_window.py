@@ -94,28 +94,6 @@ def test_a_head_lead_holds_the_heads_own_disparity_and_is_narrower_for_a_far_hea
         WindowPlan(64, (320, 240), lead="body")
 
 
-def test_heads_the_matcher_matches_at_half_size_get_fewer_samples():
-    from stereohead.frontend.stereo import StereoSettings
-    from stereohead.render.window import HALF_SIZE_SPP_DIVISOR
-
-    rig = StereoRig.from_fov(640, 480)
-    plan = WindowPlan.for_band(rig, (0.4, 4.5))
-    stereo = StereoSettings.for_rig(rig, 0.35)
-    assert plan.full_size_px == stereo.full_size_disparities < stereo.num_disparities
-    split_m = rig.disparity_focal * rig.baseline / plan.full_size_px  # nearer than this: matched at half size
-    assert plan.spp(rig, 0.9 * split_m, 16) == 16 // HALF_SIZE_SPP_DIVISOR
-    assert plan.spp(rig, 1.1 * split_m, 16) == 16 and plan.spp(rig, 0.5, 2) == 1
-    # a band matched wholly at full size, and the earlier windows' plan, keep every sample
-    assert WindowPlan.for_band(rig, (1.5, 4.5)).spp(rig, 1.5, 16) == 16
-    assert WindowPlan.for_band(rig, (0.4, 4.5), lead="search").spp(rig, 0.5, 16) == 16
-    assert WindowPlan.from_dict(plan.to_dict()) == plan
-    assert "full_size_px" not in WindowPlan.for_band(rig, (1.5, 4.5)).to_dict()
-    with pytest.raises(ValueError, match="positive number of metres"):
-        plan.spp(rig, float("nan"), 16)
-    with pytest.raises(ValueError, match="window_lead must be one of"):
-        load_config(window="head", window_lead="body")
-
-
 def test_resuming_a_dataset_of_search_lead_windows_keeps_its_windows(mi, tmp_path):
     import json
 
@@ -131,24 +109,6 @@ def test_resuming_a_dataset_of_search_lead_windows_keeps_its_windows(mi, tmp_pat
         x0, _, x1, _ = s.window
         box_w = float(s.head_box[2] - s.head_box[0])
         assert x1 - x0 >= box_w + plan.search_px + 2 * plan.margin_px or x1 - x0 == plan.capacity[0]
-
-
-def test_a_near_heads_window_is_rendered_with_fewer_samples_and_says_so(mi, tmp_path):
-    from stereohead.render.window import HALF_SIZE_SPP_DIVISOR
-
-    out = tmp_path / "desk"
-    config = load_config(n=2, window="head", out=str(out), **{**SMALL, "scenario": "desk", "spp": 8})
-    render_dataset(config, progress=False)
-    ds = open_dataset(out)
-    plan = WindowPlan.from_dict(ds.manifest["window"])
-    rig = ds.rig
-    assert plan.full_size_px > 0
-    half = []
-    for s in ds:
-        centre = s.landmarks["head_centre"]["3d"][2]
-        half.append(rig.disparity_focal * rig.baseline / centre > plan.full_size_px)
-        assert s.meta.get("spp", 8) == (8 // HALF_SIZE_SPP_DIVISOR if half[-1] else 8)
-    assert any(half)  # a desk head is that near
 
 
 def test_window_is_the_crop_of_its_frame(window_and_frame):
