@@ -64,15 +64,18 @@ DETAILS = {
                        HairResolution(32, 12, 6, 6), GlassesResolution(16, 4, 6, 4)),
 }
 
-#: Principled-BSDF (roughness, specular) per part. Skin: IOR ~1.4 (F0 ~ 0.028,
-#: specular = F0 / 0.08 = 0.35); eyes: wet and glossy; fabric: matte.
+#: Principled-BSDF (roughness, specular, flatness) per part. Skin: IOR ~1.4 (F0 ~ 0.028,
+#: specular = F0 / 0.08 = 0.35), rough enough for broad, soft highlights rather than the
+#: glints of a polished surface, and half way to the principled BSDF's Hanrahan-Krueger subsurface
+#: lobe: Mitsuba 3 has no subsurface plugin, and light spreading under real skin softens the
+#: shading terminator that a plain diffuse lobe draws hard. Eyes: wet and glossy; fabric: matte.
 MATERIALS = {
-    "skin": (0.45, 0.35),
-    "shirt": (0.85, 0.2),
-    "body": (0.8, 0.25),
-    "eyes": (0.05, 0.5),
-    "hair": (0.5, 0.35),
-    "glasses": (0.25, 0.5),
+    "skin": (0.6, 0.35, 0.5),
+    "shirt": (0.85, 0.2, 0.0),
+    "body": (0.8, 0.25, 0.0),
+    "eyes": (0.05, 0.5, 0.0),
+    "hair": (0.5, 0.35, 0.0),
+    "glasses": (0.25, 0.5, 0.0),
 }
 
 
@@ -97,6 +100,8 @@ class MeshPart:
         1 = moves rigidly with the head, 0 = stays with the torso.
     head_faces : (M,) bool
         Triangle belongs to the head for the ground-truth head mask.
+    flatness : float
+        Principled-BSDF blend from the diffuse lobe (0) to its subsurface approximation (1).
     """
 
     name: str
@@ -108,6 +113,7 @@ class MeshPart:
     specular: float
     head_weight: np.ndarray
     head_faces: np.ndarray
+    flatness: float = 0.0
 
     def mitsuba_texcoords(self) -> np.ndarray:
         """UVs to assign directly to a Mitsuba mesh's ``vertex_texcoords`` with ``mi.Bitmap(albedo)``.
@@ -355,7 +361,7 @@ def _surface_part(t: HeadTemplate, name: str, pos: np.ndarray, identity: HeadIde
     bake = textures.surface_bake(name, size)
     paint = {"skin": textures.skin_albedo, "shirt": textures.shirt_albedo, "body": textures.body_albedo}[name]
     albedo = paint(bake, identity)
-    rough, spec_ = MATERIALS[name]
+    rough, spec_, flat = MATERIALS[name]
     return MeshPart(
         name=name,
         vertices=pos[sp.src].astype(np.float32),
@@ -366,12 +372,13 @@ def _surface_part(t: HeadTemplate, name: str, pos: np.ndarray, identity: HeadIde
         specular=spec_,
         head_weight=sp.head_weight.copy(),
         head_faces=sp.head_faces.copy(),
+        flatness=flat,
     )
 
 
 def _generated_part(name: str, verts: np.ndarray, faces: np.ndarray, uv: np.ndarray, albedo: np.ndarray) -> MeshPart:
     # Eyes, hair and glasses move rigidly with the head and all count as head.
-    rough, spec_ = MATERIALS[name]
+    rough, spec_, flat = MATERIALS[name]
     return MeshPart(
         name=name,
         vertices=np.array(verts, dtype=np.float32),  # copies: topology arrays are cached
@@ -382,6 +389,7 @@ def _generated_part(name: str, verts: np.ndarray, faces: np.ndarray, uv: np.ndar
         specular=spec_,
         head_weight=np.ones(len(verts), dtype=np.float32),
         head_faces=np.ones(len(faces), dtype=bool),
+        flatness=flat,
     )
 
 

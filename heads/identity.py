@@ -42,9 +42,12 @@ EYE_PALETTE = {
     "blue": (0.080, 0.140, 0.230),
     "grey": (0.130, 0.150, 0.160),
 }
-#: Linear-RGB skin albedo at the ends of the tone continuum (measured-skin range).
-SKIN_DARK = (0.08, 0.05, 0.035)
-SKIN_LIGHT = (0.65, 0.45, 0.36)
+#: Linear-RGB skin albedo at the ends of the tone continuum (measured-skin range). Skin of every
+#: tone is a warm orange-red (CIELAB hue about 50 degrees, its green and blue well below its red,
+#: like the ColorChecker's skin patches); a green and blue closer to the red rendered faces gray
+#: beside real ones.
+SKIN_DARK = (0.105, 0.048, 0.031)
+SKIN_LIGHT = (0.70, 0.38, 0.28)
 
 #: Suffix pairs of MakeHuman's two-sided modifiers (negative, positive).
 _OPPOSITE = {

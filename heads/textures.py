@@ -5,8 +5,10 @@ and shirt are therefore baked from 3D noise evaluated at the template surface
 point behind each texel (:mod:`stereohead.heads.uvbake`), so mottling, pores
 and freckles have physical sizes in millimetres wherever MakeHuman's UV layout
 stretches. The scales follow what a camera sees at a few metres: blotches and
-mottling at 2-12 mm with about +-20 % albedo modulation (visible at a 40 px face
-width), finer 1-2 mm grain and pores for close-ups. Regions (lips, ears, nose,
+mottling at 2-12 mm, finer 1-2 mm grain and pores for close-ups. The amplitudes are
+kept low: real faces seen by a camera are smooth, their texture mostly broad
+regional and redness variation, and a strong fine mottle rendered them speckled
+(``benchmarks/skin_look.py`` compares the two). Regions (lips, ears, nose,
 cheeks) come from the template's region masks, eyebrows, scalp hair and beard
 from the template's landmarks and hairline; all are painted on the template
 surface, so they follow each identity's shape through the shared UVs.
@@ -115,15 +117,17 @@ def skin_albedo(bake: SurfaceBake, ident: HeadIdentity) -> np.ndarray:
     p, m = bake.pos, bake.masks
     seed = ident.texture_seed
     base = _rgb(skin_base_color(ident.skin_tone, ident.skin_redness))
-    # Luminance: regional (5, 2.5 cm), mottling (10, 5, 2.5 mm), grain (1.5, 0.75 mm).
+    # Luminance: regional (5, 2.5 cm), mottling (10, 5, 2.5 mm), grain (1.5, 0.75 mm). The
+    # mottling is what stereo matching finds on a face a few metres away: weaker, and the
+    # disparity detector starts to lose rendered portraits (tests/frontend/test_detect.py).
     log_l = (0.06 * noise.fbm3(p, 0.05, 2, seed + 1)
-             + 0.15 * noise.fbm3(p, 0.010, 3, seed + 2, gain=0.8)
-             + 0.06 * noise.fbm3(p, 0.0015, 2, seed + 3))
+             + 0.08 * noise.fbm3(p, 0.010, 3, seed + 2, gain=0.8)
+             + 0.02 * noise.fbm3(p, 0.0015, 2, seed + 3))
     rgb = base * np.exp(log_l)[:, None]
-    # Blood (haemoglobin) blotches and flushed areas absorb green and blue; kept
-    # subtle, skin varies mostly in lightness.
+    # Blood (haemoglobin) blotches and flushed areas absorb green and blue: broad and
+    # smooth, the cheeks and nose pinker than the rest, as on real faces, warmest there.
     redness = (0.06 * np.clip(noise.fbm3(p, 0.015, 2, seed + 4), 0.0, None)
-               + 0.10 * np.maximum(m["cheek_l"], m["cheek_r"]) + 0.06 * m["nose"]
+               + 0.18 * np.maximum(m["cheek_l"], m["cheek_r"]) + 0.12 * m["nose"]
                + 0.06 * np.maximum(m["ear_l"], m["ear_r"]))
     rgb = rgb * np.exp(-redness[:, None] * np.array([[-0.1, 0.8, 0.6]]))
     # Freckles: sparse melanin spots of 1.5-4 mm, mostly on the upper face.
@@ -135,7 +139,7 @@ def skin_albedo(bake: SurfaceBake, ident: HeadIdentity) -> np.ndarray:
         rgb = rgb * (1.0 - f[:, None] * np.array([[0.30, 0.42, 0.55]]))
     # Pores: small dark pits (visible only in close-ups, free elsewhere).
     pores = smoothstep(0.3, 0.55, noise.value_noise3(p, 0.0009, seed + 6))
-    rgb = rgb * (1.0 - 0.10 * pores)[:, None]
+    rgb = rgb * (1.0 - 0.04 * pores)[:, None]
     # Lips: redder and a little darker, with vertical lip lines.
     lines = noise.aniso_noise3(p, (0.0007, 0.006, 0.006), seed + 7)
     lips = smoothstep(0.25, 0.6, m["lips"])

@@ -43,6 +43,7 @@ class Surface:
     albedo: np.ndarray
     roughness: float = 0.6
     specular: float = 0.3
+    flatness: float = 0.0  # principled BSDF: 0 diffuse, 1 its subsurface approximation (softer shading)
     # (N, 3) unit vertex normals for smooth shading, None = flat facets. Supplied by the caller rather
     # than recomputed by Mitsuba, whose parallel scatter-add sums in a varying order: the same
     # positions gave normals differing in the last bit, and renders that were not bit-identical.
@@ -186,6 +187,8 @@ class StereoScene:
             "type": "principled", "base_color": self._texture_dict(s.albedo * np.asarray(s.tint, np.float32)),
             "roughness": float(s.roughness), "specular": float(s.specular),
         }
+        if s.flatness:
+            bsdf["flatness"] = float(s.flatness)
         props["bsdf"] = mi.load_dict({"type": "twosided", "bsdf": bsdf} if s.twosided else bsdf)
         mesh = mi.Mesh(s.name, len(s.vertices), len(s.faces), props=props,
                        has_vertex_normals=s.normals is not None, has_vertex_texcoords=True)

@@ -278,7 +278,8 @@ class Worker:
             world = (verts.astype(np.float64) @ R_world_body.T + pivot).astype(np.float32)
             normals = (part.vertex_normals(verts) @ R_world_body.T).astype(np.float32)
             surfaces.append(Surface(part.name, world, part.faces, part.mitsuba_texcoords(), part.albedo,
-                                    part.roughness, part.specular, normals=normals, twosided=True))
+                                    part.roughness, part.specular, part.flatness, normals=normals,
+                                    twosided=True))
             texture_keys[part.name] = ("head", spec.identity, part.name)
             head_faces.append(np.asarray(part.head_faces, bool))
         person_surfaces = len(surfaces)

@@ -23,7 +23,7 @@ def _assert_same_head(a, b):
         for field in ("vertices", "faces", "uv", "albedo", "head_weight", "head_faces"):
             x, y = getattr(pa, field), getattr(pb, field)
             assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), (pa.name, field)
-        assert (pa.roughness, pa.specular) == (pb.roughness, pb.specular)
+        assert (pa.roughness, pa.specular, pa.flatness) == (pb.roughness, pb.specular, pb.flatness)
 
 
 def test_cache_is_keyed_and_serves_identical_heads(tmp_path, monkeypatch):

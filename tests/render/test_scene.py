@@ -127,6 +127,19 @@ def test_tint_and_texture_keys(mi):
     assert ratio == pytest.approx(0.5, rel=0.05)
 
 
+def test_flatness_reaches_the_bsdf(mi):
+    """A surface's flatness (the skin's softer shading) is its principled BSDF's, the others' stays 0."""
+    from dataclasses import replace
+
+    rig = StereoRig.from_fov(64, 48)
+    _, ball = _ball([0.0, 0.0, 1.5])
+    sc = StereoScene(mi, rig, [_wall(), replace(ball, flatness=0.5)], 1, WAVELENGTHS)
+    flatness = {name: float(np.ravel(sc.params[f"{name}.bsdf.brdf_0.flatness.value"]
+                                     if f"{name}.bsdf.brdf_0.flatness.value" in sc.params
+                                     else sc.params[f"{name}.bsdf.flatness.value"])[0]) for name in ("wall", "ball")}
+    assert flatness == pytest.approx({"wall": 0.0, "ball": 0.5})
+
+
 def test_non_square_pixels_refused(mi):
     rig = StereoRig(64, 48, 60.0, 70.0, 31.5, 23.5)
     with pytest.raises(ValueError, match="square pixels"):
