@@ -99,13 +99,19 @@ def main() -> None:
         profile = cProfile.Profile()
         t0 = time.perf_counter()
         profile.enable()
-        samples += [worker.render_sample(sample_spec(config, i)) for i in range(args.warmup, total)]
+        history, by_scenario = [], {}
+        for i in range(args.warmup, total):
+            spec = sample_spec(config, i)
+            samples.append(worker.render_sample(spec))
+            launched = dr.kernel_history()  # ms of each kernel launched: run time and code generation
+            dr.kernel_history_clear()
+            history += launched
+            by_scenario.setdefault(spec.scenario, []).append(sum(k.get("execution_time", 0.0) for k in launched))
         # One shard of all of them, as the runner writes it; its time is counted for the profiled share.
         write_started = time.perf_counter()
         write_shard(out, 0, 0, total, samples)
         write_seconds = (time.perf_counter() - write_started) * args.n / total
         profile.disable()
-        history = dr.kernel_history()  # ms of each kernel launched: run time and code generation
         kernel_seconds = sum(k.get("execution_time", 0.0) for k in history) / 1e3
         codegen_seconds = sum(k.get("codegen_time", 0.0) for k in history) / 1e3
         pair_seconds = worker.timing.render - pair_before  # the pair's own render (and denoising), not the metering
@@ -132,6 +138,9 @@ def main() -> None:
           f"{pair_seconds / wall:>8.0%}")
     print(f"{'shard encode and write':<40}{write_seconds:>8.2f}{1e3 * write_seconds / args.n:>11.1f}"
           f"{write_seconds / wall:>8.0%}")
+    if len(by_scenario) > 1:
+        print("kernels running, ms a pair by scenario: " + ", ".join(
+            f"{scenario} {sum(ms) / len(ms):.0f} ({len(ms)})" for scenario, ms in sorted(by_scenario.items())))
     windows = [s["window"] for s in samples[args.warmup:] if "window" in s]
     if windows:
         pixels = [(int(w[2]) - int(w[0])) * (int(w[3]) - int(w[1])) for w in windows]
