@@ -21,9 +21,11 @@ from stereohead.frontend.detect.base import (
     HeadDetection,
     HeadSizeModel,
     box_iou,
+    clip_box,
     head_distance,
     in_band,
 )
+from stereohead.frontend.detect.candidate import dense_extent
 from stereohead.frontend.detect.disparity import DisparityHeadDetector
 from stereohead.frontend.detect.skin import SkinColourModel, SkinHeadDetector
 from stereohead.frontend.pipeline import FrontEnd
@@ -373,6 +375,57 @@ def test_disparity_detector_is_fast(scene):
     # Budget 3 ms on an idle core; the bound leaves room for a loaded test machine
     # and still catches a per-pixel Python loop (hundreds of ms).
     assert np.median(times) < 0.015
+
+
+def _plain_feature_disparity(detector: DisparityHeadDetector, dmap: DisparityMap) -> np.ndarray:
+    """Eq. 1, the noise filter and the median as the paper states them, in float32 pixels."""
+    import cv2
+
+    feature = (dmap.confidence > detector.confidence_threshold) & ~np.isnan(dmap.disparity)
+    k = detector.neighbour_window
+    padded = np.pad(feature, k // 2).astype(np.int32)
+    window = np.lib.stride_tricks.sliding_window_view(padded, (k, k))
+    keep = feature & (window.sum(axis=(2, 3)) >= math.ceil(detector.min_neighbours * k * k - 1e-9))
+    kept = np.where(keep, np.nan_to_num(dmap.disparity) * 16.0, 0.0)
+    return cv2.medianBlur(np.rint(kept).astype(np.uint16), 3).astype(np.float32) / 16.0
+
+
+@pytest.mark.parametrize("window", [5, 17])  # 17: a neighbourhood whose count of 0/255 masks would overflow
+def test_feature_disparity_is_the_papers_filtered_feature_map(window):
+    rng = np.random.default_rng(3)
+    disparity = np.round(rng.uniform(1.0, 40.0, (60, 80)) * 16.0).astype(np.float32) / 16.0
+    disparity[rng.random(disparity.shape) < 0.3] = np.nan
+    confidence = rng.random(disparity.shape).astype(np.float32)
+    dmap = DisparityMap(disparity, confidence)
+    rig = StereoRig.from_lens(width=80, height=60)
+    detector = DisparityHeadDetector(rig, neighbour_window=window, min_neighbours=0.3)
+    np.testing.assert_array_equal(detector.feature_disparity(dmap), _plain_feature_disparity(detector, dmap))
+
+
+def test_dense_extent_is_the_run_of_dense_columns_about_the_peak():
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        width = int(rng.integers(1, 60))
+        cols = np.clip(rng.normal(width / 2, 1 + width * rng.random(), int(rng.integers(1, 200))), 0, width - 1)
+        cols = cols.astype(np.intp)
+        share, gap = float(rng.random()), int(rng.integers(0, 5))
+        counts = np.bincount(cols, minlength=width)
+        peak = int(np.argmax(counts))
+        dense = counts >= max(share * counts[peak], 1.0)
+        first = last = peak  # walk out from the peak over gaps of at most ``gap`` sparse columns
+        while any(dense[first - j] for j in range(1, gap + 2) if first - j >= 0):
+            first = max(first - j for j in range(1, gap + 2) if first - j >= 0 and dense[first - j])
+        while any(dense[last + j] for j in range(1, gap + 2) if last + j < width):
+            last = min(last + j for j in range(1, gap + 2) if last + j < width and dense[last + j])
+        assert dense_extent(cols, width, share, gap) == (float(first), float(last + 1))
+    assert dense_extent(np.array([], np.intp), 10, 0.2, 1) == (0.0, 0.0)
+
+
+def test_clip_box_rounds_and_clips_to_the_image():
+    box = clip_box(-3.4, 2.5, 700.6, 3.5, 640, 480)
+    assert box.dtype == np.int32 and box.tolist() == [0, 2, 640, 4]  # round half to even, as round()
+    assert clip_box(np.float64(10.6), np.float64(-1.0), np.float64(20.2), np.float64(500.0), 640, 480).tolist() \
+        == [11, 0, 20, 480]
 
 
 def test_detectors_reject_bad_input(scene):

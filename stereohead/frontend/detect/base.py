@@ -222,8 +222,9 @@ def central_disparity(dmap: DisparityMap, box) -> tuple[float, float]:
 
 
 def clip_box(x0: float, y0: float, x1: float, y1: float, width: int, height: int) -> np.ndarray:
-    box = np.array([round(x0), round(y0), round(x1), round(y1)], dtype=np.int64)
-    box[[0, 2]] = np.clip(box[[0, 2]], 0, width)
-    box[[1, 3]] = np.clip(box[[1, 3]], 0, height)
-    return box.astype(np.int32)
+    """The box ``x0, y0, x1, y1`` rounded to pixels and clipped to a ``width`` x ``height`` image, (4,) int32."""
+    # In Python's ints, then one array: the detector makes a box per mass, and numpy's clip of
+    # four numbers costs many times this.
+    return np.array([min(max(round(x0), 0), width), min(max(round(y0), 0), height),
+                     min(max(round(x1), 0), width), min(max(round(y1), 0), height)], dtype=np.int32)
 

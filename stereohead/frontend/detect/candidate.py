@@ -44,13 +44,18 @@ def dense_extent(cols: np.ndarray, width: int, share: float, gap: int) -> tuple[
     peak = int(np.argmax(counts))
     dense = np.flatnonzero(counts >= max(share * counts[peak], 1.0))
     breaks = np.flatnonzero(np.diff(dense) > gap + 1)
-    starts, ends = np.r_[0, breaks + 1], np.r_[breaks, dense.size - 1]
-    run = int(np.searchsorted(dense[starts], peak, side="right")) - 1
-    return float(dense[starts[run]]), float(dense[ends[run]] + 1)
+    # The run holding the peak: the breaks before it and after it bound it (the peak is dense).
+    run = int(np.searchsorted(dense[breaks + 1], peak, side="right"))  # breaks before the peak
+    start = int(breaks[run - 1]) + 1 if run > 0 else 0
+    end = int(breaks[run]) if run < breaks.size else dense.size - 1
+    return float(dense[start]), float(dense[end] + 1)
 
 
 def matched_region(valid: np.ndarray) -> tuple[int, int, int, int]:
-    """Bounding box (x0, y0, x1, y1, exclusive) of the pixels with a disparity; the whole map if none."""
+    """Bounding box (x0, y0, x1, y1, exclusive) of the pixels with a disparity; the whole map if none.
+
+    ``valid`` is nonzero where a pixel has one (a bool map, or an OpenCV 0/255 mask).
+    """
     cols = np.flatnonzero(valid.any(axis=0))
     rows = np.flatnonzero(valid.any(axis=1))
     if cols.size == 0:

@@ -50,6 +50,14 @@ NEAR_BAND_M = 1.0
 NEAR_CONFIDENCE_THRESHOLD = 0.4
 
 
+def valid_mask(dmap: DisparityMap) -> np.ndarray:
+    """The pixels with a disparity as an OpenCV mask (uint8, 255 where valid): what ``dmap.valid`` is.
+
+    NaN, the matcher's "none", is the one value not equal to itself; one OpenCV pass, of a byte a pixel.
+    """
+    return cv2.compare(dmap.disparity, dmap.disparity, cv2.CMP_EQ)
+
+
 class DisparityHeadDetector:
     """Head detection from the confidence-thresholded disparity alone (paper 2, section 2.3).
 
@@ -247,18 +255,30 @@ class DisparityHeadDetector:
         """
         return self._feature_disparity16(dmap).astype(np.float32) * np.float32(1.0 / 16.0)
 
-    def _feature_disparity16(self, dmap: DisparityMap) -> np.ndarray:
-        """:meth:`feature_disparity` in uint16 units of 1/16 px, in which OpenCV filters fastest."""
-        feature = morphological_feature(dmap, self.confidence_threshold).view(np.uint8)
+    def _feature_disparity16(self, dmap: DisparityMap, valid: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`feature_disparity` in uint16 units of 1/16 px, in which OpenCV filters fastest.
+
+        ``valid`` is :func:`valid_mask` of ``dmap`` where the caller has it already.
+        """
         k = self.neighbour_window
-        count = cv2.boxFilter(feature, cv2.CV_16U, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
-        keep = cv2.compare(count, math.ceil(self.min_neighbours * k * k - 1e-9), cv2.CMP_GE)
-        keep = cv2.bitwise_and(keep, feature)  # feature is 0/1, keep 0/255: 0/1
-        kept = np.zeros(feature.shape, np.float32)
-        cv2.copyTo(dmap.disparity, keep, kept)  # NaN is never a feature, so none is copied
+        needed = math.ceil(self.min_neighbours * k * k - 1e-9)
+        if 255 * k * k > np.iinfo(np.uint16).max:  # a 0/255 count would overflow: count 0/1 pixels
+            feature = morphological_feature(dmap, self.confidence_threshold).view(np.uint8)
+            count = cv2.boxFilter(feature, cv2.CV_16U, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
+            keep = cv2.bitwise_and(cv2.compare(count, needed, cv2.CMP_GE), feature)  # 0/1
+        else:
+            # Eq. 1 in OpenCV's 0/255 masks, each a single pass; the neighbour count is then in 255s.
+            if valid is None:
+                valid = valid_mask(dmap)
+            feature = cv2.bitwise_and(cv2.compare(dmap.confidence, self.confidence_threshold, cv2.CMP_GT), valid)
+            count = cv2.boxFilter(feature, cv2.CV_16U, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
+            keep = cv2.bitwise_and(cv2.compare(count, 255 * needed, cv2.CMP_GE), feature)
+        # Scaled to 1/16 px before the mask rather than after: the same values, in half the bytes.
+        kept = np.zeros(feature.shape, np.uint16)
+        cv2.copyTo(cv2.multiply(dmap.disparity, 16.0, dtype=cv2.CV_16U), keep, kept)  # NaN is never kept
         # The median of the paper's step 4 (3x3), applied to the map so that the depth of every
         # mass and the jumps between masses are free of single-pixel outliers.
-        return cv2.medianBlur(cv2.multiply(kept, 16.0, dtype=cv2.CV_16U), 3)
+        return cv2.medianBlur(kept, 3)
 
     def masses(self, disparity: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
         """Connected feature masses, split where the disparity jumps: ``(count, labels, stats)``.
@@ -273,8 +293,13 @@ class DisparityHeadDetector:
         # of a depth edge, or on the ramp a matcher smears an edge into over a few pixels (which
         # would bridge a test between direct neighbours), so it is cut; the near side, the
         # head, keeps its full outline.
-        nearest = cv2.dilate(d, k).astype(np.float32)
-        step = cv2.compare(nearest - d.astype(np.float32), nearest * np.float32(self.jump), cv2.CMP_GT)
+        nearest16 = cv2.dilate(d, k)
+        # The step in uint16 (exact: the nearest is never below the pixel), then compared in float32
+        # with the same product as ever; the threshold is built in place, one temporary fewer.
+        below = cv2.subtract(nearest16, d).astype(np.float32)
+        threshold = nearest16.astype(np.float32)
+        np.multiply(threshold, np.float32(self.jump), out=threshold)
+        step = cv2.compare(below, threshold, cv2.CMP_GT)
         mass = cv2.subtract(cv2.compare(d, 0, cv2.CMP_GT), step)
         mass = cv2.morphologyEx(mass, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
         # 8-connected, with OpenCV's fastest labelling for it (BBDT): labelling is the
@@ -301,7 +326,9 @@ class DisparityHeadDetector:
         # nearest part.
         near_d = np.zeros(n)
         # per-label maximum by one sort and a reduction (np.maximum.at is several times slower)
-        order = np.argsort(grid_labels, kind="stable")
+        # (labels as uint16 where they fit: numpy sorts those stably by radix, far faster)
+        keys = grid_labels.astype(np.uint16) if n <= np.iinfo(np.uint16).max + 1 else grid_labels
+        order = np.argsort(keys, kind="stable")
         sorted_labels = grid_labels[order]
         starts = np.flatnonzero(np.r_[True, sorted_labels[1:] != sorted_labels[:-1]])
         near_d[sorted_labels[starts]] = np.maximum.reduceat(grid_d[order], starts)
@@ -350,7 +377,7 @@ class DisparityHeadDetector:
         h = min(h, math.ceil(2.0 * tallest))
         sub = labels[y:y + h, x:x + w] == label
         rows, cols = np.nonzero(sub)  # row-major: the first pixels are the top of the mass
-        values = disparity[y:y + h, x:x + w][rows, cols]
+        values = disparity[y:y + h, x:x + w][sub]  # the same order, without the gather by index
         # Depth from the top of the mass first, then from the head band that depth implies.
         z = rig.disparity_to_depth(median(values[: max(16, len(values) // 8)]))
         if not math.isfinite(z):
@@ -382,10 +409,13 @@ class DisparityHeadDetector:
         log_likelihood = measured.log_likelihood(width_m, height_m)
         size_sigma = measured.distance(width_m, height_m)
         box = clip_box(x0, y, x1, y1, rig.width, rig.height)
-        inside = (rows < box[3] - y) & (cols >= box[0] - x) & (cols < box[2] - x)
+        # The rows are sorted: those above the box's bottom are a prefix, and only its columns are tested.
+        n_box = int(np.searchsorted(rows, box[3] - y))
+        box_cols = cols[:n_box]
+        inside = (box_cols >= box[0] - x) & (box_cols < box[2] - x)
         area = max(1, int((box[2] - box[0]) * (box[3] - box[1])))
         fill = float(np.count_nonzero(inside)) / area
-        pixels = np.stack([y + rows[inside], x + cols[inside]], axis=1)
+        pixels = np.stack([y + rows[:n_box][inside], x + box_cols[inside]], axis=1)
         rx0, ry0, rx1, _ = region if region is not None else (0, 0, labels.shape[1], labels.shape[0])
         cut = bool(box[0] <= rx0 or box[1] <= ry0 or box[2] >= rx1)
         if size_sigma > self.max_size_sigma or fill < self.min_fill or crown < self.min_crown:
@@ -482,16 +512,17 @@ class DisparityHeadDetector:
         beyond the depth tier of the nearest such head so far are skipped: they
         cannot be chosen.
         """
-        disparity16 = self._feature_disparity16(dmap)
+        valid = valid_mask(dmap)
+        disparity16 = self._feature_disparity16(dmap, valid)
         n, labels, stats = self.masses(disparity16)
-        disparity = disparity16.astype(np.float32) * np.float32(1.0 / 16.0)
+        disparity = np.multiply(disparity16, np.float32(1.0 / 16.0), dtype=np.float32)  # in one pass
         big, rough = self._worth_a_look(n, labels, stats, disparity)
         if prune:
             big = big[np.argsort(-rough, kind="stable")]
         else:
             # Scan from the top of the image down, as the paper scans the feature map.
             big = big[np.argsort(stats[big, cv2.CC_STAT_TOP], kind="stable")]
-        region = matched_region(dmap.valid)
+        region = matched_region(valid)
         limit = math.inf
         for label in big:
             c = self.candidate(labels, stats, disparity, int(label), region, beyond=limit, matched=dmap.disparity)
@@ -550,16 +581,22 @@ class DisparityHeadDetector:
         near = float(np.partition(values, k)[k])
         for step in range(1, count + 1):
             layer = (sub & (d >= near * (1.0 - 2.0 * self.jump) ** step)).view(np.uint8)
-            size = int(layer.sum())
+            size = cv2.countNonZero(layer)
             if size >= area or size < self.min_mass:
                 return
-            _, parts, part_stats, _ = cv2.connectedComponentsWithStats(layer, 8, cv2.CV_32S)
+            # Labelled within the layer's own bounding box: a near layer is a small part of a
+            # mass that the floor joins to the room, and labelling costs by the pixels it looks at.
+            # (Only the order of the labels can differ from a labelling of the whole box, and it
+            # matters only between two largest parts of exactly one size.)
+            lx, ly, lw, lh = cv2.boundingRect(layer)
+            _, parts, part_stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(
+                layer[ly:ly + lh, lx:lx + lw], 8, cv2.CV_32S, cv2.CCL_BBDT)  # as masses(): the fastest
             largest = 1 + int(np.argmax(part_stats[1:, cv2.CC_STAT_AREA]))
             new = stats.shape[0]
-            labels[y:y + h, x:x + w][parts == largest] = new
+            labels[y + ly:y + ly + lh, x + lx:x + lx + lw][parts == largest] = new
             row = part_stats[largest].copy()
-            row[cv2.CC_STAT_LEFT] += x
-            row[cv2.CC_STAT_TOP] += y
+            row[cv2.CC_STAT_LEFT] += x + lx
+            row[cv2.CC_STAT_TOP] += y + ly
             stats = np.vstack([stats, row[None, :].astype(stats.dtype)])
             yield new, stats
 
