@@ -372,8 +372,8 @@ def test_disparity_detector_is_fast(scene):
             times.append(time.thread_time() - t0)
     finally:
         cv2.setNumThreads(threads)
-    # Budget 3 ms on an idle core; the bound leaves room for a loaded test machine
-    # and still catches a per-pixel Python loop (hundreds of ms).
+    # Not the detection-time target (docs/benchmarks.md measures that on whole frames): a bound
+    # with room for a loaded test machine that still catches a per-pixel Python loop.
     assert np.median(times) < 0.015
 
 
