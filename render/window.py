@@ -1,8 +1,8 @@
 """Head windows: rendering only the part of both views that a head's pattern needs.
 
 A pattern is 24x32 cells of the head, and its stereo matching needs the head, the
-disparity search range beside it and a margin for the matcher's aggregation: a few
-per cent of a 640x480 frame. ``stereohead render --window head`` renders, for each
+part of the second view its disparity reaches and a margin for the matcher's
+aggregation: a few per cent of a 640x480 frame. ``stereohead render --window head`` renders, for each
 sample, only that window of both views, with the full frame's camera: the window
 is a crop of the same image (:meth:`StereoRig.cropped <stereohead.rig.StereoRig.cropped>`),
 so labels, depth, the rig and the disparities are those of the full frame.
@@ -18,9 +18,9 @@ that far to the side, and the matcher's border matching
 (``StereoSettings.match_border``) gives pixels nearer the window's edge than the
 search range their disparity; or the matcher's whole search range (``"search"``,
 the windows of earlier datasets). Far heads have a small disparity, so the head's
-own lead makes their windows a fraction of the search range's;
-its size is rounded up to :data:`SIZE_STEP_PX` so that Mitsuba meets few film sizes
-(each new one compiles its kernels once). Both views get the same window: the
+own lead makes their windows a fraction of the size. A window's size is rounded up to
+:data:`SIZE_STEP_PX` so that Mitsuba meets few film sizes (each new one compiles its
+kernels once). Both views get the same window: the
 same pixel rows and columns of each camera.
 
 Auto exposure meters the whole frame, as a camera does: a small render of the
