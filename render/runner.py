@@ -14,6 +14,7 @@ import os
 import sys
 from pathlib import Path
 
+from stereohead.data.files import MANIFEST_NAME
 from stereohead.data.renders import DatasetWriter, read_manifest
 from stereohead.heads.assemble import LANDMARK_NAMES
 from stereohead.render.config import RenderConfig
@@ -51,7 +52,7 @@ def render_dataset(config: RenderConfig, progress: bool = True) -> dict:
     from tqdm import tqdm
 
     config = resolved_config(config)
-    if config.window is not None and (Path(config.out) / "manifest.json").is_file():
+    if config.window is not None and (Path(config.out) / MANIFEST_NAME).is_file():
         recorded = read_manifest(config.out).get("window")
         if recorded is not None and "lead" not in recorded:  # windows holding the search range (the earlier ones)
             config = config.replace(window_lead="search")

@@ -113,9 +113,7 @@ class WindowPlan:
         w, h = plan._size(extent, extent, rig.orientation, search)
         return replace(plan, capacity=(min(w, rig.width), min(h, rig.height)))
 
-    def _size(self, box_w: float, box_h: float, orientation: str = "horizontal",
-              lead_px: int | None = None) -> tuple[int, int]:
-        lead_px = self.search_px if lead_px is None else lead_px
+    def _size(self, box_w: float, box_h: float, orientation: str, lead_px: int) -> tuple[int, int]:
         w = box_w * (1 + 2 * self.box_margin[0]) + 2 * self.margin_px
         h = box_h * (1 + 2 * self.box_margin[1]) + 2 * self.margin_px
         if orientation == "horizontal":

@@ -349,8 +349,8 @@ class Worker:
         scene.update_cameras(left_to_world, layout.right_to_world)
         window, exposure = None, None
         effects = self.camera_effects(spec)
-        head_cam = head_points(layout, world_to_cam)
-        head_box = None if effects is None and self.window_plan is None else projected_box(self.rig, head_cam)
+        head_cam = None if effects is None and self.window_plan is None else head_points(layout, world_to_cam)
+        head_box = None if head_cam is None else projected_box(self.rig, head_cam)
         if self.window_plan is not None:
             # Meter the whole frame, as the camera does, then render the head's window only.
             scene.set_view(self.metering_rig)
