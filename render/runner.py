@@ -3,24 +3,53 @@
 Each shard is rendered by one worker and written atomically; the main process
 records it in the manifest. Killing the run at any moment loses at most the
 shards in flight; rerunning the same command renders only what is missing,
-and since sample i depends only on (settings, seed, i) the result is
+and since sample i depends only on (settings, seed, i) and the code, whose
+digest the manifest records (:func:`render_code_version`), the result is
 byte-identical to an uninterrupted run.
 """
 
 from __future__ import annotations
 
+import hashlib
 import multiprocessing as mp
 import os
 import sys
+from functools import lru_cache
 from pathlib import Path
 
 from stereohead.data.files import MANIFEST_NAME
 from stereohead.data.renders import DatasetWriter, read_manifest
 from stereohead.heads.assemble import LANDMARK_NAMES
+from stereohead.heads.cache import head_model_version
 from stereohead.render.config import RenderConfig
 from stereohead.render.mitsuba_env import choose_variant
 from stereohead.render.sensor import SensorModel
 from stereohead.render.shard import ShardResult, init_process, render_shard
+
+#: The manifest entry (in ``extra_meta``) of :func:`render_code_version`.
+RENDER_CODE_KEY = "render_code"
+#: Modules of the scene and render packages that do not shape a sample (other commands' code).
+_NOT_SHAPING = frozenset({"bench.py", "preview.py"})
+
+
+@lru_cache(maxsize=1)
+def render_code_version() -> str:
+    """Digest (16 hex digits) of the code that shapes a rendered sample.
+
+    The heads' (:func:`~stereohead.heads.cache.head_model_version`, with the packages that shape
+    them) and the source and data files of ``stereohead.scenes`` and ``stereohead.render``. The
+    package's version number does not move with every change of a working tree, and a resumed
+    dataset must be made by the code that began it (sample i is the same whenever it is rendered).
+    """
+    import stereohead.render
+    import stereohead.scenes
+
+    h = hashlib.sha256(head_model_version().encode() + b"\0")
+    for package in (stereohead.scenes, stereohead.render):
+        folder = Path(package.__file__).resolve().parent
+        for path in sorted(p for p in folder.iterdir() if p.suffix in (".py", ".toml") and p.name not in _NOT_SHAPING):
+            h.update(f"{package.__name__}/{path.name}".encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
 
 
 def resolved_config(config: RenderConfig) -> RenderConfig:
@@ -52,11 +81,16 @@ def render_dataset(config: RenderConfig, progress: bool = True) -> dict:
     from tqdm import tqdm
 
     config = resolved_config(config)
-    if config.window is not None and (Path(config.out) / MANIFEST_NAME).is_file():
-        recorded = read_manifest(config.out).get("window")
-        if recorded is not None and "lead" not in recorded:  # windows holding the search range (the earlier ones)
+    recorded = read_manifest(config.out) if (Path(config.out) / MANIFEST_NAME).is_file() else None
+    if config.window is not None and recorded is not None:
+        window = recorded.get("window")
+        if window is not None and "lead" not in window:  # windows holding the search range (the earlier ones)
             config = config.replace(window_lead="search")
-    extra = {"landmark_names": list(LANDMARK_NAMES), "sensor": SensorModel().to_dict()}
+    extra = {"landmark_names": list(LANDMARK_NAMES), "sensor": SensorModel().to_dict(),
+             RENDER_CODE_KEY: render_code_version()}
+    if recorded is not None and RENDER_CODE_KEY not in recorded.get("extra_meta", {}):
+        # begun before the code was recorded: resumed as then, unchecked
+        del extra[RENDER_CODE_KEY]
     camera = config.camera_model()
     if camera is not None:  # the ranges drawn from, defaults included (each sample's meta["camera"]: its draw)
         extra["camera_model"] = camera.to_dict()

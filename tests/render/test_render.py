@@ -112,6 +112,32 @@ def test_other_settings_into_same_folder_is_an_error(tiny_dataset, capsys):
     assert _shard_hashes(tiny_dataset) == before
 
 
+def test_a_dataset_resumes_only_with_the_code_that_began_it(tiny_dataset, tmp_path, monkeypatch):
+    from stereohead.render import runner
+
+    assert json.loads((tiny_dataset / "manifest.json").read_text())["extra_meta"]["render_code"] == \
+        runner.render_code_version()
+    part = tmp_path / "part"
+    render_dataset(load_config(n=2, out=str(part), **TINY), progress=False)
+    before = _shard_hashes(part)
+    with monkeypatch.context() as m:  # other code: the heads' digest, which the render code's takes in, moved
+        m.setattr(runner, "head_model_version", lambda: "0" * 16)
+        runner.render_code_version.cache_clear()
+        with pytest.raises(DatasetMismatchError, match="render_code"):
+            render_dataset(load_config(n=4, out=str(part), **TINY), progress=False)
+    runner.render_code_version.cache_clear()
+    assert _shard_hashes(part) == before
+    # a dataset begun before the code was recorded resumes as before, unchecked
+    path = part / "manifest.json"
+    manifest = json.loads(path.read_text())
+    del manifest["extra_meta"]["render_code"]
+    path.write_text(json.dumps(manifest))
+    render_dataset(load_config(n=4, out=str(part), **TINY), progress=False)
+    ds = open_dataset(part)
+    assert len(ds) == 4 and "render_code" not in ds.manifest["extra_meta"]
+    assert {k: v for k, v in _shard_hashes(part).items() if k in before} == before
+
+
 @pytest.mark.parametrize("flags, message", [
     (["--pan=-200:90"], "pan"),
     (["--roll=-30:200"], "roll"),
