@@ -2,14 +2,17 @@ r"""The real-data bench: the full estimator on real rectified stereo pairs, scor
 
 Usage::
 
-    python benchmarks/real/bench.py REAL [--only NAME,...] [--model M] [--detector D] \
+    python benchmarks/real/bench.py REAL [--only NAME,...] [--boxes DIR] [--model M] [--detector D] \
         [--json FILE] [--sheets DIR] [--depth-sheets DIR]
 
 ``REAL`` is the folder ``prepare.py`` wrote (``REAL/NAME/left``, ``right``, ``rig.json``), or
-any folder laid out the same way with a ``boxes/NAME.json`` of its own beside this script
-(recordings the team has not seen are scored the same way). Each recording runs through
+any folder laid out the same way, with a ``NAME.json`` of boxes for each recording in ``--boxes``
+(default: ``boxes/`` beside this script). Recordings the team has not seen are scored the same
+way: by default every recording of ``REAL`` that has boxes is scored. Each recording runs through
 :class:`stereohead.Estimator` as a user runs it: its own disparity, detection and crops, no
-Kalman filter (the pairs are not a video), the camera-to-head band of ``recordings.toml``.
+Kalman filter (the pairs are not a video), the camera-to-head band of ``recordings.toml``, else
+the boxes file's ``"distance": "LO:HI"``, else none (the estimator's default, as a user who gives
+no ``--distance`` runs it).
 
 Scored per frame against the hand-drawn boxes (``boxes/NAME.json``, on the rectified left
 image; the subject is the nearest person):
@@ -57,12 +60,44 @@ from prepare import load_recordings  # noqa: E402
 IOU_HIT = 0.5
 
 
-def load_boxes(name: str, folder: Path = HERE / "boxes") -> dict:
-    """The hand-drawn boxes of recording ``name``: frame stem -> its entry."""
+#: Image files a recording's ``left`` / ``right`` folders may hold (a left and a right image share a name).
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+
+
+def _boxes_file(name: str, folder: Path) -> dict:
     path = folder / f"{name}.json"
     if not path.is_file():
         raise SystemExit(f"bench: no hand-drawn boxes {path} for recording {name}")
-    return json.loads(path.read_text())["frames"]
+    return json.loads(path.read_text())
+
+
+def load_boxes(name: str, folder: Path = HERE / "boxes") -> dict:
+    """The hand-drawn boxes of recording ``name``: frame stem -> its entry."""
+    return _boxes_file(name, folder)["frames"]
+
+
+def recording_band(name: str, recordings: dict, folder: Path = HERE / "boxes") -> tuple[float, float] | None:
+    """The camera-to-head band (m) a recording is run with: ``recordings.toml``'s, the boxes file's, or None."""
+    text = recordings.get(name, {}).get("distance") or _boxes_file(name, folder).get("distance")
+    if text is None:
+        return None
+    try:
+        lo, hi = (float(v) for v in str(text).split(":"))
+    except ValueError:
+        raise SystemExit(f"bench: {name}: distance must read LO:HI in metres, not {text!r}") from None
+    return lo, hi
+
+
+def recording_names(real: Path, recordings: dict, folder: Path = HERE / "boxes") -> list[str]:
+    """The recordings of ``real`` with a rig and boxes: those of ``recordings.toml`` in its order, then the rest."""
+    present = sorted(p.name for p in real.iterdir()
+                     if (p / "rig.json").is_file() and (folder / f"{p.name}.json").is_file())
+    return [n for n in recordings if n in present] + [n for n in present if n not in recordings]
+
+
+def left_images(folder: Path) -> list[Path]:
+    """The left images of a recording, by name."""
+    return sorted(p for p in (folder / "left").iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
 
 
 def _inside_share(box, region, content: np.ndarray | None = None) -> float:
@@ -133,20 +168,21 @@ def score_frame(entry: dict, box, depth: float, band: tuple[float, float], rig,
     return out
 
 
-def run_recording(name: str, folder: Path, band: tuple[float, float], model, detector: str,
-                  depth_maps: dict | None = None) -> dict:
+def run_recording(name: str, folder: Path, band: tuple[float, float] | None, model, detector: str,
+                  depth_maps: dict | None = None, boxes_folder: Path = HERE / "boxes") -> dict:
     """The estimator over one recording's rectified pairs, each frame scored.
 
-    ``depth_maps``, if given, receives each frame's depth map (m, NaN: none), by frame stem.
+    ``band`` None runs the estimator without one (its default). ``depth_maps``, if given, receives
+    each frame's depth map (m, NaN: none), by frame stem.
     """
-    boxes = load_boxes(name)
+    boxes = load_boxes(name, boxes_folder)
     rig = load_rig(folder / "rig.json")
     est = Estimator.load(model, rig, filter=False, distance=band, detector=detector, report=lambda message: None)
     frames = []
-    for left_path in sorted((folder / "left").glob("*.png")):
+    for left_path in left_images(folder):
         stem = left_path.stem
         if stem not in boxes:
-            raise SystemExit(f"bench: {name}: frame {stem} has no hand-drawn entry in boxes/{name}.json")
+            raise SystemExit(f"bench: {name}: frame {stem} has no hand-drawn entry in {boxes_folder / name}.json")
         left, right = read_image(left_path), read_image(folder / "right" / left_path.name)
         entry = dict(boxes[stem])
         entry["whole"] = (bool(entry.get("whole")) and entry.get("head") is not None
@@ -157,11 +193,12 @@ def run_recording(name: str, folder: Path, band: tuple[float, float], model, det
         if depth_maps is not None:
             depth_maps[stem] = r.frontend.depth
         box = None if r.box is None else [int(v) for v in r.box]
-        row = {"frame": stem, "box": box, "depth": r.depth, "pan": r.raw[0], "tilt": r.raw[1], "ms": ms,
+        row = {"frame": stem, "file": left_path.name, "box": box, "depth": r.depth, "pan": r.raw[0],
+               "tilt": r.raw[1], "ms": ms,
                "detection_ms": r.timings.get("detection", math.nan),
                **score_frame(entry, box, r.depth, band, rig, left.max(axis=2) > 0)}
         frames.append(row)
-    return {"recording": name, "band": list(band), "frames": frames, **summarise(frames)}
+    return {"recording": name, "band": None if band is None else list(band), "frames": frames, **summarise(frames)}
 
 
 def summarise(frames: list[dict]) -> dict:
@@ -196,7 +233,7 @@ def sheet(name: str, folder: Path, result: dict, out: Path, boxes: dict, depth_m
             image = cv2.applyColorMap(scaled, cv2.COLORMAP_VIRIDIS)
             image[~valid] = 0
         else:
-            image = cv2.imread(str(folder / "left" / f"{f['frame']}.png"))
+            image = cv2.imread(str(folder / "left" / f.get("file", f"{f['frame']}.png")))
         entry = boxes[f["frame"]]
         if entry.get("head") is not None:
             x0, y0, x1, y1 = entry["head"]
@@ -241,27 +278,34 @@ def _table(results: list[dict]) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("real", type=Path, help="folder of prepared recordings (prepare.py --out)")
-    p.add_argument("--only", help="comma-separated recording names (default: every one in recordings.toml)")
+    p.add_argument("--only", help="comma-separated recording names (default: every one of REAL with boxes)")
+    p.add_argument("--boxes", type=Path, default=HERE / "boxes", help="folder of the recordings' NAME.json boxes")
     p.add_argument("--model", default=None, help="model folder (default: the recommended model)")
     p.add_argument("--detector", default="disparity", help="head detector of the estimator")
     p.add_argument("--json", type=Path, help="write every figure, frame by frame")
     p.add_argument("--sheets", type=Path, help="contact sheets with the recordings' images (keep outside the project)")
     p.add_argument("--depth-sheets", type=Path, help="contact sheets drawn on the depth maps (docs/)")
     args = p.parse_args(argv)
+    if not args.real.is_dir():
+        raise SystemExit(f"bench: {args.real} is not a folder of recordings")
     recordings = load_recordings()
-    names = args.only.split(",") if args.only else list(recordings)
+    names = args.only.split(",") if args.only else recording_names(args.real, recordings, args.boxes)
+    if not names:
+        raise SystemExit(f"bench: no recording of {args.real} has a rig.json and boxes in {args.boxes}")
+    for name in names:
+        if not (args.real / name / "rig.json").is_file():
+            raise SystemExit(f"bench: {args.real / name} is not a prepared recording (no rig.json)")
     results = []
     for name in names:
-        if name not in recordings:
-            raise SystemExit(f"bench: unknown recording {name}; recordings.toml has {', '.join(recordings)}")
-        lo, hi = (float(v) for v in recordings[name]["distance"].split(":"))
+        band = recording_band(name, recordings, args.boxes)
         depth_maps = {} if args.depth_sheets is not None else None
-        result = run_recording(name, args.real / name, (lo, hi), args.model, args.detector, depth_maps)
+        result = run_recording(name, args.real / name, band, args.model, args.detector, depth_maps, args.boxes)
         results.append(result)
+        boxes = load_boxes(name, args.boxes)
         if args.sheets is not None:
-            sheet(name, args.real / name, result, args.sheets, load_boxes(name))
+            sheet(name, args.real / name, result, args.sheets, boxes)
         if args.depth_sheets is not None:
-            sheet(name, args.real / name, result, args.depth_sheets, load_boxes(name), depth_maps, tile_width=240)
+            sheet(name, args.real / name, result, args.depth_sheets, boxes, depth_maps, tile_width=240)
     every = [f for r in results for f in r["frames"]]
     results.append({"recording": "all", "band": None, "frames": [], **summarise(every)})
     print(_table(results))
