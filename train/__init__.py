@@ -19,8 +19,9 @@ command line shows the defaults without it), :mod:`~stereohead.train.core` (the
 loop), :mod:`~stereohead.train.data` (pattern datasets in),
 :mod:`~stereohead.train.io` (model folders out, with the learning curve of
 :mod:`~stereohead.train.plots`), :mod:`~stereohead.train.ensemble`,
-:mod:`~stereohead.train.export` (ONNX) and :mod:`~stereohead.train.synthetic`
-(known patterns for tests and benchmarks). ``stereohead train``, ``ensemble`` and
-``export`` wrap these. The networks and model loading themselves are robot-side
+:mod:`~stereohead.train.export` (ONNX), :mod:`~stereohead.train.synthetic`
+(known patterns for tests and benchmarks) and :mod:`~stereohead.train.headnet` (the
+head net of the ``net`` detector, from rendered full frames). ``stereohead train``,
+``ensemble``, ``export`` and ``train-detector`` wrap these. The networks and model loading themselves are robot-side
 code (:mod:`stereohead.model`).
 """

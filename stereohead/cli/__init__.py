@@ -20,7 +20,7 @@ from stereohead.errors import UserError
 COMMANDS = {
     "render": "render", "preview": "render", "bench": "render",
     "patterns": "patterns",
-    "train": "train", "export": "train", "ensemble": "train", "evaluate": "train",
+    "train": "train", "export": "train", "ensemble": "train", "evaluate": "train", "train-detector": "train",
     "estimate": "estimate", "validate": "estimate",
     "calibrate": "camera", "rectify": "camera", "rig": "camera", "resize": "camera",
     "sweep": "experiments", "protocol": "experiments",

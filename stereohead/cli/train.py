@@ -1,4 +1,4 @@
-"""Training commands: ``train``, ``ensemble``, ``export`` and ``evaluate``; and the training flags benchmarks share."""
+"""Training commands: ``train``, ``ensemble``, ``export``, ``evaluate``, ``train-detector``; shared flags."""
 
 from __future__ import annotations
 
@@ -254,9 +254,64 @@ def _cmd_evaluate(args) -> int:
     return 0
 
 
+def _identity_ids(text: str) -> tuple[int, ...]:
+    """``56:64`` (a range, end excluded) or ``3,17,42`` (identity ids)."""
+    try:
+        if ":" in text:
+            lo, hi = (int(v) for v in text.split(":"))
+            return tuple(range(lo, hi))
+        return tuple(int(v) for v in text.split(",") if v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected identity ids like 56:64 or 3,17,42, not {text!r}") from None
+
+
+def _add_train_detector(sub) -> None:
+    p = sub.add_parser("train-detector", help="train the head net (the net detector) on rendered full frames",
+                       description="Match every full frame of the rendered datasets as the estimator does, and "
+                                   "train the head net (stereohead.frontend.detect.net) to find the rendered head "
+                                   "in the disparity and gray image; writes model.json, model.safetensors and "
+                                   "curve.png into --out.")
+    p.add_argument("renders", nargs="+", metavar="RENDERS", help="rendered dataset folder(s) of full frames")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the net (use with --detector net)")
+    p.add_argument("--val-identities", type=_identity_ids, default=(), metavar="IDS",
+                   help="identities held out and scored each epoch: 56:64 or 3,17,42 (default: none)")
+    p.add_argument("--epochs", type=int, default=None, help="passes over the frames (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the bands drawn, the order and the augmentation")
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default 2)")
+    p.set_defaults(func=_cmd_train_detector)
+
+
+def _cmd_train_detector(args) -> int:
+    from dataclasses import replace
+
+    from stereohead.frontend.detect.net import save_head_net
+    from stereohead.train.headnet import HeadNetConfig, head_examples, plot_head_net_curve, train_head_net
+
+    for path in args.renders:
+        if not (Path(path) / "manifest.json").is_file():
+            raise UserError(f"{path} is not a rendered dataset (no manifest.json)")
+    config = HeadNetConfig(seed=args.seed)
+    if args.epochs is not None:
+        if args.epochs < 1:
+            raise UserError(f"--epochs must be at least 1, not {args.epochs}")
+        config = replace(config, epochs=args.epochs)
+    if args.threads is not None:
+        config = replace(config, threads=args.threads)
+    try:
+        x, y, ids = head_examples(args.renders, seed=args.seed)
+        net, curve = train_head_net(x, y, ids, args.val_identities, config)
+    except ValueError as exc:  # windows instead of frames, every identity held out
+        raise UserError(str(exc)) from None
+    out = save_head_net(net, args.out, {**net.info, "renders": [str(Path(p).resolve()) for p in args.renders]})
+    plot_head_net_curve(curve, out / "curve.png")
+    print(f"{out}: head net on {net.info['training']['frames']} frames; curve: {out / 'curve.png'}")
+    return 0
+
+
 def add_commands(sub) -> None:
-    """``train``, ``export``, ``ensemble`` and ``evaluate`` on the subparsers ``sub``."""
+    """``train``, ``export``, ``ensemble``, ``evaluate`` and ``train-detector`` on the subparsers ``sub``."""
     _add_train(sub)
     _add_export(sub)
     _add_ensemble(sub)
     _add_evaluate(sub)
+    _add_train_detector(sub)

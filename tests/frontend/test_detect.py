@@ -507,11 +507,11 @@ def test_skin_detector_with_a_colour_model_finds_the_head_and_reset_forgets(scen
 
 
 def test_make_detector_and_registry():
-    assert set(DETECTORS) == {"disparity", "skin"} and DEFAULT_DETECTOR in DETECTORS
+    assert set(DETECTORS) == {"disparity", "skin", "net"} and DEFAULT_DETECTOR in DETECTORS
     assert isinstance(make_detector("disparity", RIG), DisparityHeadDetector)
     skin = make_detector("skin", RIG, adaptation=0.2)
     assert isinstance(skin, SkinHeadDetector) and skin.adaptation == 0.2
-    with pytest.raises(ValueError, match=r"'haar'.*disparity, skin"):
+    with pytest.raises(ValueError, match=r"'haar'.*disparity, skin, net"):
         make_detector("haar", RIG)
     with pytest.raises(TypeError):
         make_detector("disparity", RIG, no_such_option=1)

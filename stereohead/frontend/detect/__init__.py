@@ -1,6 +1,6 @@
 """Automatic head detection in the left image of a stereo pair (robot side, never sees ground truth).
 
-Two methods, after the two seed papers (each module's docstring says how it works):
+Three methods, two after the two seed papers (each module's docstring says how it works):
 
 ``disparity`` (:class:`DisparityHeadDetector`, :mod:`stereohead.frontend.detect.disparity`)
     The head as the top of a disparity mass whose real-world size fits a head
@@ -8,6 +8,9 @@ Two methods, after the two seed papers (each module's docstring says how it work
 ``skin`` (:class:`SkinHeadDetector`, :mod:`stereohead.frontend.detect.skin`)
     An adaptive skin colour model started from a Viola-Jones face, its blobs
     checked at their stereo depth (Seemann, Nickel and Stiefelhagen, section 2.1.1).
+``net`` (:class:`NetHeadDetector`, :mod:`stereohead.frontend.detect.net`)
+    A small convolutional net's head map from the matcher's disparity and the gray
+    image, learnt on renders, its blobs checked at their stereo depth.
 
 What both share (:class:`~stereohead.frontend.detect.base.HeadSizeModel`,
 :class:`~stereohead.frontend.detect.base.HeadDetection`,
@@ -18,7 +21,7 @@ mass in :mod:`~stereohead.frontend.detect.candidate` and its face cue in
 methods (:data:`DETECTORS`, :data:`DEFAULT_DETECTOR`, :func:`make_detector`), its
 own code; the classes are imported from their modules.
 
-Both report "no head" (``found=False``) rather than inventing one. The disparity
+All three report "no head" (``found=False``) rather than inventing one. The disparity
 method cannot see a head where the matcher gives no disparity: left of the
 column a head's own disparity away from the left border (the right camera does
 not see it there), or, with ``StereoSettings(match_border=False)``, in the whole
@@ -33,12 +36,13 @@ from __future__ import annotations
 
 from stereohead.errors import UserError
 from stereohead.frontend.detect.disparity import DisparityHeadDetector
+from stereohead.frontend.detect.net import NetHeadDetector
 from stereohead.frontend.detect.skin import SkinHeadDetector
 from stereohead.rig import StereoRig
 
 __all__ = ["DETECTORS", "DEFAULT_DETECTOR", "make_detector"]
 
-DETECTORS = {"disparity": DisparityHeadDetector, "skin": SkinHeadDetector}
+DETECTORS = {"disparity": DisparityHeadDetector, "skin": SkinHeadDetector, "net": NetHeadDetector}
 #: The method that measured better (docs/benchmarks.md, "Stereo and detection"): on random-pose
 #: frames the skin detector must start from a frontal Viola-Jones face every time.
 DEFAULT_DETECTOR = "disparity"
