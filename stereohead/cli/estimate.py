@@ -13,6 +13,7 @@ TRACK_CHOICES = {"auto": None, "on": True, "off": False}
 
 
 def _add_estimate(sub) -> None:
+    from stereohead.frontend.detect import DEFAULT_DETECTOR, DETECTORS
     from stereohead.runtime.estimator import BACKENDS, METHODS
 
     p = sub.add_parser("estimate", help="estimate head poses from stereo pairs or cameras (a row per frame)",
@@ -45,6 +46,8 @@ def _add_estimate(sub) -> None:
     p.add_argument("--method", choices=METHODS, default="network",
                    help="network: the pose network; cog: the second paper's centre-of-gravity yaw (pan only)")
     p.add_argument("--filter", choices=("kalman", "none"), default="kalman", help="Kalman filter over time")
+    p.add_argument("--detector", choices=tuple(DETECTORS), default=DEFAULT_DETECTOR,
+                   help=f"head detection method (default {DEFAULT_DETECTOR}; net: the head net learnt on renders)")
     p.add_argument("--track", choices=tuple(TRACK_CHOICES), default="auto",
                    help="follow the head in a window about it between full detections (faster): on, off, or "
                         "auto (default: on with the Kalman filter, i.e. for frames of one camera in order)")
@@ -65,6 +68,7 @@ def _add_estimate(sub) -> None:
 
 def _cmd_estimate(args) -> int:
     from stereohead.distance import check_distance
+    from stereohead.frontend.pipeline import FrontEnd
     from stereohead.live.outputs import run_estimator
     from stereohead.live.select import InputChoice
     from stereohead.runtime.estimator import Estimator, as_rig, resolve_model_dir
@@ -101,8 +105,10 @@ def _cmd_estimate(args) -> int:
     try:
         fps = args.fps or getattr(source, "fps", None) or 25.0
         filter_ = FilterSettings(fps=fps) if args.filter == "kalman" else False
+        if TRACK_CHOICES[args.track] and not FrontEnd.can_track(args.detector):
+            raise UserError(f"--track on follows the head with the disparity detector, not {args.detector!r}")
         est = Estimator.load(model_dir, rig_source, method=args.method, filter=filter_, backend=args.backend,
-                             distance=band, track=TRACK_CHOICES[args.track],
+                             distance=band, track=TRACK_CHOICES[args.track], detector=args.detector,
                              report=lambda message: print(f"stereohead estimate: warning: {message}", file=sys.stderr))
         if args.view == "rerun":
             from stereohead.live.view import RerunView

@@ -151,6 +151,14 @@ def test_estimate_command_writes_one_row_per_frame_and_a_video(renders, model_di
 
     assert answers(untracked) == answers(plain)
     assert len(_read_csv(tracked)) == 12
+    # Another head detector: each frame of its own (the net does not search windows), and following
+    # the head with it is refused in one line.
+    net = tmp_path / "net.csv"
+    assert main(["estimate", str(renders), "--model", str(model_dir), "--out", str(net), "--detector", "net",
+                 "--quiet"]) == 0
+    assert len(_read_csv(net)) == 12
+    assert main(["estimate", str(renders), "--model", str(model_dir), "--out", str(net), "--detector", "net",
+                 "--track", "on", "--quiet"]) == 2
 
 
 def test_estimate_on_image_files_and_the_cog_method(renders, tmp_path):
