@@ -21,13 +21,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Callable, Sequence
 
 import cv2
 import numpy as np
 
 from stereohead.data.renders import open_dataset
+from stereohead.errors import UserError
 from stereohead.frontend.detect.net import DEFAULT_WIDTHS, head_net, net_grid, net_inputs
 from stereohead.frontend.pipeline import FrontEnd
 from stereohead.patterns.build import source_distance_band
@@ -67,7 +67,7 @@ def head_examples(paths: Sequence[str], seed: int = 0, report: Callable[[str], N
     for path in paths:
         ds = open_dataset(path)
         if ds.manifest.get("window") is not None:
-            raise ValueError(f"{path} holds head windows; the head net learns from full frames")
+            raise UserError(f"{path} holds head windows; the head net learns from full frames")
         fronts = {"whole": FrontEnd(ds.rig, distance=WHOLE_BAND)}
         band = source_distance_band(ds)
         fronts["scenario"] = FrontEnd(ds.rig, distance=band) if band is not None else fronts["whole"]
@@ -101,6 +101,7 @@ def _holes(x, rng: np.random.Generator, share: float):
 def _boards(x, y, rng: np.random.Generator, share: float):
     """Paste one or two flat boards (a checkerboard or a plain face, a slight slant) into a share of the frames."""
     n, _, h, w = x.shape
+    v, u = np.mgrid[0:h, 0:w].astype(np.float32)
     for k in np.flatnonzero(rng.random(n) < share):
         for _ in range(int(rng.integers(1, 3))):
             side = rng.uniform(0.15, 0.5) * h
@@ -112,7 +113,6 @@ def _boards(x, y, rng: np.random.Generator, share: float):
             inside = board.astype(bool)
             if not inside.any():
                 continue
-            v, u = np.mgrid[0:h, 0:w].astype(np.float32)
             inverse = rng.uniform(0.1, 1.0) * (1.0 + rng.uniform(-0.003, 0.003) * (u - centre[0])
                                                + rng.uniform(-0.003, 0.003) * (v - centre[1]))
             if rng.random() < 0.6:
@@ -175,12 +175,13 @@ def train_head_net(x: np.ndarray, y: np.ndarray, identity: np.ndarray, val_ident
     held = np.isin(identity, np.asarray(list(val_identities), np.int64))
     train_idx, val_idx = np.flatnonzero(~held), np.flatnonzero(held)
     if train_idx.size == 0:
-        raise ValueError("no training frames: every identity is held out")
+        raise UserError("no training frames: every identity is held out")
     net = head_net(config.widths)
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
     steps = config.epochs * math.ceil(train_idx.size / config.batch_size)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=config.lr, total_steps=steps)
     bce = nn.BCEWithLogitsLoss()
+    x_val, y_val = x[val_idx], y[val_idx]
     curve = []
     start = time.perf_counter()
     for epoch in range(config.epochs):
@@ -209,7 +210,7 @@ def train_head_net(x: np.ndarray, y: np.ndarray, identity: np.ndarray, val_ident
             total += loss.item() * idx.size
         row = {"epoch": epoch + 1, "loss": total / train_idx.size}
         if val_idx.size:
-            row.update({f"val_{k}": v for k, v in head_map_scores(predict_maps(net, x[val_idx]), y[val_idx]).items()})
+            row.update({f"val_{k}": v for k, v in head_map_scores(predict_maps(net, x_val), y_val).items()})
         curve.append(row)
         eta = (time.perf_counter() - start) / (epoch + 1) * (config.epochs - epoch - 1)
         report(" ".join(f"{k} {v:.4f}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items())
@@ -234,29 +235,3 @@ def predict_maps(net, x: np.ndarray, batch: int = 64) -> np.ndarray:
     net.train(was_training)
     return np.concatenate(out)
 
-
-def plot_head_net_curve(curve: list[dict], out_png) -> Path:
-    """PNG of the training loss and the held-out head map's IoU, recall and precision against the epoch."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    epochs = [row["epoch"] for row in curve]
-    fig, (ax_loss, ax_val) = plt.subplots(1, 2, figsize=(10, 4))
-    ax_loss.semilogy(epochs, [row["loss"] for row in curve], color="k")
-    ax_loss.set(xlabel="epoch", ylabel="training loss (cross-entropy + Dice)")
-    validated = bool(curve) and "val_iou" in curve[0]
-    for key in ("iou", "recall", "precision") if validated else ():
-        ax_val.plot(epochs, [row[f"val_{key}"] for row in curve], label=key)
-    ax_val.set(xlabel="epoch", ylabel="held-out head map", ylim=(0, 1))
-    if validated:
-        ax_val.legend()
-        ax_val.grid(alpha=0.3)
-    else:
-        ax_val.text(0.5, 0.5, "no identities held out", ha="center", va="center", transform=ax_val.transAxes)
-    fig.tight_layout()
-    out_png = Path(out_png)
-    fig.savefig(out_png, dpi=100)
-    plt.close(fig)
-    return out_png

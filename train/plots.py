@@ -1,4 +1,4 @@
-"""Learning-curve figure of a training run."""
+"""Learning-curve figures of a training run: the pose networks' and the head net's."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from stereohead.pose import ANGLES  # noqa: E402
 
-__all__ = ["plot_learning_curve"]
+__all__ = ["plot_learning_curve", "plot_head_net_curve"]
 
 
 def plot_learning_curve(history: list[dict], out_png: str | Path, title: str = "",
@@ -48,6 +48,28 @@ def plot_learning_curve(history: list[dict], out_png: str | Path, title: str = "
     else:
         ax_mae.text(0.5, 0.5, "no validation split", ha="center", va="center", transform=ax_mae.transAxes)
     fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    out_png = Path(out_png)
+    fig.savefig(out_png, dpi=100)
+    plt.close(fig)
+    return out_png
+
+
+def plot_head_net_curve(curve: list[dict], out_png) -> Path:
+    """PNG of the training loss and the held-out head map's IoU, recall and precision against the epoch."""
+    epochs = [row["epoch"] for row in curve]
+    fig, (ax_loss, ax_val) = plt.subplots(1, 2, figsize=(10, 4))
+    ax_loss.semilogy(epochs, [row["loss"] for row in curve], color="k")
+    ax_loss.set(xlabel="epoch", ylabel="training loss (cross-entropy + Dice)")
+    validated = bool(curve) and "val_iou" in curve[0]
+    for key in ("iou", "recall", "precision") if validated else ():
+        ax_val.plot(epochs, [row[f"val_{key}"] for row in curve], label=key)
+    ax_val.set(xlabel="epoch", ylabel="held-out head map", ylim=(0, 1))
+    if validated:
+        ax_val.legend()
+        ax_val.grid(alpha=0.3)
+    else:
+        ax_val.text(0.5, 0.5, "no identities held out", ha="center", va="center", transform=ax_val.transAxes)
     fig.tight_layout()
     out_png = Path(out_png)
     fig.savefig(out_png, dpi=100)

@@ -50,6 +50,8 @@ import cv2
 import numpy as np
 
 from stereohead import Estimator, load_rig
+from stereohead.distance import check_distance
+from stereohead.errors import UserError
 from stereohead.frontend.detect.base import box_iou, head_distance, in_band
 from stereohead.live.sources import read_image
 
@@ -64,7 +66,8 @@ IOU_HIT = 0.5
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 
-def _boxes_file(name: str, folder: Path) -> dict:
+def boxes_file(name: str, folder: Path = HERE / "boxes") -> dict:
+    """Recording ``name``'s whole boxes file: its ``frames`` (frame stem -> entry) and optional ``distance``."""
     path = folder / f"{name}.json"
     if not path.is_file():
         raise SystemExit(f"bench: no hand-drawn boxes {path} for recording {name}")
@@ -73,19 +76,18 @@ def _boxes_file(name: str, folder: Path) -> dict:
 
 def load_boxes(name: str, folder: Path = HERE / "boxes") -> dict:
     """The hand-drawn boxes of recording ``name``: frame stem -> its entry."""
-    return _boxes_file(name, folder)["frames"]
+    return boxes_file(name, folder)["frames"]
 
 
-def recording_band(name: str, recordings: dict, folder: Path = HERE / "boxes") -> tuple[float, float] | None:
-    """The camera-to-head band (m) a recording is run with: ``recordings.toml``'s, the boxes file's, or None."""
-    text = recordings.get(name, {}).get("distance") or _boxes_file(name, folder).get("distance")
+def recording_band(name: str, recordings: dict, boxes: dict) -> tuple[float, float] | None:
+    """The camera-to-head band (m) a recording is run with: ``recordings.toml``'s, its ``boxes`` file's, or None."""
+    text = recordings.get(name, {}).get("distance") or boxes.get("distance")
     if text is None:
         return None
     try:
-        lo, hi = (float(v) for v in str(text).split(":"))
-    except ValueError:
-        raise SystemExit(f"bench: {name}: distance must read LO:HI in metres, not {text!r}") from None
-    return lo, hi
+        return check_distance(str(text))
+    except UserError as exc:
+        raise SystemExit(f"bench: {name}: {exc}") from None
 
 
 def recording_names(real: Path, recordings: dict, folder: Path = HERE / "boxes") -> list[str]:
@@ -169,20 +171,19 @@ def score_frame(entry: dict, box, depth: float, band: tuple[float, float], rig,
 
 
 def run_recording(name: str, folder: Path, band: tuple[float, float] | None, model, detector: str,
-                  depth_maps: dict | None = None, boxes_folder: Path = HERE / "boxes") -> dict:
-    """The estimator over one recording's rectified pairs, each frame scored.
+                  boxes: dict, depth_maps: dict | None = None) -> dict:
+    """The estimator over one recording's rectified pairs, each frame scored against ``boxes`` (:func:`load_boxes`).
 
     ``band`` None runs the estimator without one (its default). ``depth_maps``, if given, receives
     each frame's depth map (m, NaN: none), by frame stem.
     """
-    boxes = load_boxes(name, boxes_folder)
     rig = load_rig(folder / "rig.json")
     est = Estimator.load(model, rig, filter=False, distance=band, detector=detector, report=lambda message: None)
     frames = []
     for left_path in left_images(folder):
         stem = left_path.stem
         if stem not in boxes:
-            raise SystemExit(f"bench: {name}: frame {stem} has no hand-drawn entry in {boxes_folder / name}.json")
+            raise SystemExit(f"bench: {name}: frame {stem} has no hand-drawn entry in {name}.json")
         left, right = read_image(left_path), read_image(folder / "right" / left_path.name)
         entry = dict(boxes[stem])
         entry["whole"] = (bool(entry.get("whole")) and entry.get("head") is not None
@@ -297,11 +298,11 @@ def main(argv=None) -> int:
             raise SystemExit(f"bench: {args.real / name} is not a prepared recording (no rig.json)")
     results = []
     for name in names:
-        band = recording_band(name, recordings, args.boxes)
+        drawn = boxes_file(name, args.boxes)  # read once: the band and the frames' boxes
+        band, boxes = recording_band(name, recordings, drawn), drawn["frames"]
         depth_maps = {} if args.depth_sheets is not None else None
-        result = run_recording(name, args.real / name, band, args.model, args.detector, depth_maps, args.boxes)
+        result = run_recording(name, args.real / name, band, args.model, args.detector, boxes, depth_maps)
         results.append(result)
-        boxes = load_boxes(name, args.boxes)
         if args.sheets is not None:
             sheet(name, args.real / name, result, args.sheets, boxes)
         if args.depth_sheets is not None:

@@ -285,7 +285,8 @@ def _cmd_train_detector(args) -> int:
     from dataclasses import replace
 
     from stereohead.frontend.detect.net import save_head_net
-    from stereohead.train.headnet import HeadNetConfig, head_examples, plot_head_net_curve, train_head_net
+    from stereohead.train.headnet import HeadNetConfig, head_examples, train_head_net
+    from stereohead.train.plots import plot_head_net_curve
 
     for path in args.renders:
         if not (Path(path) / "manifest.json").is_file():
@@ -297,11 +298,8 @@ def _cmd_train_detector(args) -> int:
         config = replace(config, epochs=args.epochs)
     if args.threads is not None:
         config = replace(config, threads=args.threads)
-    try:
-        x, y, ids = head_examples(args.renders, seed=args.seed)
-        net, curve = train_head_net(x, y, ids, args.val_identities, config)
-    except ValueError as exc:  # windows instead of frames, every identity held out
-        raise UserError(str(exc)) from None
+    x, y, ids = head_examples(args.renders, seed=args.seed)  # bad input: UserError, one line
+    net, curve = train_head_net(x, y, ids, args.val_identities, config)
     out = save_head_net(net, args.out, {**net.info, "renders": [str(Path(p).resolve()) for p in args.renders]})
     plot_head_net_curve(curve, out / "curve.png")
     print(f"{out}: head net on {net.info['training']['frames']} frames; curve: {out / 'curve.png'}")

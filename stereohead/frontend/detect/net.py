@@ -16,6 +16,7 @@ the gray image standardised per frame; the inverse depth of the matcher's dispar
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -233,9 +234,9 @@ class NetHeadDetector:
         """
         rig = self.rig
         depth = self._blob_depth(dmap, blob, x0, y0, blob.shape[0])
-        for _ in range(2):
+        for _ in range(2):  # the rows from the depth, the depth from the rows
             if not math.isfinite(depth):
-                return np.zeros(4, np.int32), math.nan, blob
+                break
             rows = max(1, min(blob.shape[0], int(round(rig.fy * self.size_model.height_mean / depth))))
             depth = self._blob_depth(dmap, blob, x0, y0, rows)
         if not math.isfinite(depth):
@@ -277,8 +278,7 @@ class NetHeadDetector:
                 best = (box, depth, measured.log_likelihood(width_m, height_m), mask)
         if best is None:
             if self.fallback is not None:
-                found = self.fallback.detect(left_rgb, dmap)
-                return HeadDetection(found.found, found.box, found.mask, found.depth, found.score, self.name)
+                return dataclasses.replace(self.fallback.detect(left_rgb, dmap), method=self.name)
             return HeadDetection.none(self.name)
         box, depth, score, mask = best
         return HeadDetection(True, box, mask, float(depth), float(score), self.name)
