@@ -590,7 +590,7 @@ def test_face_cue_takes_a_face_of_face_size_in_the_band(monkeypatch):
     from stereohead.frontend.detect.face import HEAD_FROM_FACE, FaceCue
 
     dmap, face = _face_scene(1.0)
-    cue = FaceCue(RIG)
+    cue = FaceCue(RIG, "haar")
     monkeypatch.setattr(cue, "_cascade", _StubCascade([face], RIG.width))
     frame = np.zeros((RIG.height, RIG.width), np.uint8)
     (found,) = cue.faces(frame, dmap, (0.6, 1.5))
@@ -618,7 +618,7 @@ def test_disparity_detector_falls_back_to_a_face_where_no_mass_holds_a_head(monk
     frame = np.zeros((RIG.height, RIG.width), np.uint8)
     without = DisparityHeadDetector(RIG, face_cue=False)
     assert not without.detect(frame, dmap).found
-    detector = DisparityHeadDetector(RIG, band=(0.6, 1.5))
+    detector = DisparityHeadDetector(RIG, band=(0.6, 1.5), face_finder="haar")
     monkeypatch.setattr(detector.face_cue, "_cascade", _StubCascade([face], RIG.width))
     det = detector.detect(frame, dmap)
     assert det.found and det.depth == pytest.approx(1.0, rel=0.02)

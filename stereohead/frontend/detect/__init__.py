@@ -17,7 +17,8 @@ What both share (:class:`~stereohead.frontend.detect.base.HeadSizeModel`,
 :func:`~stereohead.frontend.detect.base.box_iou`) is in
 :mod:`stereohead.frontend.detect.base`, the disparity detector's measurements of a
 mass in :mod:`~stereohead.frontend.detect.candidate` and its face cue in
-:mod:`~stereohead.frontend.detect.face`. This package holds the registry of the
+:mod:`~stereohead.frontend.detect.face`, with MediaPipe's BlazeFace face detector in
+:mod:`stereohead.frontend.detect.blazeface`. This package holds the registry of the
 methods (:data:`DETECTORS`, :data:`DEFAULT_DETECTOR`, :func:`make_detector`), its
 own code; the classes are imported from their modules.
 

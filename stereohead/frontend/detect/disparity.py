@@ -33,7 +33,7 @@ from stereohead.frontend.detect.candidate import (
     plane_relief,
     trimmed_extent,
 )
-from stereohead.frontend.detect.face import FaceCue
+from stereohead.frontend.detect.face import DEFAULT_FACE_FINDER, FaceCue
 from stereohead.frontend.stereo import DisparityMap, morphological_feature
 from stereohead.rig import StereoRig
 
@@ -142,9 +142,12 @@ class DisparityHeadDetector:
     relief_steps : float
         Disparity pixels that ``min_relief`` must span at a head's depth to be measured.
     face_cue : bool
-        Where no disparity mass holds a plausible head, take the nearest frontal face that
-        OpenCV's cascade finds at a plausible depth (:class:`~stereohead.frontend.detect.face.FaceCue`):
+        Where no disparity mass holds a plausible head, take the nearest face that a face
+        detector finds at a plausible depth (:class:`~stereohead.frontend.detect.face.FaceCue`):
         a real face's smooth skin can leave the disparity with little more than its outline.
+    face_finder : str
+        That face detector (:data:`~stereohead.frontend.detect.face.FACE_FINDERS`; default
+        BlazeFace, and OpenCV's cascade where it gives no head).
     band : (lo, hi), optional
         Camera-to-head band the user gave, metres: a head whose distance along its ray lies
         outside it (:func:`~stereohead.frontend.detect.base.in_band`) is never returned, however
@@ -172,7 +175,7 @@ class DisparityHeadDetector:
                  min_crown: float = 0.5, body_depth: float = 0.25, column_share: float = 0.2,
                  clear_farther: float = 0.9, reach: float = 0.6, max_cut_crown: float = 0.95,
                  min_relief: float = 0.025, relief_steps: float = 1.0, face_cue: bool = True,
-                 band: tuple[float, float] | None = None):
+                 face_finder: str = DEFAULT_FACE_FINDER, band: tuple[float, float] | None = None):
         if not isinstance(rig, StereoRig):
             raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")
         if not isinstance(size_model, HeadSizeModel):
@@ -188,7 +191,7 @@ class DisparityHeadDetector:
             if not (value >= 0):
                 raise ValueError(f"{name} must be >= 0, not {value!r}")
         self.min_relief, self.relief_steps = float(min_relief), float(relief_steps)
-        self.face_cue = FaceCue(rig, max_depth=max_depth) if face_cue else None
+        self.face_cue = FaceCue(rig, face_finder, max_depth=max_depth) if face_cue else None
         for name, value in (("max_size_sigma", max_size_sigma), ("height_factor", height_factor),
                             ("max_depth", max_depth), ("body_depth", body_depth)):
             if not (value > 0):
@@ -601,7 +604,7 @@ class DisparityHeadDetector:
             yield new, stats
 
     def _from_face(self, left: np.ndarray, dmap: DisparityMap) -> HeadDetection:
-        """The head of the nearest plausible frontal face (see ``face_cue``), or "no head"."""
+        """The head of the nearest plausible face wholly in view (see ``face_cue``), or "no head"."""
         faces = self.face_cue.faces(left, dmap, self.band) if self.face_cue is not None else []
         if not faces:
             return HeadDetection.none(self.name)
