@@ -5,12 +5,16 @@ Usage::
     python benchmarks/data_size.py --train T-truth --new-users N-truth --sizes 1250,2500,5000
     python benchmarks/data_size.py --train T-truth --new-users N-truth --kind gray --network cnn \
         --optimizer adam --lr 0.002 --shift 2
+    python benchmarks/data_size.py --train W-truth W-jitter --paired --new-users N-truth --sizes 1000,3000 ...
 
 For each size N, trains on the first N patterns of ``--train`` (renders are drawn
 independently, so the first N are a fair sample of people, poses and lights) with
 the flags of ``stereohead train`` (default validation split: 20 % of the
 identities held out; ``--mirror`` on unless ``--no-mirror``),
-and prints the MAE per angle on ``--new-users``. The figures go to
+and prints the MAE per angle on ``--new-users``. With ``--paired`` the ``--train`` sets are
+crops of the same renders (``stereohead patterns W`` and ``--crop jitter``, as the recommended
+model's recipe trains on both): N counts renders, and the first N patterns of each set train
+together. The figures go to
 ``OUT/data_size.json`` and a log-log plot of pan and tilt MAE against N to
 ``OUT/data_size.png``.
 """
@@ -56,20 +60,25 @@ def main() -> None:
     ap.add_argument("--sizes", default="1250,2500,5000")
     ap.add_argument("--kind", default="depth+gray")
     ap.add_argument("--out", default="results/data-size")
+    ap.add_argument("--paired", action="store_true",
+                    help="the --train sets are crops of the same renders: N renders take N patterns of each")
     add_train_config_flags(ap, mirror_by_default=True)
     args = ap.parse_args()
 
     sizes = sorted(int(v) for v in args.sizes.split(",") if v)
-    train, _ = load_pattern_sets(args.train, args.kind)
+    sets = [load_pattern_sets([p], args.kind)[0] for p in args.train] if args.paired else \
+        [load_pattern_sets(args.train, args.kind)[0]]
     new, _ = load_pattern_sets(args.new_users, args.kind)
-    if sizes[-1] > len(train["pose"]):
-        ap.error(f"--sizes asks for {sizes[-1]} patterns; --train has {len(train['pose'])} detected ones")
+    available = min(len(t["pose"]) for t in sets)
+    if sizes[-1] > available:
+        ap.error(f"--sizes asks for {sizes[-1]} patterns; --train has {available} detected ones")
     config = train_config_from_args(args, inputs=args.kind)
     rows = []
     for n in sizes:
-        model = train_pose_model(train["patterns"][:n], train["pose"][:n], train["identity"][:n], config)
+        patterns, pose, identity = (np.concatenate([t[k][:n] for t in sets]) for k in ("patterns", "pose", "identity"))
+        model = train_pose_model(patterns, pose, identity, config)
         result = evaluate(model, new["patterns"], new["pose"])
-        rows.append({"n_patterns": n, "n_identities": int(len(np.unique(train["identity"][:n]))),
+        rows.append({"n_patterns": n, "n_identities": int(len(np.unique(identity))),
                      "mae": result["mae"], "seconds": model.metadata["training"]["seconds"]})
         print(f"{n} renders: new-user MAE " + ", ".join(f"{a} {v:.1f}" for a, v in result["mae"].items())
               + f" deg ({rows[-1]['seconds']:.0f} s)", flush=True)
