@@ -164,7 +164,9 @@ def _add_export(sub) -> None:
                        description="Write the model's networks as one ONNX graph, (N, C, 32, 24) float32 patterns "
                                    "-> (N, 3) pan, tilt, roll degrees, checked against PyTorch with onnxruntime.")
     p.add_argument("model_dir", help="model folder written by stereohead train")
-    p.add_argument("--out", default=None, metavar="FILE.onnx", help="ONNX file (default MODEL_DIR/model.onnx)")
+    p.add_argument("--out", default=None, metavar="FILE.onnx",
+                   help="ONNX file (default MODEL_DIR/model.onnx; for the shipped model, recommended.onnx in the "
+                        "working directory)")
     p.set_defaults(func=_cmd_export)
 
 
@@ -174,7 +176,7 @@ def _cmd_export(args) -> int:
     from stereohead.train.export import export_onnx
 
     model = load_model(args.model_dir)
-    out = Path(args.out) if args.out else Path(args.model_dir) / "model.onnx"
+    out = Path(args.out) if args.out else _beside_model(Path(args.model_dir), "model.onnx", "recommended.onnx")
     try:
         result = export_onnx(model, out)
     except ModuleNotFoundError as exc:
@@ -232,7 +234,9 @@ def _add_evaluate(sub) -> None:
                                    "scenario; writes report.json and errors.png.")
     p.add_argument("model_dir", help="model folder written by stereohead train")
     p.add_argument("--data", nargs="+", required=True, metavar="PATTERNS", help="pattern dataset folder(s)")
-    p.add_argument("--out", default=None, metavar="DIR", help="report folder (default MODEL_DIR/eval)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="report folder (default MODEL_DIR/eval; for the shipped model, recommended-eval in the "
+                        "working directory)")
     _add_inference_flags(p, "as the model was trained")
     p.set_defaults(func=_cmd_evaluate)
 
@@ -249,9 +253,21 @@ def _cmd_evaluate(args) -> int:
     result = evaluate_patterns(model, args.data)
     print(format_report(result["rows"]))
     print(f"head detected in {result['detected_share']:.1%} of the patterns")
-    out = write_report(result, args.out or Path(args.model_dir) / "eval", args.model_dir)
+    out = write_report(result, Path(args.out) if args.out else _beside_model(Path(args.model_dir), "eval",
+                                                                              "recommended-eval"), args.model_dir)
     print(f"report: {out / 'report.json'}, {out / 'errors.png'}")
     return 0
+
+
+def _beside_model(model_dir: Path, name: str, shipped_name: str) -> Path:
+    """Where a command writes without ``--out``: ``MODEL_DIR/name``, never inside the installed package.
+
+    The shipped model's folder is part of the installed package, so what is made from it goes to
+    ``shipped_name`` in the working directory, as ``stereohead validate``'s report does.
+    """
+    from stereohead.runtime.estimator import RECOMMENDED_MODEL
+
+    return Path(shipped_name) if model_dir.resolve() == RECOMMENDED_MODEL.resolve() else model_dir / name
 
 
 def _identity_ids(text: str) -> tuple[int, ...]:

@@ -483,3 +483,21 @@ def test_cnn_option_learns_saves_and_exports(data, tmp_path):
     np.testing.assert_array_equal(reloaded.predict(d["patterns"][:9]), narrow.predict(d["patterns"][:9]))
     with pytest.raises(ValueError, match="conv_widths must be three positive"):
         TrainConfig(network="cnn", conv_widths=(8, 16))
+
+
+def test_what_is_made_from_the_shipped_model_lands_beside_the_user_not_in_the_package(tmp_path, monkeypatch, capsys):
+    from stereohead.runtime.estimator import RECOMMENDED_MODEL
+
+    write_pattern_dataset(tmp_path / "b", seed=6)
+    monkeypatch.chdir(tmp_path)
+    inside = RECOMMENDED_MODEL / "eval"
+    existed = inside.exists()
+    assert main(["evaluate", str(RECOMMENDED_MODEL), "--data", str(tmp_path / "b")]) == 0
+    assert (tmp_path / "recommended-eval" / "report.json").is_file()
+    assert inside.exists() == existed  # nothing written into the installed package
+    if importlib.util.find_spec("onnxruntime") is not None:
+        had_onnx = (RECOMMENDED_MODEL / "model.onnx").exists()
+        assert main(["export", str(RECOMMENDED_MODEL)]) == 0
+        assert (tmp_path / "recommended.onnx").is_file()
+        assert (RECOMMENDED_MODEL / "model.onnx").exists() == had_onnx
+    capsys.readouterr()
