@@ -68,9 +68,11 @@ def head_examples(paths: Sequence[str], seed: int = 0, report: Callable[[str], N
         ds = open_dataset(path)
         if ds.manifest.get("window") is not None:
             raise UserError(f"{path} holds head windows; the head net learns from full frames")
-        fronts = {"whole": FrontEnd(ds.rig, distance=WHOLE_BAND)}
+        # only the matcher is used: the detector's face cue (two face detectors) stays unloaded
+        fronts = {"whole": FrontEnd(ds.rig, distance=WHOLE_BAND, face_cue=False)}
         band = source_distance_band(ds)
-        fronts["scenario"] = FrontEnd(ds.rig, distance=band) if band is not None else fronts["whole"]
+        fronts["scenario"] = (FrontEnd(ds.rig, distance=band, face_cue=False) if band is not None
+                              else fronts["whole"])
         grid = net_grid(ds.rig.width, ds.rig.height)
         start = time.perf_counter()
         for i, s in enumerate(ds):

@@ -60,10 +60,13 @@ class Face:
 
 
 def _anchors() -> np.ndarray:
-    """The anchors' centres (x, y), in units of the input's side, rows of the grid first."""
-    centres = (np.arange(GRID, dtype=np.float32) + 0.5) / GRID
+    """The anchors' centres (x, y), input pixels, rows of the grid first."""
+    centres = (np.arange(GRID, dtype=np.float32) + 0.5) * np.float32(INPUT_PX / GRID)
     ys, xs = np.meshgrid(centres, centres, indexing="ij")
     return np.stack([xs.ravel(), ys.ravel()], axis=1)
+
+
+_ANCHORS = _anchors()
 
 
 def _iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
@@ -110,7 +113,6 @@ class BlazeFace:
                                                                     providers=["CPUExecutionProvider"])
         self._session = BlazeFace._sessions[key]
         self._input = self._session.get_inputs()[0].name
-        self._anchors = _anchors()
         self._min_logit = float(np.log(min_score / (1.0 - min_score)))
 
     def __call__(self, image: np.ndarray) -> list[Face]:
@@ -134,13 +136,12 @@ class BlazeFace:
         if not keep.any():
             return []
         score = 1.0 / (1.0 + np.exp(-np.clip(logits[keep], -_SCORE_CLIP, _SCORE_CLIP)))
-        # box centre, box size and the keypoints, in input pixels from the anchor's centre
-        points = raw[keep].reshape(-1, 8, 2) / np.float32(INPUT_PX)
-        anchors = self._anchors[keep]
-        offset, inverse = np.array([px, py], np.float32), np.float32(1.0 / scale)
-        centre = ((anchors + points[:, 0]) * INPUT_PX - offset) * inverse
-        half = points[:, 1] * INPUT_PX * inverse / 2.0
-        keypoints = ((anchors[:, None] + points[:, 2:]) * INPUT_PX - offset) * inverse
+        # box centre, box size and the keypoints, in input pixels from the anchor's centre; then the image's
+        points = raw[keep].reshape(-1, 8, 2)
+        origin, inverse = _ANCHORS[keep] - np.array([px, py], np.float32), np.float32(1.0 / scale)
+        centre = (origin + points[:, 0]) * inverse
+        half = points[:, 1] * (inverse / 2.0)
+        keypoints = (origin[:, None] + points[:, 2:]) * inverse
         boxes = np.concatenate([centre - half, centre + half], axis=1)
         valid = (half > 0).all(axis=1)
         boxes, score, keypoints = boxes[valid], score[valid], keypoints[valid]

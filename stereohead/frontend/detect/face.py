@@ -127,14 +127,15 @@ def head_extent(dmap: DisparityMap, face, depth: float, rig: StereoRig, toleranc
 
 @dataclass(frozen=True)
 class FaceHead:
-    """A frontal face at a plausible stereo depth, and the head box it implies.
+    """A face at a plausible stereo depth, and its head box.
 
     Attributes
     ----------
     face : (4,) int32
-        The cascade's box, ``x0, y0, x1, y1`` (exclusive ends), left image.
+        The face detector's box, ``x0, y0, x1, y1`` (exclusive ends), left image.
     box : (4,) int32
-        The head box it implies (hair and ears, as the disparity detector's boxes).
+        The head box (hair and ears, as the disparity detector's boxes): measured about the face
+        or implied by it (see :class:`FaceCue`).
     depth : float
         Median depth of the central half of the face box, metres.
     size_sigma : float
@@ -175,15 +176,15 @@ class FaceCue:
                  max_depth: float = 5.0, min_neighbours: int = 4, unmeasured: bool = False):
         if finder not in FACE_FINDERS:
             raise ValueError(f"finder must be one of {FACE_FINDERS}, not {finder!r}")
-        self.rig, self.finder = rig, finder
+        self.rig, self.finder, self._order = rig, finder, tuple(finder.split("+"))
         self.max_size_sigma, self.max_depth = float(max_size_sigma), float(max_depth)
         self.min_neighbours, self.unmeasured = int(min_neighbours), bool(unmeasured)
         self._cascade = self._blazeface = None
-        if "blazeface" in finder.split("+"):
+        if "blazeface" in self._order:
             from stereohead.frontend.detect.blazeface import BlazeFace
 
             self._blazeface = BlazeFace()
-        if "haar" in finder.split("+"):
+        if "haar" in self._order:
             path = cv2.data.haarcascades + "haarcascade_frontalface_default.xml"
             if path not in FaceCue._cascades:
                 cascade = cv2.CascadeClassifier(path)
@@ -198,14 +199,14 @@ class FaceCue:
         A face whose box or head box touches the left, top or right edge of what the matcher
         covers may go on beyond it (cut by the border), as a mass's head may, and is left out.
         """
-        rx0, ry0, rx1, _ = matched_region(dmap.disparity == dmap.disparity)  # NaN: no disparity
-        for name in self.finder.split("+"):
-            heads = []
-            for face, head in self._found(name, left, band):
-                found = self._at_depth(name, face, head, dmap, band)
-                if found is not None and (min(found.box[0], face[0]) > rx0 and min(found.box[1], face[1]) > ry0
-                                          and max(found.box[2], face[2]) < rx1):
-                    heads.append(found)
+        region = None  # what the matcher covers, measured once and only when a face needs it
+        for name in self._order:
+            heads = [h for face, head in self._found(name, left, band)
+                     if (h := self._at_depth(name, face, head, dmap, band)) is not None]
+            if heads:
+                rx0, ry0, rx1, _ = region = region or matched_region(dmap.valid)
+                heads = [h for h in heads if min(h.box[0], h.face[0]) > rx0 and min(h.box[1], h.face[1]) > ry0
+                         and max(h.box[2], h.face[2]) < rx1]
             if heads:
                 return sorted(heads, key=lambda f: f.depth)
         return []
