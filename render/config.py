@@ -100,6 +100,9 @@ class RenderConfig:
     # "oidn": Intel Open Image Denoise on each view's radiance (with albedo and normals) before the
     # sensor model; None: the renderer's own noise stays in the images.
     denoise: str | None = None
+    # False: the sensor model adds no shot or read noise (exposure, gain, white balance and the tone
+    # curve stay): what the camera's own noise costs a model, measured against the renderer's.
+    sensor_noise: bool = True
     # "ideal": the sensor model alone (the renders of the shipped model); "real": camera effects drawn
     # per sample from camera_ranges over the defaults of render/camera_effects.CameraModel.
     camera: str = "ideal"
@@ -244,6 +247,8 @@ class RenderConfig:
             d.pop(k)
         if d["frame_rate"] == FPS:  # the setting is newer than most data: at its default, keys stay as they were
             d.pop("frame_rate")
+        if d["sensor_noise"]:  # and for the sensor's noise
+            d.pop("sensor_noise")
         if d["camera"] == "ideal":  # the same for the camera model (ideal has no ranges)
             d.pop("camera")
             d.pop("camera_ranges")

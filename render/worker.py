@@ -378,7 +378,7 @@ class Worker:
                 mask[here] = faces[triangle[here]]
         classes = np.where(mask, CLASS_HEAD, np.where((surface >= 0) & (surface < layout.person_surfaces),
                                                       CLASS_BODY, CLASS_BACKGROUND)).astype(np.uint8)
-        noise = np.random.default_rng(spec.noise_seed)
+        noise = np.random.default_rng(spec.noise_seed) if self.config.sensor_noise else None
         if effects is None:
             left, right, exposure = capture_pair(left_lin, right_lin, self.sensor, noise, exposure)
         else:

@@ -30,6 +30,19 @@ Samplers
     0, tilt a little down, spread by :data:`AHEAD_SPREAD_DEG`), the others are glances
     anywhere in the ranges (a mirror, the keyboard, a passenger, a side window).
 
+``natural``
+    As ``sequence``, but the fixation targets are where the person *looks*, and the head
+    turns only part of the way there, the eyes doing the rest, as people's heads do:
+    :data:`HEAD_SHARE_PAN` of the gaze's azimuth, :data:`HEAD_SHARE_UP` of its elevation
+    above the horizon and :data:`HEAD_SHARE_DOWN` below it (Kim, Reed and Martin, "A model
+    of head movement contribution for gaze transitions", Ergonomics 53(4), 447-457, 2010,
+    doi:10.1080/00140130903483713: bootstrap regressions over targets on horizontal and
+    vertical arcs; their model has no roll, so roll targets are as ``sequence``'s). The gaze
+    targets are uniform over the ranges, so over the default pan range the head stays
+    within about +-62 deg and its mean absolute pan is about two thirds of ``sequence``'s;
+    the eyes' share then stays within their own reach (about 35 deg either side). The
+    turns' speeds and the holds are ``sequence``'s.
+
 Default ranges: pan +-90 deg (the papers' range), tilt +-40 deg (a natural range
 for looking up and down without strain: voluntary neck flexion/extension reach
 ~50-60 deg, everyday looking stays well inside +-40 deg) and roll +-20 deg.
@@ -46,9 +59,9 @@ import numpy as np
 from stereohead.errors import UserError
 from stereohead.pose import ANGLES, Pose
 
-SAMPLERS = ("random", "grid", "sequence", "glances")
+SAMPLERS = ("random", "grid", "sequence", "glances", "natural")
 #: Samplers whose samples are frames of sequences (one person, room and light per sequence).
-SEQUENCE_SAMPLERS = ("sequence", "glances")
+SEQUENCE_SAMPLERS = ("sequence", "glances", "natural")
 #: Frame rate assumed by the ``sequence`` sampler (the cameras ran at 15-30 fps).
 FPS = 25.0
 #: Peak angular speed of head turns, deg/s (bounds).
@@ -64,6 +77,9 @@ DEFAULT_GRID_STEPS = (19, 9, 5)          # 10 deg steps over the default ranges
 AHEAD_SHARE = 0.6
 AHEAD_DEG = (0.0, -5.0, 0.0)
 AHEAD_SPREAD_DEG = (6.0, 5.0, 3.0)
+#: ``natural``: share of a gaze shift the head makes, horizontally and above and below the horizon
+#: (Kim, Reed and Martin 2010; see the module docstring).
+HEAD_SHARE_PAN, HEAD_SHARE_UP, HEAD_SHARE_DOWN = 0.69, 0.52, 0.08
 
 _TAG = {"random": 0x52414E44, "sequence": 0x53455131}
 _DOMAIN = {"pan": (-180.0, 180.0), "tilt": (-90.0, 90.0), "roll": (-180.0, 180.0)}
@@ -116,7 +132,7 @@ def _grid(i: int, ranges: PoseRanges, steps: Sequence[int]) -> tuple[np.ndarray,
 
 @lru_cache(maxsize=256)
 def _sequence_params(seed: int, sequence_id: int, ranges: PoseRanges, length: int, fps: float,
-                     glances: bool = False):
+                     style: str = "sequence"):
     """All random parameters of one sequence (pure; cached only for speed)."""
     rng = np.random.default_rng([seed, sequence_id, _TAG["sequence"]])
     r = ranges.as_array()
@@ -137,10 +153,16 @@ def _sequence_params(seed: int, sequence_id: int, ranges: PoseRanges, length: in
     start = np.concatenate([[0.0], np.cumsum(hold + turn)[:-1]]) - rng.uniform(0.0, hold[0])
     freq = rng.uniform(*DRIFT_HZ, (2, 3))
     phase = rng.uniform(0.0, 2 * np.pi, (2, 3))
-    if glances:  # drawn after the rest, so a sequence's timing is the same under both samplers
+    if style == "glances":  # drawn after the rest, so a sequence's timing is the same under both samplers
         ahead = rng.uniform(size=len(targets)) < AHEAD_SHARE
         near = rng.normal(AHEAD_DEG, AHEAD_SPREAD_DEG, (len(targets), 3))
         targets = np.where(ahead[:, None], np.clip(near, lo, hi), targets)
+    elif style == "natural":  # the targets are the gaze's; the head makes its share of each
+        gaze = targets
+        targets = gaze.copy()
+        targets[:, 0] = HEAD_SHARE_PAN * gaze[:, 0]
+        targets[:, 1] = np.where(gaze[:, 1] > 0, HEAD_SHARE_UP, HEAD_SHARE_DOWN) * gaze[:, 1]
+    if style != "sequence":
         amplitude = np.linalg.norm(np.diff(targets, axis=0), axis=1)
         turn = np.maximum(MIN_TURN_S, 1.875 * amplitude / speed)
         offset = -start[0]
@@ -149,8 +171,8 @@ def _sequence_params(seed: int, sequence_id: int, ranges: PoseRanges, length: in
 
 
 def _sequence(frame: int, seed: int, sequence_id: int, ranges: PoseRanges, length: int, fps: float,
-              glances: bool = False) -> np.ndarray:
-    targets, hold, turn, start, amp, freq, phase = _sequence_params(seed, sequence_id, ranges, length, fps, glances)
+              style: str = "sequence") -> np.ndarray:
+    targets, hold, turn, start, amp, freq, phase = _sequence_params(seed, sequence_id, ranges, length, fps, style)
     t = frame / fps
     k = int(np.clip(np.searchsorted(start, t, side="right") - 1, 0, len(hold) - 1))
     tau = (t - start[k] - hold[k]) / turn[k]
@@ -172,7 +194,7 @@ def pose_for_index(sampler: str, i: int, seed: int, ranges: PoseRanges = PoseRan
 
     Parameters
     ----------
-    sampler : {'random', 'grid', 'sequence', 'glances'}
+    sampler : {'random', 'grid', 'sequence', 'glances', 'natural'}
     i : int
         Sample index, >= 0.
     seed : int
@@ -181,9 +203,9 @@ def pose_for_index(sampler: str, i: int, seed: int, ranges: PoseRanges = PoseRan
     grid_steps : (3,) ints
         Grid points per angle (pan, tilt, roll) for ``grid``.
     sequence_length : int
-        Frames per sequence for ``sequence`` and ``glances``.
+        Frames per sequence for the sequence samplers (:data:`SEQUENCE_SAMPLERS`).
     fps : float
-        Frame rate for ``sequence`` and ``glances``.
+        Frame rate for the sequence samplers.
 
     Returns
     -------
@@ -198,11 +220,11 @@ def pose_for_index(sampler: str, i: int, seed: int, ranges: PoseRanges = PoseRan
         a, seq, frame = _random(i, seed, ranges), i, 0
     elif sampler == "grid":
         a, seq, frame = _grid(i, ranges, grid_steps)
-    elif sampler in ("sequence", "glances"):
+    elif sampler in SEQUENCE_SAMPLERS:
         if sequence_length < 1 or not fps > 0:
             raise UserError(f"sequence_length ({sequence_length}) and fps ({fps}) must be positive")
         seq, frame = divmod(i, int(sequence_length))
-        a = _sequence(frame, seed, seq, ranges, int(sequence_length), float(fps), sampler == "glances")
+        a = _sequence(frame, seed, seq, ranges, int(sequence_length), float(fps), sampler)
     else:
         raise UserError(f"unknown pose sampler {sampler!r}; expected one of {SAMPLERS}")
     return Pose(float(a[0]), float(a[1]), float(a[2])), int(seq), int(frame)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import os
 import time
 
@@ -24,11 +25,12 @@ RENDER_FLAGS = {
     "--emitter-samples": ("emitter_samples", "light samples per camera sample (Mitsuba's direct integrator, "
                                              "max-depth 2): less render noise than more spp for the time"),
     "--identities": ("identities", "identity ids lo:hi (hi exclusive), e.g. 0:80 for training, 80:100 for new users"),
-    "--sampler": ("sampler", "pose sampler: random, grid, sequence (looking around a room) or glances (at a "
-                             "desk or a wheel: mostly ahead, glances away)"),
-    "--sequence-length": ("sequence_length", "frames per sequence for --sampler sequence or glances"),
-    "--frame-rate": ("frame_rate", "frames per second of --sampler sequence or glances (default 25); lower spreads "
-                                   "the frames over a longer stretch of looking around"),
+    "--sampler": ("sampler", "pose sampler: random, grid, sequence (looking around a room), glances (at a "
+                             "desk or a wheel: mostly ahead, glances away) or natural (looking around, the head "
+                             "turning its measured share of each look, the eyes the rest)"),
+    "--sequence-length": ("sequence_length", "frames per sequence for --sampler sequence, glances or natural"),
+    "--frame-rate": ("frame_rate", "frames per second of --sampler sequence, glances or natural (default 25); "
+                                   "lower spreads the frames over a longer stretch of looking around"),
     "--grid-steps": ("grid_steps", "pan,tilt,roll steps in degrees for --sampler grid"),
     "--pan": ("pan", "pan range lo:hi in degrees (default -90:90)"),
     "--tilt": ("tilt", "tilt range lo:hi in degrees (default -40:40)"),
@@ -49,6 +51,8 @@ RENDER_FLAGS = {
                            "default: full frames"),
     "--denoise": ("denoise", "oidn: Intel Open Image Denoise on each view's rendered radiance (with the albedo and "
                              "normals) before the sensor model; default: none"),
+    "--sensor-noise": ("sensor_noise", "on (default): the sensor adds shot and read noise; off: it adds none "
+                                       "(the renderer's own noise stays), to measure what the camera's costs"),
     "--camera": ("camera", "camera model: ideal (the sensor model alone, default; the shipped model's renders) or "
                            "real (colour casts, response curves, vignetting, blur, JPEG, a calibration's residual "
                            "and face-weighted exposure drawn per sample; ranges in the config's "
@@ -76,6 +80,15 @@ _FLOAT_FIELDS = {"frame_rate", "baseline", "focal_length_mm", "sensor_width_mm",
                  "hands_near_face", "orbit"}
 
 
+def _on_off(text: str) -> bool:
+    if text not in ("on", "off"):
+        raise argparse.ArgumentTypeError(f"expected on or off, not {text!r}")
+    return text == "on"
+
+
+_ON_OFF_FIELDS = {"sensor_noise"}
+
+
 def _add_render(sub) -> None:
     p = sub.add_parser("render", help="render a labelled stereo dataset",
                        description="Render labelled stereo pairs of heads into a sharded, resumable dataset.")
@@ -85,7 +98,8 @@ def _add_render(sub) -> None:
     p.add_argument("--spectral", action="store_true", default=None, help="use a spectral Mitsuba variant")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     for flag, (name, help_text) in RENDER_FLAGS.items():
-        kind = int if name in _INT_FIELDS else float if name in _FLOAT_FIELDS else str
+        kind = (int if name in _INT_FIELDS else float if name in _FLOAT_FIELDS
+                else _on_off if name in _ON_OFF_FIELDS else str)
         p.add_argument(flag, dest=name, type=kind, default=None, help=help_text)
     p.set_defaults(func=_cmd_render)
 

@@ -73,3 +73,28 @@ def test_a_lamp_in_view_does_not_stop_the_frame_down():
     lit = capture_pair(with_lamp, with_lamp, model, np.random.default_rng(0))
     assert lit[2].exposure_s * lit[2].gain == pytest.approx(plain[2].exposure_s * plain[2].gain, rel=0.05)
     assert lit[0][10:, 10:].mean() == pytest.approx(plain[0][10:, 10:].mean(), rel=0.05)
+
+
+def test_sensor_noise_off_captures_the_same_radiance_without_noise(mi):
+    """``sensor_noise=False``: the renderer's image through exposure and tone curve alone, noise-free."""
+    from stereohead.render.config import load_config
+    from stereohead.render.recipe import sample_spec
+    from stereohead.render.runner import resolved_config
+    from stereohead.render.sensor import capture
+    from stereohead.render.worker import Worker
+
+    small = dict(n=1, resolution="160x120", spp=4, head_detail="test", lux="35")
+    lefts, radiances = {}, {}
+    for noise in (True, False):
+        config = resolved_config(load_config(sensor_noise=noise, **small))
+        worker = Worker(config, mi)
+        sample = worker.render_sample(sample_spec(config, 0))
+        lefts[noise], radiances[noise] = sample["left"], worker.last_radiance
+    np.testing.assert_array_equal(radiances[True][0], radiances[False][0])  # the same render
+    radiance, exposure = radiances[False][0], radiances[False][2]
+    np.testing.assert_array_equal(lefts[False], capture(radiance, exposure, SensorModel(), None))
+    assert np.abs(lefts[True].astype(int) - lefts[False]).mean() > 0.5  # a dark frame's noise, now absent
+    assert "sensor_noise" not in load_config(**small).settings()  # the default keeps earlier data's keys
+    assert load_config(sensor_noise=False, **small).settings()["sensor_noise"] is False
+    with pytest.raises(ValueError, match="sensor_noise: expected true or false"):
+        load_config(sensor_noise="no", **small)

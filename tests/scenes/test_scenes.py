@@ -568,6 +568,28 @@ def test_glances_sampler_rests_ahead_and_glances_away():
     assert pose_for_index("glances", 777, 4, ranges, sequence_length=L)[1:] == (3, 27)
 
 
+def test_natural_sampler_turns_the_head_part_of_the_way():
+    """The head makes the published share of each gaze shift: nearer frontal than ``sequence``, as smooth."""
+    ranges = PoseRanges()
+    L = 250
+    frames = {name: np.array([pose_for_index(name, seq * L + f, 4, ranges, sequence_length=L)[0].as_array()
+                              for seq in range(16) for f in range(L)]) for name in ("sequence", "natural")}
+    natural, looking = frames["natural"], frames["sequence"]
+    r = ranges.as_array()
+    assert np.all(natural >= r[:, 0]) and np.all(natural <= r[:, 1])
+    # pan: the head's share of gaze targets uniform over +-90, plus the few degrees of sway
+    reach = poses_module.HEAD_SHARE_PAN * ranges.pan[1] + poses_module.DRIFT_MAX_DEG
+    assert np.abs(natural[:, 0]).max() <= reach and np.abs(natural[:, 0]).max() > 0.8 * reach
+    ratio = np.abs(natural[:, 0]).mean() / np.abs(looking[:, 0]).mean()
+    assert 0.55 < ratio < 0.85
+    # tilt: half of an upward look, almost none of a downward one
+    assert natural[:, 1].max() > 15 and natural[:, 1].min() > -poses_module.DRIFT_MAX_DEG - 4
+    assert np.abs(natural[:, 2]).max() > 12                 # roll as the sequence sampler's
+    steps = np.linalg.norm(np.diff(natural.reshape(16, L, 3), axis=1), axis=2)
+    assert steps.max() < 8.0
+    assert pose_for_index("natural", 777, 4, ranges, sequence_length=L)[1:] == (3, 27)
+
+
 def test_sequence_sampler_smooth_and_covering():
     ranges = PoseRanges()
     L = 150
