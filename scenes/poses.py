@@ -158,10 +158,8 @@ def _sequence_params(seed: int, sequence_id: int, ranges: PoseRanges, length: in
         near = rng.normal(AHEAD_DEG, AHEAD_SPREAD_DEG, (len(targets), 3))
         targets = np.where(ahead[:, None], np.clip(near, lo, hi), targets)
     elif style == "natural":  # the targets are the gaze's; the head makes its share of each
-        gaze = targets
-        targets = gaze.copy()
-        targets[:, 0] = HEAD_SHARE_PAN * gaze[:, 0]
-        targets[:, 1] = np.where(gaze[:, 1] > 0, HEAD_SHARE_UP, HEAD_SHARE_DOWN) * gaze[:, 1]
+        targets[:, 0] *= HEAD_SHARE_PAN
+        targets[:, 1] *= np.where(targets[:, 1] > 0, HEAD_SHARE_UP, HEAD_SHARE_DOWN)
     if style != "sequence":
         amplitude = np.linalg.norm(np.diff(targets, axis=0), axis=1)
         turn = np.maximum(MIN_TURN_S, 1.875 * amplitude / speed)

@@ -12,7 +12,8 @@ def _int_or_off(text: str) -> int | None:
     return None if text.lower() in ("off", "none") else int(text)
 
 
-def _on_off(text: str) -> bool:
+def on_off(text: str) -> bool:
+    """A flag's on / off (also yes / no, true / false) as a bool; anything else is argparse's error."""
     if text.lower() not in ("on", "off", "yes", "no", "true", "false"):
         raise argparse.ArgumentTypeError(f"expected on or off, not {text!r}")
     return text.lower() in ("on", "yes", "true")
@@ -31,10 +32,10 @@ STEREO_FLAGS = {
     "--speckle-window": ("speckle_window", int, "speckle filter blob size in pixels, 0 = off"),
     "--speckle-range": ("speckle_range", int, "disparity variation within a speckle blob, pixels"),
     "--lr-tolerance": ("lr_tolerance", _int_or_off, "left-right consistency tolerance in pixels, or off"),
-    "--stereo-colour": ("use_colour", _on_off, "match RGB instead of gray (SGBM): on or off"),
-    "--fill-invalid": ("fill_invalid", _on_off, "fill invalid disparities along scanlines: on or off"),
+    "--stereo-colour": ("use_colour", on_off, "match RGB instead of gray (SGBM): on or off"),
+    "--fill-invalid": ("fill_invalid", on_off, "fill invalid disparities along scanlines: on or off"),
     "--texture-sigma": ("texture_sigma", float, "gray-level std at which the texture confidence is 0.5"),
-    "--match-border": ("match_border", _on_off, "also match the left band the search range leaves: on or off"),
+    "--match-border": ("match_border", on_off, "also match the left band the search range leaves: on or off"),
     "--refine-window": ("refine_window", int, "window (odd, px) of the sub-pixel refinement in the head box, 0 = off"),
     "--refine-method": ("refine_method", str, "sub-pixel refinement: plane (iterated, the default) or step "
                                               "(one plain step, the earlier default)"),
@@ -77,7 +78,7 @@ def _add_patterns(sub) -> None:
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                    help="worker processes (default: the number of CPU cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    metavars = {int: "N", float: "X", str: "NAME", _int_or_off: "N|off", _on_off: "on|off"}
+    metavars = {int: "N", float: "X", str: "NAME", _int_or_off: "N|off", on_off: "on|off"}
     for flag, (name, kind, help_text) in STEREO_FLAGS.items():
         p.add_argument(flag, dest=f"stereo_{name}", type=kind, default=argparse.SUPPRESS, metavar=metavars[kind],
                        help=help_text)

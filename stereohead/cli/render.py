@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import argparse
 import os
 import time
 
+from stereohead.cli.patterns import on_off
 from stereohead.errors import UserError
 from stereohead.rig import DEFAULT_BASELINE_M, DEFAULT_FOCAL_LENGTH_MM, DEFAULT_SENSOR_WIDTH_MM, DEFAULT_SIZE
 
@@ -80,12 +80,6 @@ _FLOAT_FIELDS = {"frame_rate", "baseline", "focal_length_mm", "sensor_width_mm",
                  "hands_near_face", "orbit"}
 
 
-def _on_off(text: str) -> bool:
-    if text not in ("on", "off"):
-        raise argparse.ArgumentTypeError(f"expected on or off, not {text!r}")
-    return text == "on"
-
-
 _ON_OFF_FIELDS = {"sensor_noise"}
 
 
@@ -99,7 +93,7 @@ def _add_render(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     for flag, (name, help_text) in RENDER_FLAGS.items():
         kind = (int if name in _INT_FIELDS else float if name in _FLOAT_FIELDS
-                else _on_off if name in _ON_OFF_FIELDS else str)
+                else on_off if name in _ON_OFF_FIELDS else str)
         p.add_argument(flag, dest=name, type=kind, default=None, help=help_text)
     p.set_defaults(func=_cmd_render)
 
