@@ -13,7 +13,10 @@ decoded before the clock starts (a camera delivers them decoded). The process is
 pinned to one core and OpenCV and the network run on one thread.
 
     python benchmarks/estimator_speed.py DATA320 DATA640 [--model M] [--backends onnx,torch]
-        [--frames 100] [--distance 0.4:4.5] [--modes full,track]
+        [--frames 100] [--distance 0.4:4.5] [--modes full,track] [--track KEY=VALUE ...]
+
+``--track`` sets fields of the ``track`` mode's :class:`~stereohead.frontend.track.TrackSettings`
+(``--track face_cue=false redetect_every=20``).
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ import time
 import cv2
 import numpy as np
 
-from stereohead import Estimator
+from stereohead import Estimator, TrackSettings
+from stereohead.cli.experiments import settings
 from stereohead.data.renders import open_dataset
 from stereohead.frontend.detect.base import box_iou
 
@@ -68,7 +72,13 @@ def main() -> None:
     ap.add_argument("--distance", default=None, metavar="LO:HI",
                     help="camera-to-head band, metres (default: the model's)")
     ap.add_argument("--modes", default="full,track", help=f"comma-separated, of {', '.join(MODES)}")
+    ap.add_argument("--track", nargs="+", default=[], metavar="KEY=VALUE",
+                    help="TrackSettings fields of the track mode")
     args = ap.parse_args()
+    try:
+        track = TrackSettings(**settings(args.track, "--track")) if args.track else True
+    except (TypeError, ValueError) as e:
+        ap.error(str(e))
     band = None if args.distance is None else tuple(float(v) for v in args.distance.split(":"))
     modes = args.modes.split(",")
     unknown = sorted(set(modes) - set(MODES))
@@ -91,7 +101,7 @@ def main() -> None:
                   for s in (ds[i] for i in range(n))]
         for backend in args.backends.split(","):
             for mode in modes:
-                options = {"track": MODES[mode]} if can_track else {}
+                options = {"track": track if MODES[mode] else False} if can_track else {}
                 est = Estimator.load(args.model, ds, backend=backend, threads=1, distance=band, **options)
                 r = run(est, frames, args.warmup)
                 total = sum(r["stages"].values())

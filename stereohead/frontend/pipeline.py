@@ -142,9 +142,11 @@ class FrontEnd:
                              "the disparity detector")
         self.track = track or None
         self._detector_name = detector
-        # A window holds the head last seen; the face cue is for frames where no mass holds one,
-        # and those get a full detection.
-        self._window_options = {**detector_options, "face_cue": False}
+        # A window holds the head last seen. Where no mass in it holds one, its face cue (if the
+        # settings ask) looks at the window rather than a full detection at the whole frame.
+        self._window_options = dict(detector_options)
+        if self.track is not None and not self.track.face_cue:
+            self._window_options["face_cue"] = False
         self._last: tuple[np.ndarray, float] | None = None
         self._tracked_frames = 0
 

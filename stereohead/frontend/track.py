@@ -46,6 +46,13 @@ class TrackSettings:
         A full detection at least once in this many frames: a person who comes
         nearer than the tracked one, or a tracked box stuck on the wrong mass, is
         seen within that many frames.
+    face_cue : bool
+        Where no disparity mass in the window holds a head (a hand raised to the face
+        joins its mass), ask the detector's face cue on the window before a full
+        detection, which would ask it on the whole frame. Only for a detector whose
+        face cue is on. Off by default: on the sequences of training people it was
+        chosen on, it found no head more and made a desk's frames slower
+        (docs/benchmarks.md, estimator speed at any distance).
     """
 
     margin: float = 0.5
@@ -53,6 +60,7 @@ class TrackSettings:
     disparity_pad_px: float = 3.0
     head_pixels: int = 40
     redetect_every: int = 10
+    face_cue: bool = False
 
     def __post_init__(self) -> None:
         if not (self.margin >= 0):
@@ -65,6 +73,8 @@ class TrackSettings:
             raise UserError(f"head_pixels must be an int >= 8, not {self.head_pixels!r}")
         if not (isinstance(self.redetect_every, (int, np.integer)) and self.redetect_every >= 1):
             raise UserError(f"redetect_every must be an int >= 1, not {self.redetect_every!r}")
+        if not isinstance(self.face_cue, (bool, np.bool_)):
+            raise UserError(f"face_cue must be true or false, not {self.face_cue!r}")
 
 
 def head_window(box: np.ndarray, depth: float, rig: StereoRig, settings: TrackSettings,

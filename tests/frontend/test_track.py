@@ -46,7 +46,7 @@ def test_a_large_head_is_matched_at_a_smaller_size():
 
 
 @pytest.mark.parametrize("field, value", [("margin", -0.1), ("disparity_share", 1.0), ("disparity_pad_px", -1),
-                                          ("head_pixels", 4), ("redetect_every", 0)])
+                                          ("head_pixels", 4), ("redetect_every", 0), ("face_cue", "yes")])
 def test_bad_track_settings_name_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         TrackSettings(**{field: value})
@@ -93,6 +93,43 @@ def test_full_detections_come_back_every_few_frames_and_when_the_head_is_gone(sc
     assert not front.process(still["left"], still["right"]).tracked  # no track to follow: a full detection
     front.reset()
     assert not front.process(still["left"], still["right"]).tracked
+
+
+def test_a_window_without_a_head_mass_asks_the_face_cue_only_when_told(scenes, monkeypatch):
+    from stereohead.frontend.detect.face import FaceCue, FaceHead
+
+    asked = []
+
+    def faces_in_windows(self, left, dmap, band):
+        # a face in the middle of any window of the frame, none in the whole frame
+        h, w = np.shape(left)[:2]
+        asked.append((w, h))
+        if (w, h) == (RIG.width, RIG.height):
+            return []
+        box = np.array([w // 4, h // 4, 3 * w // 4, 3 * h // 4], np.int32)
+        return [FaceHead(box, box, 1.0, 0.5)]
+
+    monkeypatch.setattr(FaceCue, "faces", faces_in_windows)
+    still = scenes["still"]
+    wall = np.full_like(still["left"], 128)  # no head mass anywhere
+    for face_cue in (False, True):
+        asked.clear()
+        front = FrontEnd(RIG, track=TrackSettings(face_cue=face_cue))
+        first = front.process(still["left"], still["right"])
+        window, _, _ = head_window(first.detection.box, first.detection.depth, RIG, front.track,
+                                   front.stereo.num_disparities)
+        result = front.process(wall, wall)
+        if not face_cue:
+            assert not result.tracked and not result.detection.found
+            assert asked == [(RIG.width, RIG.height)]  # only the full detection asked
+            continue
+        # the window's face, in the frame's pixels: no full detection was needed
+        x0, y0, x1, y1 = window
+        w, h = x1 - x0, y1 - y0
+        assert result.tracked and result.detection.found
+        np.testing.assert_array_equal(result.detection.box, [x0 + w // 4, y0 + h // 4, x0 + 3 * w // 4,
+                                                            y0 + 3 * h // 4])
+        assert asked == [(w, h)]
 
 
 def test_tracking_needs_a_detector_that_searches_windows():
