@@ -193,10 +193,23 @@ class FrontEnd:
     def _process_frame(self, left: np.ndarray, right: np.ndarray, timings: dict | None) -> FrontEndResult:
         """A full detection: the whole frame matched and searched."""
         t0 = time.perf_counter()
-        dmap = self.disparity(left, right)
+        scale = self._redetect_scale()
+        if scale == 1:
+            dmap = self.disparity(left, right)
+        else:
+            self._check_size(left, right)
+            dmap = window_disparity(left, right, (0, 0, self.rig.width, self.rig.height), self.stereo.num_disparities,
+                                    scale=scale, settings=self.stereo, orientation=self.rig.orientation)
         t1 = time.perf_counter()
         detection = self.detector.detect(left, dmap)
         return self._finish(left, right, dmap, detection, (t0, t1, time.perf_counter()), timings, tracked=False)
+
+    def _redetect_scale(self) -> int:
+        """1 / the size a full detection matches the frame at: 1/2 after a large followed head (``coarse_redetect``)."""
+        if self.track is None or not self.track.coarse_redetect or self._last is None:
+            return 1
+        _, _, scale = head_window(*self._last, self.rig, self.track, self.stereo.num_disparities)
+        return min(scale, 2)
 
     def _process_window(self, left: np.ndarray, right: np.ndarray, timings: dict | None) -> FrontEndResult | None:
         """The head searched in a window about the last one; None where the window holds none."""

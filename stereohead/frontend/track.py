@@ -46,6 +46,12 @@ class TrackSettings:
         A full detection at least once in this many frames: a person who comes
         nearer than the tracked one, or a tracked box stuck on the wrong mass, is
         seen within that many frames.
+    coarse_redetect : bool
+        A full detection after a head whose window was matched at 1/2 size or less
+        (the periodic one, or after a window that held none) matches the whole frame
+        at 1/2 size too: a person near enough to be followed there keeps the pixels
+        the detector needs, and a farther one is found by the full-size detection
+        of the frame after one without a head.
     face_cue : bool
         Where no disparity mass in the window holds a head (a hand raised to the face
         joins its mass), ask the detector's face cue on the window before a full
@@ -60,6 +66,7 @@ class TrackSettings:
     disparity_pad_px: float = 3.0
     head_pixels: int = 40
     redetect_every: int = 10
+    coarse_redetect: bool = True
     face_cue: bool = False
 
     def __post_init__(self) -> None:
@@ -73,8 +80,9 @@ class TrackSettings:
             raise UserError(f"head_pixels must be an int >= 8, not {self.head_pixels!r}")
         if not (isinstance(self.redetect_every, (int, np.integer)) and self.redetect_every >= 1):
             raise UserError(f"redetect_every must be an int >= 1, not {self.redetect_every!r}")
-        if not isinstance(self.face_cue, (bool, np.bool_)):
-            raise UserError(f"face_cue must be true or false, not {self.face_cue!r}")
+        for name in ("coarse_redetect", "face_cue"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise UserError(f"{name} must be true or false, not {getattr(self, name)!r}")
 
 
 def head_window(box: np.ndarray, depth: float, rig: StereoRig, settings: TrackSettings,

@@ -46,7 +46,8 @@ def test_a_large_head_is_matched_at_a_smaller_size():
 
 
 @pytest.mark.parametrize("field, value", [("margin", -0.1), ("disparity_share", 1.0), ("disparity_pad_px", -1),
-                                          ("head_pixels", 4), ("redetect_every", 0), ("face_cue", "yes")])
+                                          ("head_pixels", 4), ("redetect_every", 0), ("face_cue", "yes"),
+                                          ("coarse_redetect", 1)])
 def test_bad_track_settings_name_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         TrackSettings(**{field: value})
@@ -93,6 +94,29 @@ def test_full_detections_come_back_every_few_frames_and_when_the_head_is_gone(sc
     assert not front.process(still["left"], still["right"]).tracked  # no track to follow: a full detection
     front.reset()
     assert not front.process(still["left"], still["right"]).tracked
+
+
+def test_a_full_detection_after_a_large_followed_head_matches_the_frame_at_half_size(scenes):
+    still = scenes["still"]
+    alone = FrontEnd(RIG).process(still["left"], still["right"])
+    for coarse in (True, False):
+        # head_pixels 20: the scene's head (about 70 px wide) is followed at half size
+        front = FrontEnd(RIG, track=TrackSettings(head_pixels=20, redetect_every=1, coarse_redetect=coarse))
+        first, second, third = (front.process(still["left"], still["right"]) for _ in range(3))
+        assert [first.tracked, second.tracked, third.tracked] == [False, True, False]
+        # the first frame has no head to go by: a full-size match, as without tracking
+        np.testing.assert_array_equal(first.dmap.disparity, alone.dmap.disparity)
+        if not coarse:
+            np.testing.assert_array_equal(third.dmap.disparity, alone.dmap.disparity)
+            continue
+        # the periodic detection: the whole frame (not a window), each value on a 2x2 cell
+        d = third.dmap.disparity
+        assert np.isfinite(d).mean() >= 0.8 * np.isfinite(alone.dmap.disparity).mean()
+        cells = d[:RIG.height // 2 * 2, :RIG.width // 2 * 2].reshape(RIG.height // 2, 2, RIG.width // 2, 2)
+        same = np.isclose(cells, cells[:, :1, :, :1], equal_nan=True).all(axis=(1, 3))
+        assert same.all()
+        assert third.detection.found and box_iou(third.detection.box, alone.detection.box) >= 0.8
+        assert abs(third.detection.depth - alone.detection.depth) < 0.03
 
 
 def test_a_window_without_a_head_mass_asks_the_face_cue_only_when_told(scenes, monkeypatch):
