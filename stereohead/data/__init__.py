@@ -1,6 +1,7 @@
 """Datasets on disk: rendered stereo samples and labelled patterns (numpy only).
 
-:mod:`~stereohead.data.storage` (sharded, resumable, byte-deterministic folders),
+:mod:`~stereohead.data.storage` (sharded, resumable, byte-deterministic folders, and their writer),
+:mod:`~stereohead.data.reader` (reading such a folder back),
 :mod:`~stereohead.data.shards` (the bytes of one shard file),
 :mod:`~stereohead.data.files` (atomic writes, checksums, the folder lock),
 :mod:`~stereohead.data.errors`, and the two formats stored that way:

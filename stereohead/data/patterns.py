@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from stereohead.data import shards, storage
+from stereohead.data import reader, shards, storage
 from stereohead.data.renders import SAMPLE_FIELDS
 from stereohead.frontend.aim import AIMS, DEFAULT_AIM, check_aim, layout_aim
 from stereohead.frontend.pattern import (
@@ -294,7 +294,7 @@ class PatternWriter(storage.ShardedWriter):
 
 
 @dataclass
-class PatternSample(storage.PoseAngles):
+class PatternSample(reader.PoseAngles):
     """One pattern with its labels (arrays are private copies).
 
     Attributes
@@ -332,7 +332,7 @@ class PatternSample(storage.PoseAngles):
     source_index: int
 
 
-class PatternDataset(storage.ShardedReader):
+class PatternDataset(reader.ShardedReader):
     """Read-only view of a pattern dataset folder, a sequence of :class:`PatternSample`.
 
     Parameters

@@ -63,12 +63,9 @@ from typing import Any
 import numpy as np
 
 from stereohead.data import shards, storage
+from stereohead.data.reader import PoseAngles, ShardedReader
 from stereohead.data.shards import COMPRESSION_LEVEL
-from stereohead.data.storage import (
-    PoseAngles,
-    ShardedReader,
-    ShardedWriter,
-)
+from stereohead.data.storage import ShardedWriter
 from stereohead.data.storage import as_array as _as_array
 from stereohead.data.storage import as_float as _as_float
 from stereohead.data.storage import as_int as _as_int
@@ -546,7 +543,7 @@ class RenderDataset(ShardedReader):
     """Read-only view of a rendered dataset folder, a sequence of :class:`Sample`.
 
     Serves the complete shards from sample 0 up to the first gap, as
-    :class:`stereohead.data.storage.ShardedReader` describes (parameters ``path`` and
+    :class:`stereohead.data.reader.ShardedReader` describes (parameters ``path`` and
     ``cache_shards`` too); ``landmark_names`` (tuple of str) names the landmark rows.
     """
 
