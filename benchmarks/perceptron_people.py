@@ -19,7 +19,8 @@ the protocols and the default training range), spread over more or fewer people:
   looking around.
 
 The sets are head windows (``window = "head"``, cheap to render) cropped at the ground-truth
-box moved by the detector's measured box errors (``crop = "jitter"``), and the paper's
+box moved by the detector's measured box errors (``crop = "jitter"``; ``--crop truth``: at the
+ground-truth box itself), and the paper's
 perceptrons trained on each are scored with the full estimator on all ten Portrait View
 people (both lights, the protocol's renders), so the rows differ from one another in one
 factor each; against the protocol's own new-user error they differ also in the crops. The
@@ -78,6 +79,8 @@ def main(argv=None) -> None:
     ap.add_argument("--fraction", type=float, default=1.0)
     ap.add_argument("--sets", default=",".join(SETS))
     ap.add_argument("--inputs", default="depth+gray")
+    ap.add_argument("--crop", default="jitter", choices=("jitter", "truth"),
+                    help="training crops: the true box moved by the detector's errors (default), or as rendered")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--render", action="append", default=[], metavar="KEY=VALUE",
                     help="render settings of every set and test (e.g. a tiny smoke run)")
@@ -101,20 +104,22 @@ def main(argv=None) -> None:
         people, sampler = SETS[name]
         config = training_config(people, sampler, args.fraction, render)
         dataset = store.dataset(config)
-        patterns = store.patterns(dataset, crop="jitter")
+        patterns = store.patterns(dataset, crop=args.crop)
         distinct = len({int(s.identity) for s in open_dataset(dataset)})
         row = {"people": distinct, "frames": config.n, "sequence_length": config.sequence_length,
-               "identities": list(config.identities), "sampler": sampler, "fraction": args.fraction}
+               "identities": list(config.identities), "sampler": sampler, "fraction": args.fraction,
+               "crop": args.crop}
         for kind in args.inputs.split(","):
             model = store.model([patterns], train_config_from({"recipe": "paper"}, kind))
             figures = pool_figures([store.score(t, model) for t in tests], frames="n_frames")
             row[kind] = {k: figures[k] for k in ("pan_mae", "tilt_mae", "drr10", "drr20", "detection_rate")}
-        rows[f"{name}@{args.fraction:g}"] = row
+        rows[f"{name}@{args.fraction:g}" + ("" if args.crop == "jitter" else f"+{args.crop}-crops")] = row
         print(name, json.dumps(row), flush=True)
         out.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(rows, indent=1) + "\n")
     lines = ["Paper's perceptrons trained on one new-user fold's frames of other people (head windows, jittered "
-             "boxes), full estimator on the ten Portrait View people: pan / tilt MAE (deg), pan within 10 deg", "",
+             "boxes unless the row says truth crops), full estimator on the ten Portrait View people: "
+             "pan / tilt MAE (deg), pan within 10 deg", "",
              "| training set | people | frames | " + " | ".join(args.inputs.split(",")) + " |",
              "|---|---|---|" + "---|" * len(args.inputs.split(","))]
     for name, r in rows.items():
