@@ -14,7 +14,8 @@ the protocols and the default training range), spread over more or fewer people:
 * ``9-people``: 18 sequences of 9 people, as a fold of the protocol;
 * ``64-people``: sequences of 7 frames of 64 people;
 * ``400-people``: sequences of 2 frames (the sampler's shortest) of 400 people; 680 people
-  do not fit in a fold's frames at 2 frames a person;
+  do not fit in a fold's frames at 2 frames a person at ``--fraction 0.1``, and below about
+  0.09 not even 400 do (the set is refused, saying so);
 * ``9-people-uniform``: 9 people in uniform random poses over the ranges instead of
   looking around.
 
@@ -57,6 +58,11 @@ def training_config(people: int, sampler: str, fraction: float, render: dict | N
     per_sequence = portrait.frames_per_sequence(fraction)
     n = (portrait.people - 1) * len(portrait.lighting) * per_sequence
     length = max(2, round(n / (2 * people))) if sampler == "sequence" else per_sequence
+    # a person per sequence at most (per sample for random poses): more do not fit
+    room = -(-n // length) if sampler == "sequence" else n
+    if people > room:
+        raise SystemExit(f"{people} people do not fit in a fold's {n} frames at --fraction {fraction:g} "
+                         f"(sequences of at least 2 frames hold {room}); use a larger --fraction")
 
     def config(span: int):
         return load_config(None, **{"sampler": sampler, "n": n, "sequence_length": length, "seed": SEED,
@@ -68,6 +74,8 @@ def training_config(people: int, sampler: str, fraction: float, render: dict | N
 
     span = people
     while (distinct := len({sample_spec(c := config(span), i).identity for i in range(n)})) < people:
+        if span > 100 * people:  # the draws repeat people far more than a range this wide should
+            raise SystemExit(f"no identity range up to {span} people gives {people} distinct ones in {room} draws")
         span += max(1, (people - distinct) // 2)
     return c
 
@@ -93,6 +101,8 @@ def main(argv=None) -> None:
     for name in names:
         if name not in SETS:
             raise SystemExit(f"unknown training set {name!r}; choose from {', '.join(SETS)}")
+    # every set's configuration first, so that one that cannot be made stops the run before any work
+    configs = {name: training_config(*SETS[name], args.fraction, render) for name in names}
     out = Path(args.out)
     store = Store(Path(args.store), progress=False, workers=args.workers)
     portrait = COLLECTIONS["portrait"]
@@ -102,7 +112,7 @@ def main(argv=None) -> None:
     rows = json.loads(path.read_text()) if path.is_file() else {}
     for name in names:
         people, sampler = SETS[name]
-        config = training_config(people, sampler, args.fraction, render)
+        config = configs[name]
         dataset = store.dataset(config)
         patterns = store.patterns(dataset, crop=args.crop)
         distinct = len({int(s.identity) for s in open_dataset(dataset)})
