@@ -15,8 +15,9 @@ Three methods, two after the two seed papers (each module's docstring says how i
 What both share (:class:`~stereohead.frontend.detect.base.HeadSizeModel`,
 :class:`~stereohead.frontend.detect.base.HeadDetection`,
 :func:`~stereohead.frontend.detect.base.box_iou`) is in
-:mod:`stereohead.frontend.detect.base`, the disparity detector's measurements of a
-mass in :mod:`~stereohead.frontend.detect.candidate` and its face cue in
+:mod:`stereohead.frontend.detect.base`, the disparity detector's masses (the feature map
+split where the disparity jumps) in :mod:`~stereohead.frontend.detect.masses`, its
+measurements of a mass in :mod:`~stereohead.frontend.detect.candidate` and its face cue in
 :mod:`~stereohead.frontend.detect.face`, with MediaPipe's BlazeFace face detector in
 :mod:`stereohead.frontend.detect.blazeface`. This package holds the registry of the
 methods (:data:`DETECTORS`, :data:`DEFAULT_DETECTOR`, :func:`make_detector`), its

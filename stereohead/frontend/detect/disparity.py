@@ -34,7 +34,8 @@ from stereohead.frontend.detect.candidate import (
     trimmed_extent,
 )
 from stereohead.frontend.detect.face import DEFAULT_FACE_FINDER, FaceCue
-from stereohead.frontend.stereo import DisparityMap, morphological_feature
+from stereohead.frontend.detect.masses import feature_disparity16, near_layers, split_masses, valid_mask
+from stereohead.frontend.stereo import DisparityMap
 from stereohead.rig import StereoRig
 
 __all__ = ["HeadCandidate", "DisparityHeadDetector", "DEFAULT_MAX_DEPTH_M", "NEAR_BAND_M",
@@ -48,14 +49,6 @@ DEFAULT_MAX_DEPTH_M = 5.0
 #: (chosen on desk renders of training people, see docs/benchmarks.md).
 NEAR_BAND_M = 1.0
 NEAR_CONFIDENCE_THRESHOLD = 0.4
-
-
-def valid_mask(dmap: DisparityMap) -> np.ndarray:
-    """The pixels with a disparity as an OpenCV mask (uint8, 255 where valid): what ``dmap.valid`` is.
-
-    NaN, the matcher's "none", is the one value not equal to itself; one OpenCV pass, of a byte a pixel.
-    """
-    return cv2.compare(dmap.disparity, dmap.disparity, cv2.CMP_EQ)
 
 
 class DisparityHeadDetector:
@@ -259,56 +252,16 @@ class DisparityHeadDetector:
         return self._feature_disparity16(dmap).astype(np.float32) * np.float32(1.0 / 16.0)
 
     def _feature_disparity16(self, dmap: DisparityMap, valid: np.ndarray | None = None) -> np.ndarray:
-        """:meth:`feature_disparity` in uint16 units of 1/16 px, in which OpenCV filters fastest.
-
-        ``valid`` is :func:`valid_mask` of ``dmap`` where the caller has it already.
-        """
-        k = self.neighbour_window
-        needed = math.ceil(self.min_neighbours * k * k - 1e-9)
-        if 255 * k * k > np.iinfo(np.uint16).max:  # a 0/255 count would overflow: count 0/1 pixels
-            feature = morphological_feature(dmap, self.confidence_threshold).view(np.uint8)
-            count = cv2.boxFilter(feature, cv2.CV_16U, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
-            keep = cv2.bitwise_and(cv2.compare(count, needed, cv2.CMP_GE), feature)  # 0/1
-        else:
-            # Eq. 1 in OpenCV's 0/255 masks, each a single pass; the neighbour count is then in 255s.
-            if valid is None:
-                valid = valid_mask(dmap)
-            feature = cv2.bitwise_and(cv2.compare(dmap.confidence, self.confidence_threshold, cv2.CMP_GT), valid)
-            count = cv2.boxFilter(feature, cv2.CV_16U, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
-            keep = cv2.bitwise_and(cv2.compare(count, 255 * needed, cv2.CMP_GE), feature)
-        # Scaled to 1/16 px before the mask rather than after: the same values, in half the bytes.
-        kept = np.zeros(feature.shape, np.uint16)
-        cv2.copyTo(cv2.multiply(dmap.disparity, 16.0, dtype=cv2.CV_16U), keep, kept)  # NaN is never kept
-        # The median of the paper's step 4 (3x3), applied to the map so that the depth of every
-        # mass and the jumps between masses are free of single-pixel outliers.
-        return cv2.medianBlur(kept, 3)
+        """:meth:`feature_disparity` in uint16 units of 1/16 px (:func:`.masses.feature_disparity16`)."""
+        return feature_disparity16(dmap, self.confidence_threshold, self.neighbour_window, self.min_neighbours, valid)
 
     def masses(self, disparity: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
         """Connected feature masses, split where the disparity jumps: ``(count, labels, stats)``.
 
-        ``disparity`` is :meth:`feature_disparity` (float32 px) or its uint16
-        1/16 px form; ``labels`` and ``stats`` as
-        :func:`cv2.connectedComponentsWithStats` gives them (label 0: no feature).
+        ``disparity`` is :meth:`feature_disparity` (float32 px) or its uint16 1/16 px form
+        (:func:`~stereohead.frontend.detect.masses.split_masses` with this detector's ``jump``).
         """
-        d = disparity if disparity.dtype == np.uint16 else cv2.multiply(disparity, 16.0, dtype=cv2.CV_16U)
-        k = np.ones((self.jump_window, self.jump_window), np.uint8)
-        # A pixel much farther than the nearest feature within the window lies on the far side
-        # of a depth edge, or on the ramp a matcher smears an edge into over a few pixels (which
-        # would bridge a test between direct neighbours), so it is cut; the near side, the
-        # head, keeps its full outline.
-        nearest16 = cv2.dilate(d, k)
-        # The step in uint16 (exact: the nearest is never below the pixel), then compared in float32
-        # with the same product as ever; the threshold is built in place, one temporary fewer.
-        below = cv2.subtract(nearest16, d).astype(np.float32)
-        threshold = nearest16.astype(np.float32)
-        np.multiply(threshold, np.float32(self.jump), out=threshold)
-        step = cv2.compare(below, threshold, cv2.CMP_GT)
-        mass = cv2.subtract(cv2.compare(d, 0, cv2.CMP_GT), step)
-        mass = cv2.morphologyEx(mass, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-        # 8-connected, with OpenCV's fastest labelling for it (BBDT): labelling is the
-        # costliest step of the detector.
-        n, labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(mass, 8, cv2.CV_32S, cv2.CCL_BBDT)
-        return n, labels, stats
+        return split_masses(disparity, self.jump, self.jump_window)
 
     def _worth_a_look(self, n: int, labels: np.ndarray, stats: np.ndarray,
                       disparity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -569,39 +522,8 @@ class DisparityHeadDetector:
 
     def _near_layers(self, labels: np.ndarray, stats: np.ndarray, disparity: np.ndarray,
                      label: int, count: int = 3):
-        """Yield the largest connected part of mass ``label``'s nearest layers, each as a new label.
-
-        Layer k holds the mass's pixels within ``(1 - 2 jump) ** (k + 1)`` of its
-        nearest disparity (98th percentile), so each holds the one before. Yields the
-        new label, written into ``labels``, and ``stats`` with its row appended; stops
-        when a layer is the whole mass or too small to hold a head.
-        """
-        x, y, w, h, area = (int(v) for v in stats[label])
-        sub = labels[y:y + h, x:x + w] == label
-        d = disparity[y:y + h, x:x + w]
-        values = d[sub]
-        k = int(0.98 * (values.size - 1))
-        near = float(np.partition(values, k)[k])
-        for step in range(1, count + 1):
-            layer = (sub & (d >= near * (1.0 - 2.0 * self.jump) ** step)).view(np.uint8)
-            size = cv2.countNonZero(layer)
-            if size >= area or size < self.min_mass:
-                return
-            # Labelled within the layer's own bounding box: a near layer is a small part of a
-            # mass that the floor joins to the room, and labelling costs by the pixels it looks at.
-            # (Only the order of the labels can differ from a labelling of the whole box, and it
-            # matters only between two largest parts of exactly one size.)
-            lx, ly, lw, lh = cv2.boundingRect(layer)
-            _, parts, part_stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(
-                layer[ly:ly + lh, lx:lx + lw], 8, cv2.CV_32S, cv2.CCL_BBDT)  # as masses(): the fastest
-            largest = 1 + int(np.argmax(part_stats[1:, cv2.CC_STAT_AREA]))
-            new = stats.shape[0]
-            labels[y + ly:y + ly + lh, x + lx:x + lx + lw][parts == largest] = new
-            row = part_stats[largest].copy()
-            row[cv2.CC_STAT_LEFT] += x + lx
-            row[cv2.CC_STAT_TOP] += y + ly
-            stats = np.vstack([stats, row[None, :].astype(stats.dtype)])
-            yield new, stats
+        """Mass ``label``'s nearest layers as new labels (:func:`~stereohead.frontend.detect.masses.near_layers`)."""
+        yield from near_layers(labels, stats, disparity, label, self.jump, self.min_mass, count)
 
     def _from_face(self, left: np.ndarray, dmap: DisparityMap) -> HeadDetection:
         """The head of the nearest plausible face wholly in view (see ``face_cue``), or "no head"."""
