@@ -80,8 +80,17 @@ class Collection:
         n = self.frames_per_sequence(fraction)
         # A fraction keeps the paper's stretch of looking around and films it at a lower frame rate:
         # frame k is the full-size sequence's frame k * frames / n, so the poses stay as spread.
+        if identity not in self.identities():
+            raise UserError(f"identity {identity} is not one of {self.name}'s people "
+                            f"({self.first_identity}-{self.first_identity + self.people - 1})")
+        # A seed per person and light: every sequence is its own recording, with its own motion and
+        # placement. (The motion and the scene follow the seed alone, whoever is rendered: with one
+        # seed per light, every person made the same motion in the same place, so a new user's test
+        # poses were all in training, on other faces, under the same light.)
+        person = identity - self.first_identity
+        seed = self.seed + len(self.lighting) * person + self.lighting.index(lighting)
         fixed = {"n": n, "sequence_length": n, "identities": (identity, identity + 1), "lighting": [lighting],
-                 "seed": self.seed + self.lighting.index(lighting), "frame_rate": FPS * n / self.frames}
+                 "seed": seed, "frame_rate": FPS * n / self.frames}
         clash = sorted(set(render or {}) & {*fixed, "out"})
         if clash:
             raise UserError(f"a protocol sets {', '.join(clash)} itself")

@@ -32,8 +32,19 @@ def test_collections_follow_the_paper():
     c = portrait.render_config(portrait.identities()[0], "side-lamp", 0.1)
     assert c.n == c.sequence_length == 50 and c.sampler == "sequence" and c.resolution == (640, 480)
     assert c.identities == (300, 301) and c.lighting == ["side-lamp"]
-    # a person's two recordings are two motions, not one relit
-    assert portrait.render_config(300, "daylight", 0.1).seed != c.seed
+    # a person's two recordings are two motions, not one relit, and no two people make one motion
+    # in one place
+    from stereohead.render.recipe import sample_spec
+
+    configs = [portrait.render_config(p, light, 0.1) for p in portrait.identities() for light in portrait.lighting]
+    specs = [sample_spec(config, 7) for config in configs]
+    assert len({config.seed for config in configs}) == len(configs)
+    assert len({s.scene_seed for s in specs}) == len(specs)
+    assert len({tuple(np.round(s.pose.as_array(), 6)) for s in specs}) == len(specs)
+    robot_seeds = {robot.render_config(p, "neon", 0.05).seed for p in robot.identities()}
+    assert len(robot_seeds) == robot.people and not robot_seeds & {config.seed for config in configs}
+    with pytest.raises(ValueError, match="not one of portrait's people"):
+        portrait.render_config(299, "daylight", 0.1)
     with pytest.raises(ValueError, match="identities"):
         portrait.render_config(300, "daylight", 0.1, {"identities": "0:2"})
 
