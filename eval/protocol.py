@@ -77,12 +77,12 @@ class Collection:
         from stereohead.render.config import load_config
         from stereohead.scenes.poses import FPS
 
-        n = self.frames_per_sequence(fraction)
-        # A fraction keeps the paper's stretch of looking around and films it at a lower frame rate:
-        # frame k is the full-size sequence's frame k * frames / n, so the poses stay as spread.
         if identity not in self.identities():
             raise UserError(f"identity {identity} is not one of {self.name}'s people "
                             f"({self.first_identity}-{self.first_identity + self.people - 1})")
+        n = self.frames_per_sequence(fraction)
+        # A fraction keeps the paper's stretch of looking around and films it at a lower frame rate:
+        # frame k is the full-size sequence's frame k * frames / n, so the poses stay as spread.
         # A seed per person and light: every sequence is its own recording, with its own motion and
         # placement. (The motion and the scene follow the seed alone, whoever is rendered: with one
         # seed per light, every person made the same motion in the same place, so a new user's test

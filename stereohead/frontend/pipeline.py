@@ -169,10 +169,17 @@ class FrontEnd:
                 raise UserError(f"{name} image is {np.shape(image)[1]}x{np.shape(image)[0]}, the rig's "
                                  f"calibration is for {self.rig.width}x{self.rig.height}")
 
-    def disparity(self, left: np.ndarray, right: np.ndarray) -> DisparityMap:
-        """Disparity of a pair from this rig, checked against its image size."""
+    def disparity(self, left: np.ndarray, right: np.ndarray, scale: int = 1) -> DisparityMap:
+        """Disparity of a pair from this rig, checked against its image size.
+
+        ``scale`` 2 or 4 matches the whole pair at ``1 / scale`` size over the full search
+        (:func:`~stereohead.frontend.stereo.window_disparity` of the whole frame).
+        """
         self._check_size(left, right)
-        return compute_disparity(left, right, settings=self.stereo, orientation=self.rig.orientation)
+        if scale == 1:
+            return compute_disparity(left, right, settings=self.stereo, orientation=self.rig.orientation)
+        return window_disparity(left, right, (0, 0, self.rig.width, self.rig.height), self.stereo.num_disparities,
+                                scale=scale, settings=self.stereo, orientation=self.rig.orientation)
 
     def process(self, left: np.ndarray, right: np.ndarray, timings: dict | None = None) -> FrontEndResult:
         """Run the front end on one rectified pair (uint8 RGB or gray, the rig's size).
@@ -193,13 +200,7 @@ class FrontEnd:
     def _process_frame(self, left: np.ndarray, right: np.ndarray, timings: dict | None) -> FrontEndResult:
         """A full detection: the whole frame matched and searched."""
         t0 = time.perf_counter()
-        scale = self._redetect_scale()
-        if scale == 1:
-            dmap = self.disparity(left, right)
-        else:
-            self._check_size(left, right)
-            dmap = window_disparity(left, right, (0, 0, self.rig.width, self.rig.height), self.stereo.num_disparities,
-                                    scale=scale, settings=self.stereo, orientation=self.rig.orientation)
+        dmap = self.disparity(left, right, self._redetect_scale())
         t1 = time.perf_counter()
         detection = self.detector.detect(left, dmap)
         return self._finish(left, right, dmap, detection, (t0, t1, time.perf_counter()), timings, tracked=False)
