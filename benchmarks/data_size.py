@@ -16,12 +16,15 @@ crops of the same renders (``stereohead patterns W`` and ``--crop jitter``, as t
 model's recipe trains on both): N counts renders, and the first N patterns of each set train
 together. The figures go to
 ``OUT/data_size.json`` and a log-log plot of pan and tilt MAE against N to
-``OUT/data_size.png``.
+``OUT/data_size.png``, both rewritten after each size. Rerun with the same flags (more sizes
+allowed, the pattern sets grown since), it resumes: a size already in the JSON is kept where
+the training configuration, the new-user sets and its N training labels are the same.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 from pathlib import Path
 
@@ -53,6 +56,23 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+def labels_digest(pose: np.ndarray, identity: np.ndarray) -> str:
+    """Digest of a size's training labels: a kept row must have trained on the same samples."""
+    h = hashlib.sha256(np.ascontiguousarray(pose, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(identity, dtype=np.int64).tobytes())
+    return h.hexdigest()[:16]
+
+
+def kept_rows(path: Path, config: dict, new_users: list[str]) -> dict[int, dict]:
+    """Rows of an earlier run at ``path`` that this run may keep, by N (none if it differs in setup)."""
+    if not path.is_file():
+        return {}
+    earlier = json.loads(path.read_text())
+    if earlier.get("config") != json.loads(json.dumps(config)) or earlier.get("new_users") != new_users:
+        return {}
+    return {r["n_patterns"]: r for r in earlier.get("rows", []) if "labels" in r}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--train", nargs="+", required=True, metavar="PATTERNS")
@@ -73,20 +93,26 @@ def main() -> None:
     if sizes[-1] > available:
         ap.error(f"--sizes asks for {sizes[-1]} patterns; --train has {available} detected ones")
     config = train_config_from_args(args, inputs=args.kind)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    earlier = kept_rows(out / "data_size.json", config.to_dict(), args.new_users)
     rows = []
     for n in sizes:
         patterns, pose, identity = (np.concatenate([t[k][:n] for t in sets]) for k in ("patterns", "pose", "identity"))
-        model = train_pose_model(patterns, pose, identity, config)
-        result = evaluate(model, new["patterns"], new["pose"])
-        rows.append({"n_patterns": n, "n_identities": int(len(np.unique(identity))),
-                     "mae": result["mae"], "seconds": model.metadata["training"]["seconds"]})
-        print(f"{n} renders: new-user MAE " + ", ".join(f"{a} {v:.1f}" for a, v in result["mae"].items())
+        labels = labels_digest(pose, identity)
+        if n in earlier and earlier[n]["labels"] == labels:
+            rows.append(earlier[n])
+            print(f"{n} renders: kept from the earlier run", flush=True)
+        else:
+            model = train_pose_model(patterns, pose, identity, config)
+            result = evaluate(model, new["patterns"], new["pose"])
+            rows.append({"n_patterns": n, "n_identities": int(len(np.unique(identity))), "labels": labels,
+                         "mae": result["mae"], "seconds": model.metadata["training"]["seconds"]})
+        print(f"{n} renders: new-user MAE " + ", ".join(f"{a} {v:.1f}" for a, v in rows[-1]["mae"].items())
               + f" deg ({rows[-1]['seconds']:.0f} s)", flush=True)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "data_size.json").write_text(json.dumps({"config": config.to_dict(), "train": args.train,
-                                                    "new_users": args.new_users, "rows": rows}, indent=1))
-    plot(rows, out / "data_size.png", f"{args.network}, {args.kind}")
+        (out / "data_size.json").write_text(json.dumps({"config": config.to_dict(), "train": args.train,
+                                                        "new_users": args.new_users, "rows": rows}, indent=1))
+        plot(rows, out / "data_size.png", f"{args.network}, {args.kind}")
     print(f"written: {out / 'data_size.json'}, {out / 'data_size.png'}")
 
 

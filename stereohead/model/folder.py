@@ -6,7 +6,8 @@ A model folder (written by :func:`stereohead.train.io.save_model`, read by
     MODEL_DIR/
       model.json           # format, version, inputs (kind, channels, 32x24, layout),
                            # outputs (angle ranges: the normalisation), network (sizes,
-                           # per-angle or joint), inference (mirror_average, shift_average),
+                           # per-angle or joint), inference (mirror_average, shift_average,
+                           # and where validated beyond the training band, distance),
                            # weights (file, SHA-256, tensor shapes), training (config, seed,
                            # data sources with manifest SHA-256, identities, split, validation
                            # figures, history), versions

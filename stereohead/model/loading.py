@@ -20,6 +20,7 @@ import torch
 from safetensors.torch import load_file
 
 from stereohead.data.files import sha256_file
+from stereohead.distance import check_distance
 from stereohead.errors import InputNotFoundError
 from stereohead.frontend.pattern import PATTERN_HEIGHT, PATTERN_WIDTH, check_kind
 from stereohead.model.folder import MAX_SHIFT, METADATA_NAME, ModelFormatError, check_shift, read_metadata
@@ -106,15 +107,22 @@ class PoseModel:
         return (f"PoseModel(inputs={self.inputs!r}, {shape}"
                 f"{', averaged over ' + ' and '.join(averaged) if averaged else ''})")
 
-    def with_inference(self, mirror_average: bool | None = None, shift_average: int | None = None) -> "PoseModel":
-        """The same trained nets with other test-time averaging (None: keep the model's).
+    def with_inference(self, mirror_average: bool | None = None, shift_average: int | None = None,
+                       distance: tuple[float, float] | None = None) -> "PoseModel":
+        """The same trained nets run another way (None: keep the model's).
 
-        Test-time averaging does not touch the weights, so it can be tried on (and
-        saved with :func:`~stereohead.train.io.save_model` for) a trained model.
+        Test-time averaging, and ``distance``: the camera-to-head band (m) the estimator
+        searches when given none, recorded where the model was validated beyond its
+        training renders' band (:attr:`TrainedCamera.band <stereohead.runtime.coverage.TrainedCamera.band>`).
+        Neither touches the weights, so both can be tried on (and saved with
+        :func:`~stereohead.train.io.save_model` for) a trained model.
         """
-        inference = {"mirror_average": self.mirror_average if mirror_average is None else bool(mirror_average),
+        inference = {**self.metadata.get("inference", {}),
+                     "mirror_average": self.mirror_average if mirror_average is None else bool(mirror_average),
                      "shift_average": self.shift_average if shift_average is None
                      else check_shift(shift_average, "shift_average")}
+        if distance is not None:
+            inference["distance"] = list(check_distance(distance))
         return PoseModel(self.net, {**self.metadata, "inference": inference})
 
     def predict(self, patterns: np.ndarray, batch_size: int = 8192) -> np.ndarray:

@@ -15,6 +15,7 @@ import math
 import warnings
 from dataclasses import dataclass
 
+from stereohead.distance import check_distance
 from stereohead.rig import StereoRig
 
 __all__ = ["TrainedCamera", "CoverageWarning", "CoverageMonitor", "camera_differences", "render_command",
@@ -43,7 +44,7 @@ def fov_deg(rig: StereoRig) -> tuple[float, float]:
 
 @dataclass(frozen=True)
 class TrainedCamera:
-    """The camera and working distance a model's training renders had.
+    """The camera and working distance a model's training renders had, and the band it was validated for.
 
     Attributes
     ----------
@@ -52,15 +53,20 @@ class TrainedCamera:
     distance : (lo, hi) or None
         Camera-to-head band (m) the training renders covered, all datasets together.
     scenarios : tuple of str
+    validated : (lo, hi) or None
+        The band the estimator searches for this model when given none (``model.json``'s
+        ``inference.distance``), where the model was measured to work beyond its training
+        renders' band; None: the training band.
     """
 
     rig: StereoRig | None
     distance: tuple[float, float] | None
     scenarios: tuple[str, ...] = ()
+    validated: tuple[float, float] | None = None
 
     @classmethod
     def from_metadata(cls, metadata: dict) -> "TrainedCamera":
-        """Read it from a model's ``model.json`` (``training.data[*]``, ensemble members' too)."""
+        """Read it from a model's ``model.json`` (``training.data[*]``, ensemble members' too; ``inference``)."""
         data = _data_entries(metadata.get("training", {}) or {})
         rigs = [d.get("rig") for d in data]
         rig = StereoRig.from_dict(rigs[0]) if rigs and all(r is not None and r == rigs[0] for r in rigs) else None
@@ -69,7 +75,13 @@ class TrainedCamera:
         if bands and all(b is not None for b in bands):
             distance = (min(float(b[0]) for b in bands), max(float(b[1]) for b in bands))
         scenarios = tuple(sorted({s for d in data for s in d.get("scenario", [])}))
-        return cls(rig, distance, scenarios)
+        validated = (metadata.get("inference", {}) or {}).get("distance")
+        return cls(rig, distance, scenarios, None if validated is None else check_distance(validated))
+
+    @property
+    def band(self) -> tuple[float, float] | None:
+        """The band the model covers: the validated one where recorded, else the training renders'."""
+        return self.validated if self.validated is not None else self.distance
 
     def describe(self) -> str:
         """One phrase: the rig's size, baseline and field of view, and the band."""
@@ -80,6 +92,8 @@ class TrainedCamera:
                          f"horizontal field of view {h:.1f} deg")
         if self.distance is not None:
             parts.append(f"heads {self.distance[0]:g}-{self.distance[1]:g} m from the camera")
+        if self.validated is not None:
+            parts.append(f"validated for heads {self.validated[0]:g}-{self.validated[1]:g} m away")
         return "; ".join(parts) if parts else "an unrecorded camera"
 
 
@@ -176,7 +190,7 @@ class CoverageMonitor:
     def update(self, found: bool, depth: float) -> None:
         """One frame: whether a head was found and its median depth (m)."""
         self.frames += 1
-        band = self.trained.distance
+        band = self.trained.band
         if found:
             self.found += 1
             if band is None or "distance" in self.said or not math.isfinite(depth):
@@ -191,7 +205,7 @@ class CoverageMonitor:
                 # boxes on the room behind a person nearer than the search reaches
                 suggested = (round(max(0.3, near - 0.15), 2), round(far + 0.25, 2)) if far <= 1.5 * near else None
                 self._say("distance", f"{self.outside} of {self.found} heads were found outside the "
-                                      f"band this model was trained for ({band[0]:g}-{band[1]:g} m from the "
+                                      f"band this model covers ({band[0]:g}-{band[1]:g} m from the "
                                       f"camera), at {near:.2f}-{far:.2f} m, so its poses there are not "
                                       f"validated. The matcher searches depths from {self.nearest_m:.2f} m: "
                                       "a person nearer is not seen, and boxes then lie on the room behind "

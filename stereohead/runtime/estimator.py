@@ -234,9 +234,10 @@ class Estimator:
     distance : (lo, hi), optional
         Camera-to-head band (m) to work in: the matcher searches as near as its faces
         (:func:`~stereohead.frontend.stereo.nearest_depth`). Default: the band the model
-        was trained for (:class:`~stereohead.runtime.coverage.TrainedCamera`), else
-        heads 1.4 m or farther. A search range recorded with the model that falls short of
-        that on this rig is widened; the part it recorded stays matched at full size
+        covers (:attr:`TrainedCamera.band <stereohead.runtime.coverage.TrainedCamera.band>`:
+        the one it was validated for, ``model.json``'s ``inference.distance``, else the one
+        its training renders had), else heads 1.4 m or farther. A search range recorded
+        with the model that falls short of that on this rig is widened; the part it recorded stays matched at full size
         (``StereoSettings.full_size_range``).
     track : bool or TrackSettings, optional
         Follow the head between full detections, matching only a window about it
@@ -265,7 +266,7 @@ class Estimator:
         trained = TrainedCamera(None, None)
         if self.model is not None:
             trained = TrainedCamera.from_metadata(self.model.metadata)
-        band = distance if distance is not None else trained.distance
+        band = distance if distance is not None else trained.band
         if self.model is not None and stereo is None:
             # the matcher the model's training patterns were made with, searching as near as this
             # rig's heads in the band come

@@ -26,7 +26,7 @@ from stereohead.frontend.detect.base import (
     in_band,
 )
 from stereohead.frontend.detect.candidate import dense_extent
-from stereohead.frontend.detect.disparity import DisparityHeadDetector
+from stereohead.frontend.detect.disparity import NEAR_DEPTH_M, DisparityHeadDetector
 from stereohead.frontend.detect.skin import SkinColourModel, SkinHeadDetector
 from stereohead.frontend.pipeline import FrontEnd
 from stereohead.frontend.stereo import DisparityMap, StereoSettings, compute_disparity
@@ -381,7 +381,11 @@ def _plain_feature_disparity(detector: DisparityHeadDetector, dmap: DisparityMap
     """Eq. 1, the noise filter and the median as the paper states them, in float32 pixels."""
     import cv2
 
-    feature = (dmap.confidence > detector.confidence_threshold) & ~np.isnan(dmap.disparity)
+    threshold = np.full(dmap.disparity.shape, detector.confidence_threshold)
+    if detector.near_confidence_threshold is not None:  # nearer than NEAR_DEPTH_M: the near threshold
+        near_disparity = detector.rig.disparity_focal * detector.rig.baseline / NEAR_DEPTH_M
+        threshold[np.nan_to_num(dmap.disparity) >= near_disparity] = detector.near_confidence_threshold
+    feature = (dmap.confidence > threshold) & ~np.isnan(dmap.disparity)
     k = detector.neighbour_window
     padded = np.pad(feature, k // 2).astype(np.int32)
     window = np.lib.stride_tricks.sliding_window_view(padded, (k, k))
@@ -391,15 +395,27 @@ def _plain_feature_disparity(detector: DisparityHeadDetector, dmap: DisparityMap
 
 
 @pytest.mark.parametrize("window", [5, 17])  # 17: a neighbourhood whose count of 0/255 masks would overflow
-def test_feature_disparity_is_the_papers_filtered_feature_map(window):
+@pytest.mark.parametrize("near", [None, 0.3])
+def test_feature_disparity_is_the_papers_filtered_feature_map(window, near):
     rng = np.random.default_rng(3)
-    disparity = np.round(rng.uniform(1.0, 40.0, (60, 80)) * 16.0).astype(np.float32) / 16.0
+    rig = StereoRig.from_lens(width=80, height=60)
+    near_disparity = rig.disparity_focal * rig.baseline / NEAR_DEPTH_M
+    # disparities either side of the near threshold's depth
+    disparity = np.round(rng.uniform(0.2, 3.0, (60, 80)) * near_disparity * 16.0).astype(np.float32) / 16.0
     disparity[rng.random(disparity.shape) < 0.3] = np.nan
     confidence = rng.random(disparity.shape).astype(np.float32)
     dmap = DisparityMap(disparity, confidence)
-    rig = StereoRig.from_lens(width=80, height=60)
-    detector = DisparityHeadDetector(rig, neighbour_window=window, min_neighbours=0.3)
-    np.testing.assert_array_equal(detector.feature_disparity(dmap), _plain_feature_disparity(detector, dmap))
+    detector = DisparityHeadDetector(rig, neighbour_window=window, min_neighbours=0.3, near_confidence_threshold=near)
+    got = detector.feature_disparity(dmap)
+    np.testing.assert_array_equal(got, _plain_feature_disparity(detector, dmap))
+    if near is not None:  # the near threshold for all that is near, the plain one for all that is far
+        options = {"neighbour_window": window, "min_neighbours": 0.3}
+        for scale, threshold in ((0.9, 0.5), (1.1, near)):
+            moved = DisparityMap(np.minimum(disparity, near_disparity) * scale if scale < 1
+                                 else np.maximum(disparity, near_disparity) * scale, confidence)
+            np.testing.assert_array_equal(
+                DisparityHeadDetector(rig, near_confidence_threshold=near, **options).feature_disparity(moved),
+                DisparityHeadDetector(rig, confidence_threshold=threshold, **options).feature_disparity(moved))
 
 
 def test_dense_extent_is_the_run_of_dense_columns_about_the_peak():

@@ -413,7 +413,10 @@ def test_a_front_end_for_a_band_searches_it():
     rig = StereoRig.from_fov(640, 480)
     near = FrontEnd(rig, distance=(0.4, 1.2))
     assert near.stereo.max_disparity >= rig.fx * rig.baseline / 0.25 and near.detector.max_depth == 5.0
-    assert near.detector.confidence_threshold == 0.4 < FrontEnd(rig).detector.confidence_threshold
+    # the lower texture threshold of close range holds for what is near, not for a far head's mass
+    assert near.detector.near_confidence_threshold == 0.4 < near.detector.confidence_threshold
+    assert near.detector.confidence_threshold == FrontEnd(rig).detector.confidence_threshold
+    assert FrontEnd(rig).detector.near_confidence_threshold is None
     assert FrontEnd(rig).stereo == StereoSettings.for_rig(rig)
     assert FrontEnd(rig, distance=(6.0, 8.0)).detector.max_depth == 9.0
 

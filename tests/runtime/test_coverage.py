@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from stereohead import Estimator
-from stereohead.frontend.stereo import NEAREST_DEPTH_M, StereoSettings
+from stereohead.errors import UserError
+from stereohead.frontend.stereo import StereoSettings, nearest_depth
 from stereohead.model.loading import load_model
 from stereohead.rig import StereoRig
 from stereohead.runtime.coverage import (
@@ -89,6 +90,28 @@ def test_monitor_warns_once_per_kind_with_the_command_to_run():
             quiet.update(True, depth)
 
 
+def test_a_validated_band_is_the_estimators_default_and_the_band_it_warns_outside():
+    model = load_model(RECOMMENDED_MODEL)
+    narrow = model.with_inference(distance=(2.0, 3.0))
+    assert (narrow.mirror_average, narrow.shift_average) == (model.mirror_average, model.shift_average)
+    assert narrow.with_inference(shift_average=0).metadata["inference"]["distance"] == [2.0, 3.0]  # kept
+    trained = TrainedCamera.from_metadata(narrow.metadata)
+    assert trained.distance == (1.5, 4.5) and trained.validated == (2.0, 3.0) == trained.band
+    assert "validated for heads 2-3 m away" in trained.describe()
+    assert Estimator(trained.rig, narrow, backend="torch").frontend.distance == (2.0, 3.0)
+    assert Estimator(trained.rig, narrow, backend="torch", distance=(0.5, 0.7)).frontend.distance == (0.5, 0.7)
+    # heads inside the training band but outside the validated one are what the monitor reports
+    said = []
+    monitor = CoverageMonitor(trained, trained.rig, 1.2, 5.0, 48, report=said.append)
+    for _ in range(6):
+        monitor.update(True, 4.2)
+    assert len(said) == 1 and "outside the band this model covers (2-3 m" in said[0]
+    unvalidated = TrainedCamera.from_metadata(model.with_inference().metadata | {"inference": {}})
+    assert unvalidated.validated is None and unvalidated.band == (1.5, 4.5)
+    with pytest.raises(UserError, match="distance band"):
+        TrainedCamera.from_metadata({**narrow.metadata, "inference": {"distance": [3.0, 2.0]}})
+
+
 def test_render_command_picks_the_close_range_scenario():
     assert render_command((0.5, 0.7), "r.json") == ("stereohead render --rig r.json --scenario desk --distance 0.5:0.7 "
                                                     "--n 3000 --out data/my-camera")
@@ -100,6 +123,8 @@ def test_the_recommended_model_states_its_camera_and_the_estimator_warns_on_anot
     model = load_model(RECOMMENDED_MODEL)
     trained = TrainedCamera.from_metadata(model.metadata)
     assert trained.distance == (1.5, 4.5) and trained.rig.width == 640 and trained.rig.baseline == 0.09
+    # validated at every distance (docs/benchmarks.md): that is the band its estimator searches by default
+    assert trained.validated == (0.4, 4.5) and trained.band == (0.4, 4.5)
     card = (RECOMMENDED_MODEL / "README.md").read_text()
     assert "1.5-4.5 m" in card and "0.090 m" in card and "640x480" in card
     with warnings.catch_warnings():
@@ -109,7 +134,7 @@ def test_the_recommended_model_states_its_camera_and_the_estimator_warns_on_anot
     with pytest.warns(CoverageWarning, match="trained for another camera"):
         est = Estimator(desk, model, backend="torch")
     # searches where the model's band puts heads on this rig, with the model's matcher otherwise
-    assert est.frontend.stereo.max_disparity == StereoSettings.for_rig(desk, NEAREST_DEPTH_M).max_disparity
+    assert est.frontend.stereo.max_disparity == StereoSettings.for_rig(desk, nearest_depth(trained.band)).max_disparity
     with pytest.warns(CoverageWarning):
         near = Estimator(desk, model, backend="torch", distance=(0.5, 0.7))
     assert near.frontend.stereo.max_disparity >= desk.fx * desk.baseline / 0.35

@@ -385,8 +385,10 @@ def test_a_near_band_keeps_the_models_own_range_at_full_size():
     stereo = est.frontend.stereo
     assert stereo.max_disparity >= rig.disparity_focal * rig.baseline / nearest_depth((0.4, 4.5))
     assert stereo.full_size_disparities == recorded.num_disparities < stereo.num_disparities
-    # The model's own band needs no more than it recorded: all at full size, as in training.
-    assert Estimator.load(None, rig, report=lambda message: None).frontend.stereo == recorded
+    # The band its training renders had needs no more than it recorded: all at full size, as in training.
+    assert Estimator.load(None, rig, distance=(1.5, 4.5), report=lambda message: None).frontend.stereo == recorded
+    # Given no band, the estimator searches the one the model was validated for: every distance.
+    assert Estimator.load(None, rig, report=lambda message: None).frontend.stereo == stereo
 
 
 def test_the_estimator_follows_the_head_in_frame_sequences_and_not_frame_by_frame():

@@ -39,16 +39,21 @@ from stereohead.frontend.stereo import DisparityMap
 from stereohead.rig import StereoRig
 
 __all__ = ["HeadCandidate", "DisparityHeadDetector", "DEFAULT_MAX_DEPTH_M", "NEAR_BAND_M",
-           "NEAR_CONFIDENCE_THRESHOLD"]
+           "NEAR_CONFIDENCE_THRESHOLD", "NEAR_DEPTH_M"]
 
 #: Far end of the working space without a distance band, m (at 5 m a 9 cm baseline gives about 5 px).
 DEFAULT_MAX_DEPTH_M = 5.0
 #: A band whose nearest head is nearer than this (m) is close range: a head there spans several
 #: times the pixels it spans at 2 m, so its skin and hair vary less within one matching block and
 #: fewer of its pixels pass the texture confidence; the front end then takes this threshold
-#: (chosen on desk renders of training people, see docs/benchmarks.md).
+#: (chosen on desk renders of training people, see docs/benchmarks.md) for what is nearer than
+#: :data:`NEAR_DEPTH_M`.
 NEAR_BAND_M = 1.0
 NEAR_CONFIDENCE_THRESHOLD = 0.4
+#: The near threshold holds for pixels nearer than this (m), the near end of the far scenarios'
+#: heads: a far head's mass with it takes in more matching noise and fails its tests, so a band
+#: that spans near and far heads keeps the plain threshold beyond.
+NEAR_DEPTH_M = 1.5
 
 
 class DisparityHeadDetector:
@@ -72,6 +77,9 @@ class DisparityHeadDetector:
         Calibration of the pair the disparity maps come from.
     confidence_threshold : float
         Matching confidence a disparity must exceed to be a feature pixel (eq. 1).
+    near_confidence_threshold : float, optional
+        The confidence that suffices nearer than :data:`NEAR_DEPTH_M` (None: the same as
+        ``confidence_threshold``); a near band's :meth:`band_options` set it.
     size_model : HeadSizeModel
         Real-world head box size.
     max_size_sigma : float
@@ -160,6 +168,7 @@ class DisparityHeadDetector:
     searches_windows = True
 
     def __init__(self, rig: StereoRig, *, confidence_threshold: float = 0.5,
+                 near_confidence_threshold: float | None = None,
                  size_model: HeadSizeModel = HeadSizeModel(), max_size_sigma: float = 3.0,
                  pixel_error: float = 2.0, neighbour_window: int = 5, min_neighbours: float = 0.4,
                  jump: float = 0.08, min_fill: float = 0.35, margin: float = 0.08, min_farther: float = 0.5,
@@ -198,6 +207,11 @@ class DisparityHeadDetector:
                 raise ValueError(f"{name} must be an odd number of pixels >= {smallest}, not {value!r}")
         self.rig = rig
         self.confidence_threshold = float(confidence_threshold)
+        self.near_confidence_threshold = None
+        if near_confidence_threshold is not None:
+            if not (0.0 <= near_confidence_threshold <= 1.0):
+                raise ValueError(f"near_confidence_threshold must lie in [0, 1], not {near_confidence_threshold!r}")
+            self.near_confidence_threshold = float(near_confidence_threshold)
         self.size_model = size_model
         self.max_size_sigma = float(max_size_sigma)
         self.pixel_error = float(pixel_error)
@@ -231,12 +245,13 @@ class DisparityHeadDetector:
 
         The working space reaches 1 m beyond ``hi`` (at least :data:`DEFAULT_MAX_DEPTH_M`), so that
         what stands behind a head is seen as farther; heads are returned only inside the band; a band
-        whose near end is under :data:`NEAR_BAND_M` takes :data:`NEAR_CONFIDENCE_THRESHOLD`.
+        whose near end is under :data:`NEAR_BAND_M` takes :data:`NEAR_CONFIDENCE_THRESHOLD` nearer
+        than :data:`NEAR_DEPTH_M`.
         """
         lo, hi = (float(d) for d in distance)
         options = {"max_depth": max(DEFAULT_MAX_DEPTH_M, hi + 1.0), "band": (lo, hi)}
         if lo < NEAR_BAND_M:
-            options["confidence_threshold"] = NEAR_CONFIDENCE_THRESHOLD
+            options["near_confidence_threshold"] = NEAR_CONFIDENCE_THRESHOLD
         return options
 
     def reset(self) -> None:
@@ -253,7 +268,11 @@ class DisparityHeadDetector:
 
     def _feature_disparity16(self, dmap: DisparityMap, valid: np.ndarray | None = None) -> np.ndarray:
         """:meth:`feature_disparity` in uint16 units of 1/16 px (:func:`.masses.feature_disparity16`)."""
-        return feature_disparity16(dmap, self.confidence_threshold, self.neighbour_window, self.min_neighbours, valid)
+        near = None
+        if self.near_confidence_threshold is not None:
+            near = (self.near_confidence_threshold, self.rig.disparity_focal * self.rig.baseline / NEAR_DEPTH_M)
+        return feature_disparity16(dmap, self.confidence_threshold, self.neighbour_window, self.min_neighbours, valid,
+                                   near)
 
     def masses(self, disparity: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
         """Connected feature masses, split where the disparity jumps: ``(count, labels, stats)``.

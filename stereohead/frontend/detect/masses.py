@@ -29,19 +29,25 @@ def valid_mask(dmap: DisparityMap) -> np.ndarray:
 
 
 def feature_disparity16(dmap: DisparityMap, confidence_threshold: float, neighbour_window: int,
-                        min_neighbours: float, valid: np.ndarray | None = None) -> np.ndarray:
+                        min_neighbours: float, valid: np.ndarray | None = None,
+                        near: tuple[float, float] | None = None) -> np.ndarray:
     """The paper's filtered feature map: the median-filtered disparity of the kept feature pixels.
 
     Feature pixels (eq. 1: a disparity with matching confidence above ``confidence_threshold``)
     of which fewer than ``min_neighbours`` of the ``neighbour_window`` neighbourhood are features
-    are noise and dropped. In uint16 units of 1/16 px (the matcher's step), in which OpenCV
-    filters fastest; 0: no feature. ``valid`` is :func:`valid_mask` of ``dmap`` where the caller
-    has it already.
+    are noise and dropped. ``near = (threshold, disparity)``: pixels of at least that disparity
+    (nearer than a depth) need only that confidence. In uint16 units of 1/16 px (the matcher's
+    step), in which OpenCV filters fastest; 0: no feature. ``valid`` is :func:`valid_mask` of
+    ``dmap`` where the caller has it already.
     """
     k = neighbour_window
     needed = math.ceil(min_neighbours * k * k - 1e-9)
     if 255 * k * k > np.iinfo(np.uint16).max:  # a 0/255 count would overflow: count 0/1 pixels
-        feature = morphological_feature(dmap, confidence_threshold).view(np.uint8)
+        feature = morphological_feature(dmap, confidence_threshold)
+        if near is not None:
+            with np.errstate(invalid="ignore"):  # NaN, no disparity, is never near
+                feature |= morphological_feature(dmap, near[0]) & (dmap.disparity >= near[1])
+        feature = feature.view(np.uint8)
         count = cv2.boxFilter(feature, cv2.CV_16U, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
         keep = cv2.bitwise_and(cv2.compare(count, needed, cv2.CMP_GE), feature)  # 0/1
     else:
@@ -49,6 +55,10 @@ def feature_disparity16(dmap: DisparityMap, confidence_threshold: float, neighbo
         if valid is None:
             valid = valid_mask(dmap)
         feature = cv2.bitwise_and(cv2.compare(dmap.confidence, confidence_threshold, cv2.CMP_GT), valid)
+        if near is not None:  # NaN compares false: no disparity is never near
+            near_feature = cv2.bitwise_and(cv2.compare(dmap.confidence, near[0], cv2.CMP_GT),
+                                           cv2.compare(dmap.disparity, near[1], cv2.CMP_GE))
+            feature = cv2.bitwise_or(feature, near_feature)
         count = cv2.boxFilter(feature, cv2.CV_16U, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
         keep = cv2.bitwise_and(cv2.compare(count, 255 * needed, cv2.CMP_GE), feature)
     # Scaled to 1/16 px before the mask rather than after: the same values, in half the bytes.
