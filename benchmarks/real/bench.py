@@ -12,7 +12,7 @@ way: by default every recording of ``REAL`` that has boxes is scored. Each recor
 :class:`stereohead.Estimator` as a user runs it: its own disparity, detection and crops, no
 Kalman filter (the pairs are not a video), the camera-to-head band of ``recordings.toml``, else
 the boxes file's ``"distance": "LO:HI"``, else none (the estimator's default, as a user who gives
-no ``--distance`` runs it).
+no ``--distance`` runs it; ``--no-band`` runs every recording so).
 
 Scored per frame against the hand-drawn boxes (``boxes/NAME.json``, on the rectified left
 image; the subject is the nearest person):
@@ -283,6 +283,9 @@ def main(argv=None) -> int:
     p.add_argument("--boxes", type=Path, default=HERE / "boxes", help="folder of the recordings' NAME.json boxes")
     p.add_argument("--model", default=None, help="model folder (default: the recommended model)")
     p.add_argument("--detector", default="disparity", help="head detector of the estimator")
+    p.add_argument("--no-band", action="store_true",
+                   help="run every recording without its band: the estimator's default, as a user who gives "
+                        "no --distance runs it")
     p.add_argument("--json", type=Path, help="write every figure, frame by frame")
     p.add_argument("--sheets", type=Path, help="contact sheets with the recordings' images (keep outside the project)")
     p.add_argument("--depth-sheets", type=Path, help="contact sheets drawn on the depth maps (docs/)")
@@ -299,7 +302,7 @@ def main(argv=None) -> int:
     results = []
     for name in names:
         drawn = boxes_file(name, args.boxes)  # read once: the band and the frames' boxes
-        band, boxes = recording_band(name, recordings, drawn), drawn["frames"]
+        band, boxes = None if args.no_band else recording_band(name, recordings, drawn), drawn["frames"]
         depth_maps = {} if args.depth_sheets is not None else None
         result = run_recording(name, args.real / name, band, args.model, args.detector, boxes, depth_maps)
         results.append(result)

@@ -26,7 +26,7 @@ from stereohead.frontend.detect.base import (
     in_band,
 )
 from stereohead.frontend.detect.candidate import dense_extent
-from stereohead.frontend.detect.disparity import NEAR_DEPTH_M, DisparityHeadDetector
+from stereohead.frontend.detect.disparity import NEAR_DEPTH_M, NEAR_MASS_SHARE, NEARER_FACE_M, DisparityHeadDetector
 from stereohead.frontend.detect.skin import SkinColourModel, SkinHeadDetector
 from stereohead.frontend.pipeline import FrontEnd
 from stereohead.frontend.stereo import DisparityMap, StereoSettings, compute_disparity
@@ -640,3 +640,45 @@ def test_disparity_detector_falls_back_to_a_face_where_no_mass_holds_a_head(monk
     assert det.found and det.depth == pytest.approx(1.0, rel=0.02)
     x, y, w, h = face
     assert box_iou(det.box, [x, y, x + w, y + h]) > 0.3 and det.mask[int(y + h / 2), int(x + w / 2)]
+
+
+def _far_head_behind(near_share: float) -> DisparityMap:
+    """A person 2.5 m away, the head plain in the disparity, and a flat thing 0.6 m away on the left.
+
+    The flat thing (no head: a board, a shoulder) covers ``near_share`` of the frame.
+    """
+    v, u = np.mgrid[0:RIG.height, 0:RIG.width].astype(np.float32)
+    cx, cy = 0.75 * RIG.width, 60.0
+    person = _ellipse(cx, cy, 2.5) | ((np.abs(u - cx) <= 28) & (v >= cy + 17))
+    width = RIG.width // 2
+    near = (u < width) & (v >= RIG.height - near_share * RIG.height * RIG.width / width)
+    return _person_map([(person, 2.5), (near, 0.6)])
+
+
+def test_a_far_head_behind_someone_within_reach_is_the_room_unless_their_face_is_seen(monkeypatch):
+    from stereohead.frontend.detect.face import FaceHead
+
+    frame = np.zeros((RIG.height, RIG.width), np.uint8)
+    crowded, sparse = _far_head_behind(0.3), _far_head_behind(0.08)
+    assert np.mean(crowded.disparity >= RIG.disparity_focal * RIG.baseline / NEAR_DEPTH_M) >= NEAR_MASS_SHARE
+    # a band that does not reach near, or no band: the far head stands
+    assert DisparityHeadDetector(RIG, band=(1.5, 4.5), face_cue=False).detect(frame, crowded).found
+    assert DisparityHeadDetector(RIG, face_cue=False).detect(frame, crowded).found
+    # a band that reaches near: someone fills the frame in front, so the far head is what stands behind them
+    assert not DisparityHeadDetector(RIG, band=(0.4, 4.5), face_cue=False).detect(frame, crowded).found
+    # something near but small leaves the far head alone
+    assert DisparityHeadDetector(RIG, band=(0.4, 4.5), face_cue=False).detect(frame, sparse).found
+    # a face seen well in front of the far head (BlazeFace alone, nearer than the head by NEARER_FACE_M) wins
+    detector = DisparityHeadDetector(RIG, band=(0.4, 4.5), face_finder="blazeface")
+    asked = []
+    face_box, head_box = np.array([30, 150, 70, 190], np.int32), np.array([20, 120, 80, 200], np.int32)
+
+    def faces(left, dmap, band, finders=None):
+        asked.append((band, finders))
+        return [FaceHead(face_box, head_box, 0.6, 0.5)]
+
+    monkeypatch.setattr(detector.face_cue, "faces", faces)
+    det = detector.detect(frame, sparse)
+    assert det.found and list(det.box) == list(head_box) and det.depth == pytest.approx(0.6)
+    (band, finders), = asked
+    assert finders == ("blazeface",) and band[0] == 0.4 and band[1] == pytest.approx(2.5 - NEARER_FACE_M, abs=0.1)

@@ -193,14 +193,23 @@ class FaceCue:
                 FaceCue._cascades[path] = cascade
             self._cascade = FaceCue._cascades[path]
 
-    def faces(self, left: np.ndarray, dmap: DisparityMap, band: tuple[float, float] | None) -> list[FaceHead]:
+    @property
+    def finders(self) -> tuple[str, ...]:
+        """The face detectors it asks, in order (``finder`` split at "+")."""
+        return self._order
+
+    def faces(self, left: np.ndarray, dmap: DisparityMap, band: tuple[float, float] | None,
+              finders: tuple[str, ...] | None = None) -> list[FaceHead]:
         """The faces in ``left`` (uint8 gray or RGB) of a face's size at their depth, in ``band``; nearest first.
 
         A face whose box or head box touches the left, top or right edge of what the matcher
         covers may go on beyond it (cut by the border), as a mass's head may, and is left out.
+        ``finders``: only those of this cue's face detectors, in its order (default: all).
         """
         region = None  # what the matcher covers, measured once and only when a face needs it
         for name in self._order:
+            if finders is not None and name not in finders:
+                continue
             heads = [h for face, head in self._found(name, left, band)
                      if (h := self._at_depth(name, face, head, dmap, band)) is not None]
             if heads:
