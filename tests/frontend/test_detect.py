@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from stereohead.frontend.detect import DEFAULT_DETECTOR, DETECTORS, make_detector
+from stereohead.frontend.detect.band import NEAR_DEPTH_M, NEAR_MASS_SHARE, NEARER_FACE_M
 from stereohead.frontend.detect.base import (
     BAND_FAR_SLACK,
     BAND_NEAR_SLACK_M,
@@ -26,7 +27,7 @@ from stereohead.frontend.detect.base import (
     in_band,
 )
 from stereohead.frontend.detect.candidate import dense_extent
-from stereohead.frontend.detect.disparity import NEAR_DEPTH_M, NEAR_MASS_SHARE, NEARER_FACE_M, DisparityHeadDetector
+from stereohead.frontend.detect.disparity import DisparityHeadDetector
 from stereohead.frontend.detect.skin import SkinColourModel, SkinHeadDetector
 from stereohead.frontend.pipeline import FrontEnd
 from stereohead.frontend.stereo import DisparityMap, StereoSettings, compute_disparity

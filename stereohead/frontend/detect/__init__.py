@@ -17,8 +17,9 @@ What both share (:class:`~stereohead.frontend.detect.base.HeadSizeModel`,
 :func:`~stereohead.frontend.detect.base.box_iou`) is in
 :mod:`stereohead.frontend.detect.base`, the disparity detector's masses (the feature map
 split where the disparity jumps) in :mod:`~stereohead.frontend.detect.masses`, its
-measurements of a mass in :mod:`~stereohead.frontend.detect.candidate` and its face cue in
-:mod:`~stereohead.frontend.detect.face`, with MediaPipe's BlazeFace face detector in
+measurements of a mass in :mod:`~stereohead.frontend.detect.candidate`, what a distance band
+changes in it (close range, someone in front) in :mod:`~stereohead.frontend.detect.band` and its
+face cue in :mod:`~stereohead.frontend.detect.face`, with MediaPipe's BlazeFace face detector in
 :mod:`stereohead.frontend.detect.blazeface`. This package holds the registry of the
 methods (:data:`DETECTORS`, :data:`DEFAULT_DETECTOR`, :func:`make_detector`), its
 own code; the classes are imported from their modules.

@@ -16,6 +16,7 @@ import math
 import cv2
 import numpy as np
 
+from stereohead.frontend.detect.band import DEFAULT_MAX_DEPTH_M, NEAR_DEPTH_M, band_options, what_stands_in_front
 from stereohead.frontend.detect.base import (
     HeadDetection,
     HeadSizeModel,
@@ -33,34 +34,12 @@ from stereohead.frontend.detect.candidate import (
     plane_relief,
     trimmed_extent,
 )
-from stereohead.frontend.detect.face import DEFAULT_FACE_FINDER, FaceCue
+from stereohead.frontend.detect.face import DEFAULT_FACE_FINDER, FaceCue, face_detection
 from stereohead.frontend.detect.masses import feature_disparity16, near_layers, split_masses, valid_mask
 from stereohead.frontend.stereo import DisparityMap
 from stereohead.rig import StereoRig
 
-__all__ = ["HeadCandidate", "DisparityHeadDetector", "DEFAULT_MAX_DEPTH_M", "NEAR_BAND_M",
-           "NEAR_CONFIDENCE_THRESHOLD", "NEAR_DEPTH_M", "NEARER_FACE_M",
-           "NEAR_MASS_SHARE"]
-
-#: Far end of the working space without a distance band, m (at 5 m a 9 cm baseline gives about 5 px).
-DEFAULT_MAX_DEPTH_M = 5.0
-#: A band whose nearest head is nearer than this (m) is close range: a head there spans several
-#: times the pixels it spans at 2 m, so its skin and hair vary less within one matching block and
-#: fewer of its pixels pass the texture confidence; the front end then takes this threshold
-#: (chosen on desk renders of training people, see docs/benchmarks.md) for what is nearer than
-#: :data:`NEAR_DEPTH_M`.
-NEAR_BAND_M = 1.0
-NEAR_CONFIDENCE_THRESHOLD = 0.4
-#: The near threshold holds for pixels nearer than this (m), the near end of the far scenarios'
-#: heads: a far head's mass with it takes in more matching noise and fails its tests, so a band
-#: that spans near and far heads keeps the plain threshold beyond.
-NEAR_DEPTH_M = 1.5
-#: A face at least this much (m) in front of a far head chosen from the disparity is the user's
-#: (:meth:`DisparityHeadDetector._nearer_face`).
-NEARER_FACE_M = 0.5
-#: Matched pixels nearer than :data:`NEAR_DEPTH_M` covering this share of the frame are someone
-#: within arm's reach: a far head behind them is the room (:meth:`DisparityHeadDetector._nearer_face`).
-NEAR_MASS_SHARE = 0.2
+__all__ = ["HeadCandidate", "DisparityHeadDetector"]
 
 
 class DisparityHeadDetector:
@@ -248,18 +227,8 @@ class DisparityHeadDetector:
 
     @staticmethod
     def band_options(distance: tuple[float, float]) -> dict:
-        """Constructor options for heads ``distance = (lo, hi)`` m from the camera.
-
-        The working space reaches 1 m beyond ``hi`` (at least :data:`DEFAULT_MAX_DEPTH_M`), so that
-        what stands behind a head is seen as farther; heads are returned only inside the band; a band
-        whose near end is under :data:`NEAR_BAND_M` takes :data:`NEAR_CONFIDENCE_THRESHOLD` nearer
-        than :data:`NEAR_DEPTH_M`.
-        """
-        lo, hi = (float(d) for d in distance)
-        options = {"max_depth": max(DEFAULT_MAX_DEPTH_M, hi + 1.0), "band": (lo, hi)}
-        if lo < NEAR_BAND_M:
-            options["near_confidence_threshold"] = NEAR_CONFIDENCE_THRESHOLD
-        return options
+        """Constructor options for heads ``distance = (lo, hi)`` m from the camera (:func:`.band.band_options`)."""
+        return band_options(distance)
 
     def reset(self) -> None:
         """Nothing to forget: the method keeps no state between frames."""
@@ -556,48 +525,7 @@ class DisparityHeadDetector:
         faces = self.face_cue.faces(left, dmap, self.band) if self.face_cue is not None else []
         if not faces:
             return HeadDetection.none(self.name)
-        return self._face_detection(faces[0], dmap)
-
-    def _face_detection(self, face, dmap: DisparityMap) -> HeadDetection:
-        """The detection of a face cue's head: its box, the box's pixels at the face's depth."""
-        x0, y0, x1, y1 = (int(v) for v in face.box)
-        # the head's pixels: those of the box at the face's depth, give or take a jump
-        head_d = self.rig.disparity_focal * self.rig.baseline / face.depth
-        near = np.zeros(dmap.disparity.shape, bool)
-        with np.errstate(invalid="ignore"):
-            near[y0:y1, x0:x1] = np.abs(dmap.disparity[y0:y1, x0:x1] - head_d) <= 2.0 * self.jump * head_d
-        return HeadDetection(True, face.box, near, face.depth, -face.size_sigma, self.name)
-
-    def _behind_near_mass(self, dmap: DisparityMap, depth: float) -> float | None:
-        """The share of the frame matched nearer than :data:`NEAR_DEPTH_M`, where it matters; else None.
-
-        It matters where the chosen head lies beyond :data:`NEAR_DEPTH_M`, the band reaches nearer,
-        and those near pixels cover at least a head's box at 1 m: someone may stand in front.
-        """
-        if self.band is None or depth <= NEAR_DEPTH_M or self.band[0] >= NEAR_DEPTH_M:
-            return None
-        near_disparity = self.rig.disparity_focal * self.rig.baseline / NEAR_DEPTH_M
-        near = cv2.countNonZero(cv2.compare(dmap.disparity, near_disparity, cv2.CMP_GE))
-        w, h = self.size_model.expected_pixels(1.0, self.rig)
-        return near / dmap.disparity.size if near >= w * h else None
-
-    def _nearer_face(self, left: np.ndarray, dmap: DisparityMap, depth: float,
-                     near_share: float) -> HeadDetection | None:
-        """What stands in front of a far head chosen in a band that reaches near: a face, no head, or None.
-
-        The person in front hides the room, but a real face's smooth skin can give no head mass
-        while the room behind gives one. So where a near mass stands in the frame
-        (:meth:`_behind_near_mass`), BlazeFace is asked for a face at least :data:`NEARER_FACE_M`
-        in front of the head, and its head wins. Where there is none and the near mass fills at
-        least :data:`NEAR_MASS_SHARE` of the frame (someone within arm's reach), the far head is
-        the room behind them: no head. Otherwise None (the far head stands).
-        """
-        lo = self.band[0]
-        if self.face_cue is not None and "blazeface" in self.face_cue.finders and depth - NEARER_FACE_M > lo:
-            faces = self.face_cue.faces(left, dmap, (lo, depth - NEARER_FACE_M), finders=("blazeface",))
-            if faces:
-                return self._face_detection(faces[0], dmap)
-        return HeadDetection.none(self.name) if near_share >= NEAR_MASS_SHARE else None
+        return face_detection(faces[0], dmap, self.rig, self.jump, self.name)
 
     def detect(self, left_rgb: np.ndarray, dmap: DisparityMap) -> HeadDetection:
         """Find the head in one frame.
@@ -628,11 +556,10 @@ class DisparityHeadDetector:
         # the head rather than a shoulder, a hand or a knee of the same person.
         first = min(heads, key=lambda c: c.depth)
         best = min((c for c in heads if self._competes(c, first)), key=lambda c: c.box[1])
-        behind = self._behind_near_mass(dmap, float(best.depth))
-        if behind is not None:  # the person in front hides the room: their face, or no head
-            in_front = self._nearer_face(left_rgb, dmap, float(best.depth), behind)
-            if in_front is not None:
-                return in_front
+        in_front = what_stands_in_front(left_rgb, dmap, float(best.depth), self.band, self.rig, self.size_model,
+                                        self.face_cue, self.jump, self.name)
+        if in_front is not None:  # the person in front hides the room: their face, or no head
+            return in_front
         mask = np.zeros(dmap.disparity.shape, bool)
         mask[best.pixels[:, 0], best.pixels[:, 1]] = True
         return HeadDetection(True, best.box, mask, float(best.depth), float(best.log_likelihood), self.name)

@@ -33,13 +33,20 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from stereohead.frontend.detect.base import HeadSizeModel, central_disparity, clip_box, head_distance, in_band
+from stereohead.frontend.detect.base import (
+    HeadDetection,
+    HeadSizeModel,
+    central_disparity,
+    clip_box,
+    head_distance,
+    in_band,
+)
 from stereohead.frontend.detect.candidate import matched_region
 from stereohead.frontend.stereo import DisparityMap
 from stereohead.rig import StereoRig
 
-__all__ = ["FaceCue", "FaceHead", "FACE_FINDERS", "DEFAULT_FACE_FINDER", "HAAR_FACE_MODEL", "HEAD_FROM_FACE",
-           "BLAZEFACE_FACE_MODEL", "HEAD_FROM_BLAZEFACE", "BOX_BELOW_FACE", "head_extent"]
+__all__ = ["FaceCue", "FaceHead", "face_detection", "FACE_FINDERS", "DEFAULT_FACE_FINDER", "HAAR_FACE_MODEL",
+           "HEAD_FROM_FACE", "BLAZEFACE_FACE_MODEL", "HEAD_FROM_BLAZEFACE", "BOX_BELOW_FACE", "head_extent"]
 
 #: The face detectors a :class:`FaceCue` can use; "a+b" asks b where a gives no head.
 FACE_FINDERS = ("blazeface", "haar", "blazeface+haar")
@@ -146,6 +153,20 @@ class FaceHead:
     box: np.ndarray
     depth: float
     size_sigma: float
+
+
+def face_detection(face: FaceHead, dmap: DisparityMap, rig: StereoRig, jump: float, method: str) -> HeadDetection:
+    """A face cue's head as a detection of ``method``: its box, and its mask.
+
+    The mask is the box's pixels at the face's depth, give or take ``2 * jump`` (relative), as a
+    disparity mass's pixels are.
+    """
+    x0, y0, x1, y1 = (int(v) for v in face.box)
+    head_d = rig.disparity_focal * rig.baseline / face.depth
+    mask = np.zeros(dmap.disparity.shape, bool)
+    with np.errstate(invalid="ignore"):
+        mask[y0:y1, x0:x1] = np.abs(dmap.disparity[y0:y1, x0:x1] - head_d) <= 2.0 * jump * head_d
+    return HeadDetection(True, face.box, mask, face.depth, -face.size_sigma, method)
 
 
 class FaceCue:

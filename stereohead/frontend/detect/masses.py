@@ -17,7 +17,7 @@ import numpy as np
 
 from stereohead.frontend.stereo import DisparityMap, morphological_feature
 
-__all__ = ["valid_mask", "feature_disparity16", "split_masses", "near_layers"]
+__all__ = ["valid_mask", "feature_disparity16", "split_masses", "near_layers", "near_share"]
 
 
 def valid_mask(dmap: DisparityMap) -> np.ndarray:
@@ -26,6 +26,11 @@ def valid_mask(dmap: DisparityMap) -> np.ndarray:
     NaN, the matcher's "none", is the one value not equal to itself; one OpenCV pass, of a byte a pixel.
     """
     return cv2.compare(dmap.disparity, dmap.disparity, cv2.CMP_EQ)
+
+
+def near_share(dmap: DisparityMap, disparity: float) -> float:
+    """The share of the frame matched at ``disparity`` or more (nearer than its depth); NaN is never near."""
+    return cv2.countNonZero(cv2.compare(dmap.disparity, disparity, cv2.CMP_GE)) / dmap.disparity.size
 
 
 def feature_disparity16(dmap: DisparityMap, confidence_threshold: float, neighbour_window: int,
