@@ -40,7 +40,7 @@ def _add_estimate(sub) -> None:
     p.add_argument("--model", default=None, help="model folder (default: the recommended model that ships)")
     p.add_argument("--distance", default=None, metavar="LO:HI",
                    help="camera-to-head band in metres to search, e.g. 0.4:0.9 (default: the band the model "
-                        "was trained for)")
+                        "was validated for, else the one it was trained for)")
     p.add_argument("--unvalidated", action="store_true",
                    help="run a camera/video source with a model that has no passing validation record")
     p.add_argument("--method", choices=METHODS, default="network",
