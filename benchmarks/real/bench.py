@@ -302,7 +302,8 @@ def main(argv=None) -> int:
     results = []
     for name in names:
         drawn = boxes_file(name, args.boxes)  # read once: the band and the frames' boxes
-        band, boxes = None if args.no_band else recording_band(name, recordings, drawn), drawn["frames"]
+        band = None if args.no_band else recording_band(name, recordings, drawn)
+        boxes = drawn["frames"]
         depth_maps = {} if args.depth_sheets is not None else None
         result = run_recording(name, args.real / name, band, args.model, args.detector, boxes, depth_maps)
         results.append(result)

@@ -17,7 +17,7 @@ from stereohead.frontend.detect.masses import near_share
 from stereohead.frontend.stereo import DisparityMap
 from stereohead.rig import StereoRig
 
-__all__ = ["band_options", "what_stands_in_front", "DEFAULT_MAX_DEPTH_M", "NEAR_BAND_M",
+__all__ = ["band_options", "near_disparity", "what_stands_in_front", "DEFAULT_MAX_DEPTH_M", "NEAR_BAND_M",
            "NEAR_CONFIDENCE_THRESHOLD", "NEAR_DEPTH_M", "NEARER_FACE_M", "NEAR_MASS_SHARE"]
 
 #: Far end of the working space without a distance band, m (at 5 m a 9 cm baseline gives about 5 px).
@@ -56,6 +56,11 @@ def band_options(distance: tuple[float, float]) -> dict:
     return options
 
 
+def near_disparity(rig: StereoRig) -> float:
+    """The disparity (px) of :data:`NEAR_DEPTH_M` on ``rig``: pixels at or above it are near."""
+    return rig.disparity_focal * rig.baseline / NEAR_DEPTH_M
+
+
 def what_stands_in_front(left: np.ndarray, dmap: DisparityMap, depth: float, band: tuple[float, float] | None,
                          rig: StereoRig, size_model: HeadSizeModel, face_cue: FaceCue | None, jump: float,
                          method: str) -> HeadDetection | None:
@@ -73,7 +78,7 @@ def what_stands_in_front(left: np.ndarray, dmap: DisparityMap, depth: float, ban
     """
     if band is None or depth <= NEAR_DEPTH_M or band[0] >= NEAR_DEPTH_M:
         return None
-    share = near_share(dmap, rig.disparity_focal * rig.baseline / NEAR_DEPTH_M)
+    share = near_share(dmap, near_disparity(rig))
     w, h = size_model.expected_pixels(1.0, rig)
     if share * dmap.disparity.size < w * h:
         return None

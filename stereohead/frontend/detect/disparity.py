@@ -16,7 +16,7 @@ import math
 import cv2
 import numpy as np
 
-from stereohead.frontend.detect.band import DEFAULT_MAX_DEPTH_M, NEAR_DEPTH_M, band_options, what_stands_in_front
+from stereohead.frontend.detect.band import DEFAULT_MAX_DEPTH_M, band_options, near_disparity, what_stands_in_front
 from stereohead.frontend.detect.base import (
     HeadDetection,
     HeadSizeModel,
@@ -64,7 +64,8 @@ class DisparityHeadDetector:
     confidence_threshold : float
         Matching confidence a disparity must exceed to be a feature pixel (eq. 1).
     near_confidence_threshold : float, optional
-        The confidence that suffices nearer than :data:`NEAR_DEPTH_M` (None: the same as
+        The confidence that suffices nearer than
+        :data:`~stereohead.frontend.detect.band.NEAR_DEPTH_M` (None: the same as
         ``confidence_threshold``); a near band's :meth:`band_options` set it.
     size_model : HeadSizeModel
         Real-world head box size.
@@ -225,10 +226,8 @@ class DisparityHeadDetector:
         w_far, h_far = size_model.expected_pixels(max_depth, rig)
         self.min_mass = max(8, int(w_far * h_far * min_fill / 3))
 
-    @staticmethod
-    def band_options(distance: tuple[float, float]) -> dict:
-        """Constructor options for heads ``distance = (lo, hi)`` m from the camera (:func:`.band.band_options`)."""
-        return band_options(distance)
+    #: Constructor options for heads ``distance = (lo, hi)`` m from the camera (:func:`.band.band_options`).
+    band_options = staticmethod(band_options)
 
     def reset(self) -> None:
         """Nothing to forget: the method keeps no state between frames."""
@@ -246,7 +245,7 @@ class DisparityHeadDetector:
         """:meth:`feature_disparity` in uint16 units of 1/16 px (:func:`.masses.feature_disparity16`)."""
         near = None
         if self.near_confidence_threshold is not None:
-            near = (self.near_confidence_threshold, self.rig.disparity_focal * self.rig.baseline / NEAR_DEPTH_M)
+            near = (self.near_confidence_threshold, near_disparity(self.rig))
         return feature_disparity16(dmap, self.confidence_threshold, self.neighbour_window, self.min_neighbours, valid,
                                    near)
 
