@@ -5,7 +5,8 @@
 :mod:`~stereohead.data.shards` (the bytes of one shard file),
 :mod:`~stereohead.data.files` (atomic writes, checksums, the folder lock),
 :mod:`~stereohead.data.errors`, and the two formats stored that way:
-:mod:`~stereohead.data.renders` (:func:`~stereohead.data.renders.open_dataset`) and
+:mod:`~stereohead.data.renders` (:func:`~stereohead.data.renders.open_dataset`; a sample's fields and
+their checks: :mod:`~stereohead.data.render_fields`) and
 :mod:`~stereohead.data.patterns` (:func:`~stereohead.data.patterns.open_patterns`). Reading needs no
 Mitsuba, OpenCV or torch.
 """
