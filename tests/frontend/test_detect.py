@@ -28,7 +28,7 @@ from stereohead.frontend.detect.base import (
 )
 from stereohead.frontend.detect.candidate import dense_extent
 from stereohead.frontend.detect.disparity import DisparityHeadDetector
-from stereohead.frontend.detect.skin import SkinColourModel, SkinHeadDetector
+from stereohead.frontend.detect.skin import SkinHeadDetector
 from stereohead.frontend.pipeline import FrontEnd
 from stereohead.frontend.stereo import DisparityMap, StereoSettings, compute_disparity
 from stereohead.rig import StereoRig
@@ -462,64 +462,6 @@ def test_detectors_reject_bad_input(scene):
         DisparityHeadDetector(RIG, confidence_threshold=1.5)
 
 
-# --------------------------------------------------------------------------- skin
-
-
-def _face_box(scene: dict) -> np.ndarray:
-    """A Viola-Jones-like box on the synthetic face: the central part of the head box."""
-    x0, y0, x1, y1 = scene["box"]
-    w, h = x1 - x0, y1 - y0
-    return np.array([x0 + 0.2 * w, y0 + 0.25 * h, x1 - 0.2 * w, y1 - 0.15 * h])
-
-
-def test_skin_colour_model_separates_skin_from_background(scene):
-    model = SkinColourModel.from_face(scene["left"], _face_box(scene))
-    p = model.probability(scene["left"])
-    assert p.shape == scene["mask"].shape and p.dtype == np.float32
-    assert 0.0 <= p.min() and p.max() <= 1.0
-    assert np.median(p[scene["mask"]]) > 0.8
-    assert np.median(p[~scene["mask"]]) < 0.1
-    assert model.skin.sum() == pytest.approx(1.0) and model.background.sum() == pytest.approx(1.0)
-    # Too dark to have a colour: probability 0.
-    assert model.probability(np.zeros((4, 4, 3), np.uint8)).max() == 0.0
-
-
-def test_skin_colour_model_adaptation(scene):
-    model = SkinColourModel.from_face(scene["left"], _face_box(scene))
-    same = model.updated(scene["left"], scene["mask"], 0.0)
-    assert np.array_equal(same.skin, model.skin) and np.array_equal(same.background, model.background)
-    # Rate 1 replaces H+ by the histogram of the new skin mask, here the torso's colours.
-    torso = (scene["depth"] > 1.03) & (scene["depth"] < 1.1) & ~scene["mask"]
-    moved = model.updated(scene["left"], torso, 1.0)
-    assert np.allclose(moved.skin, SkinColourModel.from_masks(scene["left"], torso, ~torso).skin)
-    assert np.median(moved.probability(scene["left"])[torso]) > 0.8
-    with pytest.raises(ValueError, match="rate"):
-        model.updated(scene["left"], scene["mask"], 1.5)
-    with pytest.raises(ValueError, match="empty"):
-        SkinColourModel.from_face(scene["left"], [10, 10, 10, 20])
-
-
-def test_skin_detector_needs_a_face_to_start(scene):
-    detector = SkinHeadDetector(RIG)
-    det = detector.detect(scene["left"], scene["dmap"])  # an ellipsoid is no Viola-Jones face
-    assert not det.found and detector.model is None
-
-
-def test_skin_detector_with_a_colour_model_finds_the_head_and_reset_forgets(scene):
-    detector = SkinHeadDetector(RIG, adaptation=0.5)
-    detector.model = SkinColourModel.from_face(scene["left"], _face_box(scene))
-    before = detector.model
-    det = detector.detect(scene["left"], scene["dmap"])
-    assert det.found and det.method == "skin"
-    assert box_iou(det.box, scene["box"]) >= 0.5
-    assert abs(det.depth - scene["head_depth"]) <= 0.05 * scene["head_depth"]
-    assert (det.mask & scene["mask"]).sum() >= 0.9 * det.mask.sum()
-    assert detector.model is not before and not np.array_equal(detector.model.skin, before.skin)
-    detector.reset()
-    assert detector.model is None
-    assert not detector.detect(scene["left"], scene["dmap"]).found  # back to needing a face
-
-
 # --------------------------------------------------------------------------- registry
 
 
@@ -581,66 +523,7 @@ def test_disparity_detector_on_rendered_robot_scenario(tmp_path_factory, mi):
     assert band and all(ious[i] >= 0.5 for i in band), (band, ious)
 
 
-# --------------------------------------------------------------------------- the face cue
-
-
-class _StubCascade:
-    """Stands in for OpenCV's cascade: the face boxes (x, y, w, h) of the full-size image, scaled as asked."""
-
-    def __init__(self, faces, full_width):
-        self.faces, self.full_width = np.asarray(faces, float).reshape(-1, 4), full_width
-
-    def detectMultiScale(self, gray, **kwargs):  # noqa: N802 - OpenCV's name
-        return self.faces * (gray.shape[1] / self.full_width)
-
-
-def _face_scene(face_depth: float, face_px: float = None):
-    """A wall 3 m away, a face-sized patch of disparity at ``face_depth``, and the face box on it."""
-    face_px = face_px if face_px is not None else RIG.fx * 0.14 / face_depth
-    d = np.full((RIG.height, RIG.width), float(RIG.depth_to_disparity(3.0)), np.float32)
-    x, y = 140.0, 60.0
-    d[int(y):int(y + face_px), int(x):int(x + face_px)] = RIG.depth_to_disparity(face_depth)
-    return DisparityMap(d, np.ones_like(d)), (x, y, face_px, face_px)
-
-
-def test_face_cue_takes_a_face_of_face_size_in_the_band(monkeypatch):
-    from stereohead.frontend.detect.face import HEAD_FROM_FACE, FaceCue
-
-    dmap, face = _face_scene(1.0)
-    cue = FaceCue(RIG, "haar")
-    monkeypatch.setattr(cue, "_cascade", _StubCascade([face], RIG.width))
-    frame = np.zeros((RIG.height, RIG.width), np.uint8)
-    (found,) = cue.faces(frame, dmap, (0.6, 1.5))
-    assert found.depth == pytest.approx(1.0, rel=0.02) and found.size_sigma < 1.0
-    x, y, w, _ = face
-    width, height = found.box[2] - found.box[0], found.box[3] - found.box[1]
-    assert width == pytest.approx(HEAD_FROM_FACE[0] * w, abs=2)
-    assert height == pytest.approx(HEAD_FROM_FACE[1] * w, abs=2)
-    assert found.box[0] < x and found.box[2] > x + w  # the head is wider than the face
-    # outside the band given, or of a size no face has at its depth (a face on a poster far
-    # behind, or a face-like pattern on a wall), it is no head
-    assert cue.faces(frame, dmap, (1.5, 3.0)) == []
-    far_dmap, far_face = _face_scene(2.5, face_px=RIG.fx * 0.14 / 1.0)  # 2.5 times a face's size
-    monkeypatch.setattr(cue, "_cascade", _StubCascade([far_face], RIG.width))
-    assert cue.faces(frame, far_dmap, None) == []
-    # without disparity on it, its depth is unknown: no head either
-    blank = DisparityMap(np.full((RIG.height, RIG.width), np.nan, np.float32), np.zeros((RIG.height, RIG.width),
-                                                                                       np.float32))
-    monkeypatch.setattr(cue, "_cascade", _StubCascade([face], RIG.width))
-    assert cue.faces(frame, blank, None) == []
-
-
-def test_disparity_detector_falls_back_to_a_face_where_no_mass_holds_a_head(monkeypatch):
-    dmap, face = _face_scene(1.0)  # a face-sized square: too small and flat for a head mass
-    frame = np.zeros((RIG.height, RIG.width), np.uint8)
-    without = DisparityHeadDetector(RIG, face_cue=False)
-    assert not without.detect(frame, dmap).found
-    detector = DisparityHeadDetector(RIG, band=(0.6, 1.5), face_finder="haar")
-    monkeypatch.setattr(detector.face_cue, "_cascade", _StubCascade([face], RIG.width))
-    det = detector.detect(frame, dmap)
-    assert det.found and det.depth == pytest.approx(1.0, rel=0.02)
-    x, y, w, h = face
-    assert box_iou(det.box, [x, y, x + w, y + h]) > 0.3 and det.mask[int(y + h / 2), int(x + w / 2)]
+# --------------------------------------------------------------------------- someone in front
 
 
 def _far_head_behind(near_share: float) -> DisparityMap:

@@ -1,0 +1,72 @@
+"""The face cue (stereohead.frontend.detect.face): faces at their stereo depth, and the detector's fallback to them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stereohead.frontend.detect.base import box_iou
+from stereohead.frontend.detect.disparity import DisparityHeadDetector
+from stereohead.frontend.stereo import DisparityMap
+from stereohead.rig import StereoRig
+
+RIG = StereoRig.from_lens()
+
+
+class _StubCascade:
+    """Stands in for OpenCV's cascade: the face boxes (x, y, w, h) of the full-size image, scaled as asked."""
+
+    def __init__(self, faces, full_width):
+        self.faces, self.full_width = np.asarray(faces, float).reshape(-1, 4), full_width
+
+    def detectMultiScale(self, gray, **kwargs):  # noqa: N802 - OpenCV's name
+        return self.faces * (gray.shape[1] / self.full_width)
+
+
+def _face_scene(face_depth: float, face_px: float = None):
+    """A wall 3 m away, a face-sized patch of disparity at ``face_depth``, and the face box on it."""
+    face_px = face_px if face_px is not None else RIG.fx * 0.14 / face_depth
+    d = np.full((RIG.height, RIG.width), float(RIG.depth_to_disparity(3.0)), np.float32)
+    x, y = 140.0, 60.0
+    d[int(y):int(y + face_px), int(x):int(x + face_px)] = RIG.depth_to_disparity(face_depth)
+    return DisparityMap(d, np.ones_like(d)), (x, y, face_px, face_px)
+
+
+def test_face_cue_takes_a_face_of_face_size_in_the_band(monkeypatch):
+    from stereohead.frontend.detect.face import HEAD_FROM_FACE, FaceCue
+
+    dmap, face = _face_scene(1.0)
+    cue = FaceCue(RIG, "haar")
+    monkeypatch.setattr(cue, "_cascade", _StubCascade([face], RIG.width))
+    frame = np.zeros((RIG.height, RIG.width), np.uint8)
+    (found,) = cue.faces(frame, dmap, (0.6, 1.5))
+    assert found.depth == pytest.approx(1.0, rel=0.02) and found.size_sigma < 1.0
+    x, y, w, _ = face
+    width, height = found.box[2] - found.box[0], found.box[3] - found.box[1]
+    assert width == pytest.approx(HEAD_FROM_FACE[0] * w, abs=2)
+    assert height == pytest.approx(HEAD_FROM_FACE[1] * w, abs=2)
+    assert found.box[0] < x and found.box[2] > x + w  # the head is wider than the face
+    # outside the band given, or of a size no face has at its depth (a face on a poster far
+    # behind, or a face-like pattern on a wall), it is no head
+    assert cue.faces(frame, dmap, (1.5, 3.0)) == []
+    far_dmap, far_face = _face_scene(2.5, face_px=RIG.fx * 0.14 / 1.0)  # 2.5 times a face's size
+    monkeypatch.setattr(cue, "_cascade", _StubCascade([far_face], RIG.width))
+    assert cue.faces(frame, far_dmap, None) == []
+    # without disparity on it, its depth is unknown: no head either
+    blank = DisparityMap(np.full((RIG.height, RIG.width), np.nan, np.float32), np.zeros((RIG.height, RIG.width),
+                                                                                       np.float32))
+    monkeypatch.setattr(cue, "_cascade", _StubCascade([face], RIG.width))
+    assert cue.faces(frame, blank, None) == []
+
+
+def test_disparity_detector_falls_back_to_a_face_where_no_mass_holds_a_head(monkeypatch):
+    dmap, face = _face_scene(1.0)  # a face-sized square: too small and flat for a head mass
+    frame = np.zeros((RIG.height, RIG.width), np.uint8)
+    without = DisparityHeadDetector(RIG, face_cue=False)
+    assert not without.detect(frame, dmap).found
+    detector = DisparityHeadDetector(RIG, band=(0.6, 1.5), face_finder="haar")
+    monkeypatch.setattr(detector.face_cue, "_cascade", _StubCascade([face], RIG.width))
+    det = detector.detect(frame, dmap)
+    assert det.found and det.depth == pytest.approx(1.0, rel=0.02)
+    x, y, w, h = face
+    assert box_iou(det.box, [x, y, x + w, y + h]) > 0.3 and det.mask[int(y + h / 2), int(x + w / 2)]
