@@ -338,7 +338,7 @@ def moved(patterns, dy, dx):
     return out
 
 
-def test_mirror_average_gives_exactly_symmetric_predictions(tmp_path):
+def test_mirror_average_gives_symmetric_predictions(tmp_path):
     from stereohead.model.loading import PoseModel
     from stereohead.pose import MIRROR_SIGNS
 
@@ -347,7 +347,9 @@ def test_mirror_average_gives_exactly_symmetric_predictions(tmp_path):
     m = train_pose_model(d["patterns"], d["pose"], d["identity"], config)
     assert m.mirror_average and "averaged over mirror" in repr(m)
     x, mirror_images = d["patterns"][:50], np.ascontiguousarray(d["patterns"][:50, ..., ::-1])
-    np.testing.assert_array_equal(m.predict(mirror_images), m.predict(x) * MIRROR_SIGNS)
+    # Symmetric to rounding: the mirror image's variants reach the mean in another order, and float sums
+    # depend on their order in the last bit (seen on an AVX-512 machine).
+    np.testing.assert_allclose(m.predict(mirror_images), m.predict(x) * MIRROR_SIGNS, rtol=0, atol=1e-9)
     # It is the mean of the plain net's angles for the pattern and for its mirror image.
     plain = PoseModel(m.net, {**m.metadata, "inference": {"mirror_average": False}})
     assert not np.allclose(plain.predict(mirror_images), plain.predict(x) * MIRROR_SIGNS, atol=1e-3)
