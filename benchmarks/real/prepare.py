@@ -3,6 +3,7 @@ r"""Bring the public stereo recordings of people into a folder the real-data ben
 Usage::
 
     python benchmarks/real/prepare.py --sources SNAPSHOTS --out REAL [--only NAME,...] [--recalibrate]
+        [--recordings FILE --rigs DIR]
 
 ``SNAPSHOTS`` holds each repository of ``recordings.toml`` as a git directory or a checkout,
 named ``owner+name`` (a snapshot fetched by the search tool: ``owner+name/repo``) or
@@ -16,7 +17,9 @@ The rig file is ``benchmarks/real/rigs/NAME.json``, committed: made once by cali
 recording's own board views (``stereohead calibrate``'s function, with the board and square
 of ``recordings.toml``, ``--alpha 1``) and kept, so that the hand-drawn boxes stay on the same rectified
 pixels; ``--recalibrate`` makes it anew (its report goes to ``REAL/NAME/calibration``).
-The images never enter the project: they carry no licence.
+The images never enter the project: they carry no licence. Recordings of one's own are
+prepared the same way from a table of the same keys (``--recordings``), their rig files kept in
+``--rigs``.
 """
 
 from __future__ import annotations
@@ -92,9 +95,9 @@ def _copy(kind: str, where: Path, paths: list[str], out: Path) -> list[Path]:
     return written
 
 
-def prepare(name: str, spec: dict, sources: Path, out: Path, recalibrate: bool) -> dict:
+def prepare(name: str, spec: dict, sources: Path, out: Path, recalibrate: bool, rigs: Path = RIGS) -> dict:
     """Copy, calibrate (when its rig file is missing or ``recalibrate``) and rectify one recording."""
-    from stereohead.camera.calibrate import Board, calibrate_stereo, write_report
+    from stereohead.camera.calibrate import DISTORTION_MODELS, Board, calibrate_stereo, write_report
     from stereohead.camera.rectify import rectify_folder
     from stereohead.camera.rigfile import save_rig
 
@@ -110,7 +113,7 @@ def prepare(name: str, spec: dict, sources: Path, out: Path, recalibrate: bool) 
         raise SystemExit(f"prepare: {name}: {len(pairs['left'])} left and {len(pairs['right'])} right images "
                          f"match {spec['left']!r} / {spec['right']!r}")
     raw = {side: _copy(kind, where, pairs[side], folder / "raw" / side) for side in pairs}
-    rig_path = RIGS / f"{name}.json"
+    rig_path = rigs / f"{name}.json"
     if recalibrate or not rig_path.is_file():
         if "calibration_left" in spec:
             views = {side: _copy(kind, where, _files(kind, where, spec[f"calibration_{side}"]),
@@ -118,10 +121,14 @@ def prepare(name: str, spec: dict, sources: Path, out: Path, recalibrate: bool) 
         else:
             views = raw
         cols, rows = (int(v) for v in spec["board"].split("x"))
+        distortion = spec.get("distortion", "plumb_bob")
+        if distortion not in DISTORTION_MODELS:
+            raise SystemExit(f"prepare: {name}: distortion must be one of {', '.join(DISTORTION_MODELS)}, "
+                             f"not {distortion!r}")
         result = calibrate_stereo([str(p) for p in views["left"]], [str(p) for p in views["right"]],
                                   Board(cols, rows, float(spec["square"])), min_views=int(spec.get("min_views", 5)),
-                                  alpha=RECTIFY_ALPHA)
-        RIGS.mkdir(exist_ok=True)
+                                  alpha=RECTIFY_ALPHA, mono_flags=DISTORTION_MODELS[distortion])
+        rigs.mkdir(parents=True, exist_ok=True)
         save_rig(rig_path, result.calibration.rectified_rig(), result.calibration)
         write_report(result, folder / "calibration")
         rep = result.report
@@ -140,8 +147,13 @@ def main(argv=None) -> int:
     p.add_argument("--out", required=True, type=Path, help="folder for the recordings (outside the project)")
     p.add_argument("--only", help="comma-separated recording names (default: all)")
     p.add_argument("--recalibrate", action="store_true", help="make the committed rig files anew")
+    p.add_argument("--recordings", type=Path, default=RECORDINGS,
+                   help="table of the recordings (recordings.toml's keys)")
+    p.add_argument("--rigs", type=Path, default=RIGS, help="folder of the recordings' rig files")
     args = p.parse_args(argv)
-    recordings = load_recordings()
+    if not args.recordings.is_file():
+        raise SystemExit(f"prepare: no recordings table at {args.recordings}")
+    recordings = load_recordings(args.recordings)
     names = args.only.split(",") if args.only else list(recordings)
     unknown = [n for n in names if n not in recordings]
     if unknown:
@@ -151,7 +163,7 @@ def main(argv=None) -> int:
         raise SystemExit(f"prepare: {args.out} lies inside the project; the recordings carry no licence and "
                          "stay outside it")
     for name in names:
-        prepare(name, recordings[name], args.sources, args.out, args.recalibrate)
+        prepare(name, recordings[name], args.sources, args.out, args.recalibrate, args.rigs)
     return 0
 
 

@@ -70,3 +70,27 @@ def test_disparity_detector_falls_back_to_a_face_where_no_mass_holds_a_head(monk
     assert det.found and det.depth == pytest.approx(1.0, rel=0.02)
     x, y, w, h = face
     assert box_iou(det.box, [x, y, x + w, y + h]) > 0.3 and det.mask[int(y + h / 2), int(x + w / 2)]
+
+
+def test_face_first_takes_a_face_in_view_over_a_head_mass(monkeypatch):
+    from tests.frontend.test_detect import _near_map
+
+    dmap, truth = _near_map("head")  # a head mass 0.6 m away
+    face_px = RIG.fx * 0.14 / 0.6
+    x, y = 230.0, 40.0  # a face of a face's size at the head's depth, apart from it (flat: no head mass)
+    d = dmap.disparity.copy()
+    d[int(y):int(y + face_px), int(x):int(x + face_px)] = RIG.depth_to_disparity(0.6)
+    dmap = DisparityMap(d, dmap.confidence)
+    frame = np.zeros((RIG.height, RIG.width), np.uint8)
+    detectors = {first: DisparityHeadDetector(RIG, band=(0.4, 1.5), face_finder="haar", face_first=first)
+                 for first in (False, True)}
+    for detector in detectors.values():
+        monkeypatch.setattr(detector.face_cue, "_cascade", _StubCascade([(x, y, face_px, face_px)], RIG.width))
+    masses = detectors[False].detect(frame, dmap)
+    assert masses.found and box_iou(masses.box, truth) >= 0.6  # by default the mass, the face unasked
+    face = detectors[True].detect(frame, dmap)
+    assert face.found and box_iou(face.box, [x, y, x + face_px, y + face_px]) > 0.3
+    assert box_iou(face.box, truth) == 0.0 and face.depth == pytest.approx(0.6, rel=0.02)
+    with pytest.raises(ValueError, match="face_first needs the face cue"):
+        DisparityHeadDetector(RIG, face_cue=False, face_first=True)
+    assert DisparityHeadDetector(RIG, face_finder="haar", face_unmeasured=True).face_cue.unmeasured

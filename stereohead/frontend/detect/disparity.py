@@ -136,6 +136,13 @@ class DisparityHeadDetector:
     face_finder : str
         That face detector (:data:`~stereohead.frontend.detect.face.FACE_FINDERS`; default
         BlazeFace, and OpenCV's cascade where it gives no head).
+    face_first : bool
+        Ask the face cue's first finder (BlazeFace) on every frame, before the masses: a face
+        wholly in view at a plausible depth gives the head, the masses only where none does.
+    face_unmeasured : bool
+        The face cue's BlazeFace faces whose head the disparity cannot measure give the head box
+        the face implies (:class:`~stereohead.frontend.detect.face.FaceCue`'s ``unmeasured``)
+        instead of no head.
     band : (lo, hi), optional
         Camera-to-head band the user gave, metres: a head whose distance along its ray lies
         outside it (:func:`~stereohead.frontend.detect.base.in_band`) is never returned, however
@@ -164,7 +171,8 @@ class DisparityHeadDetector:
                  min_crown: float = 0.5, body_depth: float = 0.25, column_share: float = 0.2,
                  clear_farther: float = 0.9, reach: float = 0.6, max_cut_crown: float = 0.95,
                  min_relief: float = 0.025, relief_steps: float = 1.0, face_cue: bool = True,
-                 face_finder: str = DEFAULT_FACE_FINDER, band: tuple[float, float] | None = None):
+                 face_finder: str = DEFAULT_FACE_FINDER, face_first: bool = False, face_unmeasured: bool = False,
+                 band: tuple[float, float] | None = None):
         if not isinstance(rig, StereoRig):
             raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")
         if not isinstance(size_model, HeadSizeModel):
@@ -180,7 +188,11 @@ class DisparityHeadDetector:
             if not (value >= 0):
                 raise ValueError(f"{name} must be >= 0, not {value!r}")
         self.min_relief, self.relief_steps = float(min_relief), float(relief_steps)
-        self.face_cue = FaceCue(rig, face_finder, max_depth=max_depth) if face_cue else None
+        self.face_cue = (FaceCue(rig, face_finder, max_depth=max_depth, unmeasured=face_unmeasured)
+                         if face_cue else None)
+        if face_first and self.face_cue is None:
+            raise ValueError("face_first needs the face cue (face_cue=True)")
+        self.face_first = bool(face_first)
         for name, value in (("max_size_sigma", max_size_sigma), ("height_factor", height_factor),
                             ("max_depth", max_depth), ("body_depth", body_depth)):
             if not (value > 0):
@@ -532,7 +544,7 @@ class DisparityHeadDetector:
         Parameters
         ----------
         left_rgb : (H, W, 3) or (H, W) uint8
-            Left image (only its size is used: the method works on disparity).
+            Left image (for the face cue; the masses work on the disparity).
         dmap : DisparityMap
             Disparity of the pair in the left image, the rig's size.
 
@@ -542,6 +554,10 @@ class DisparityHeadDetector:
             ``found=False`` when no mass has a plausible head on top.
         """
         check_inputs(left_rgb, dmap, self.rig, need_colour=False)
+        if self.face_first:
+            faces = self.face_cue.faces(left_rgb, dmap, self.band, finders=self.face_cue.finders[:1])
+            if faces:
+                return face_detection(faces[0], dmap, self.rig, self.jump, self.name)
         heads = [c for c in self._scan(dmap, prune=True) if self.plausible(c)]
         if not heads:
             return self._from_face(left_rgb, dmap)
