@@ -144,19 +144,19 @@ def test_the_face_cue_measures_the_head_and_falls_back_to_the_face_as_told(monke
     nose = np.array([0.5 * (face[0] + face[2]), 0.5 * (face[1] + face[3])])
     found = [Face(face.astype(float), 0.9, np.tile(nose, (6, 1)))]
     frame = np.zeros((RIG.height, RIG.width, 3), np.uint8)
-    cue = FaceCue(RIG, "blazeface")
+    cue = FaceCue(RIG, "blazeface", unmeasured=False)
     _stub_blazeface(cue, monkeypatch, found)
     (measured,) = cue.faces(frame, dmap, (0.4, 1.5))
     assert measured.depth == pytest.approx(0.8, rel=0.02)
     assert np.array_equal(measured.box, head_extent(dmap, face, measured.depth, RIG))
-    # where the face's surroundings hold no disparity at its depth (only its centre does): no head by
-    # default, or the head box the face implies
+    # where the face's surroundings hold no disparity at its depth (only its centre does): the head box
+    # the face implies by default, or no head where told
     sparse = np.full_like(dmap.disparity, float(RIG.depth_to_disparity(3.0)))
     qw = int((face[2] - face[0]) / 4)
     sparse[int(face[1]) + qw:int(face[3]) - qw, int(face[0]) + qw:int(face[2]) - qw] = RIG.depth_to_disparity(0.8)
     sparse_map = DisparityMap(sparse, np.ones_like(sparse))
     assert cue.faces(frame, sparse_map, (0.4, 1.5)) == []
-    implying = FaceCue(RIG, "blazeface", unmeasured=True)
+    implying = FaceCue(RIG, "blazeface")
     _stub_blazeface(implying, monkeypatch, found)
     (implied,) = implying.faces(frame, sparse_map, (0.4, 1.5))
     width, height = implied.box[2] - implied.box[0], implied.box[3] - implied.box[1]

@@ -93,4 +93,5 @@ def test_face_first_takes_a_face_in_view_over_a_head_mass(monkeypatch):
     assert box_iou(face.box, truth) == 0.0 and face.depth == pytest.approx(0.6, rel=0.02)
     with pytest.raises(ValueError, match="face_first needs the face cue"):
         DisparityHeadDetector(RIG, face_cue=False, face_first=True)
-    assert DisparityHeadDetector(RIG, face_finder="haar", face_unmeasured=True).face_cue.unmeasured
+    assert DisparityHeadDetector(RIG, face_finder="haar").face_cue.unmeasured  # by default
+    assert not DisparityHeadDetector(RIG, face_finder="haar", face_unmeasured=False).face_cue.unmeasured

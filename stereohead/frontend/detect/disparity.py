@@ -141,8 +141,8 @@ class DisparityHeadDetector:
         wholly in view at a plausible depth gives the head, the masses only where none does.
     face_unmeasured : bool
         The face cue's BlazeFace faces whose head the disparity cannot measure give the head box
-        the face implies (:class:`~stereohead.frontend.detect.face.FaceCue`'s ``unmeasured``)
-        instead of no head.
+        the face implies (:class:`~stereohead.frontend.detect.face.FaceCue`'s ``unmeasured``;
+        default); False: no head.
     band : (lo, hi), optional
         Camera-to-head band the user gave, metres: a head whose distance along its ray lies
         outside it (:func:`~stereohead.frontend.detect.base.in_band`) is never returned, however
@@ -171,7 +171,7 @@ class DisparityHeadDetector:
                  min_crown: float = 0.5, body_depth: float = 0.25, column_share: float = 0.2,
                  clear_farther: float = 0.9, reach: float = 0.6, max_cut_crown: float = 0.95,
                  min_relief: float = 0.025, relief_steps: float = 1.0, face_cue: bool = True,
-                 face_finder: str = DEFAULT_FACE_FINDER, face_first: bool = False, face_unmeasured: bool = False,
+                 face_finder: str = DEFAULT_FACE_FINDER, face_first: bool = False, face_unmeasured: bool = True,
                  band: tuple[float, float] | None = None):
         if not isinstance(rig, StereoRig):
             raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")

@@ -19,9 +19,8 @@ fit a face of its detector (:data:`HAAR_FACE_MODEL`, :data:`BLAZEFACE_FACE_MODEL
 distance the band given, and it must be wholly in view. The head box of a BlazeFace face is
 measured on the disparity (:func:`head_extent`: the run of columns and rows about the face at
 its depth, hair and ears included), as the disparity detector measures a head; where it cannot
-be, the face is dropped (or, with ``unmeasured=True``, its box widened as heads are on renders,
-:data:`HEAD_FROM_BLAZEFACE`: the face box's proportions to the head differ between rendered and
-real faces, the head's own disparity does not). A cascade face's head box is its box widened as
+be, the head box is the one the face implies (:data:`HEAD_FROM_BLAZEFACE`, measured on real
+heads; ``unmeasured=False`` drops the face instead). A cascade face's head box is its box widened as
 heads are on renders (:data:`HEAD_FROM_FACE`).
 """
 
@@ -67,9 +66,11 @@ BLAZEFACE_FACE_MODEL = HeadSizeModel(width_mean=0.152, width_std=0.029, height_m
 #: A head box from a BlazeFace box: width and height in face-box widths; the offset of its centre
 #: from the face box's centre, down, in face-box widths; and sideways, ``a * nose + b`` face-box
 #: widths with ``nose`` the nose tip's offset from the face box's centre (the head reaches behind
-#: a turned face): ``(width, height, down, a, b)``, fitted on the faces BlazeFace finds on renders
-#: of training people (docs/benchmarks.md, real stereo recordings).
-HEAD_FROM_BLAZEFACE = (1.48, 1.79, -0.084, -1.85, 0.055)
+#: a turned face): ``(width, height, down, a, b)``, fitted on the hand-drawn whole heads of the first
+#: four real recordings that BlazeFace finds a face on (docs/benchmarks.md, seven more recordings):
+#: the head a rendered face implies is wider than a real one's, and only real faces reach this box
+#: (a rendered head is measured about its face).
+HEAD_FROM_BLAZEFACE = (1.085, 1.643, -0.176, -2.061, -0.118)
 #: A rendered head's box ends this many BlazeFace box widths below the face box's bottom (the chin):
 #: median over the faces it finds on renders of training people.
 BOX_BELOW_FACE = 0.28
@@ -187,14 +188,14 @@ class FaceCue:
         The cascade's ``minNeighbors``: overlapping detections a face needs.
     unmeasured : bool
         BlazeFace's faces: where the disparity cannot measure the head about a face
-        (:func:`head_extent`), take the head box the face implies (:data:`HEAD_FROM_BLAZEFACE`);
-        False (default) drops the face.
+        (:func:`head_extent`), take the head box the face implies (:data:`HEAD_FROM_BLAZEFACE`;
+        the default); False drops the face.
     """
 
     _cascades: dict = {}
 
     def __init__(self, rig: StereoRig, finder: str = DEFAULT_FACE_FINDER, max_size_sigma: float = 3.0,
-                 max_depth: float = 5.0, min_neighbours: int = 4, unmeasured: bool = False):
+                 max_depth: float = 5.0, min_neighbours: int = 4, unmeasured: bool = True):
         if finder not in FACE_FINDERS:
             raise ValueError(f"finder must be one of {FACE_FINDERS}, not {finder!r}")
         self.rig, self.finder, self._order = rig, finder, tuple(finder.split("+"))
