@@ -215,6 +215,10 @@ def summarise(frames: list[dict]) -> dict:
             "detection_ms": float(np.mean([f["detection_ms"] for f in frames])) if frames else math.nan}
 
 
+#: Depth-map sheets show the depth in steps of this many of the colour map's 256 levels.
+DEPTH_LEVEL_STEP = 8
+
+
 def sheet(name: str, folder: Path, result: dict, out: Path, boxes: dict, depth_maps: dict | None = None,
           tile_width: int = 320) -> Path:
     """A contact sheet of one recording: drawn box green, the estimator's red (false) or blue (found).
@@ -231,6 +235,9 @@ def sheet(name: str, folder: Path, result: dict, out: Path, boxes: dict, depth_m
             if valid.any():
                 lo, hi = np.percentile(d[valid], [2, 98])
                 scaled[valid] = np.clip(255 - 215 * (d[valid] - lo) / max(hi - lo, 1e-6), 0, 255).astype(np.uint8)
+            # a few dozen levels show where the depth lies and keep the sheet small (a real matcher's
+            # noise in all 256 levels does not compress)
+            scaled = (scaled // DEPTH_LEVEL_STEP) * DEPTH_LEVEL_STEP
             image = cv2.applyColorMap(scaled, cv2.COLORMAP_VIRIDIS)
             image[~valid] = 0
         else:
@@ -246,11 +253,14 @@ def sheet(name: str, folder: Path, result: dict, out: Path, boxes: dict, depth_m
             x0, y0, x1, y1 = f["box"]
             cv2.rectangle(image, (x0, y0), (x1, y1), colour, 2)
         scale = tile_width / image.shape[1]
-        tile = cv2.resize(image, (tile_width, round(image.shape[0] * scale)), interpolation=cv2.INTER_AREA)
+        # a depth tile keeps its few colours (nearest pixels): the sheet is stored as a palette image
+        tile = cv2.resize(image, (tile_width, round(image.shape[0] * scale)),
+                          interpolation=cv2.INTER_AREA if depth_maps is None else cv2.INTER_NEAREST)
         text = f"{f['frame']} {f['outcome']}"
         if f["box"] is not None:
             text += f" {f['depth']:.2f}m pan {f['pan']:+.0f} tilt {f['tilt']:+.0f}"
-        cv2.putText(tile, text, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+        cv2.putText(tile, text, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1,
+                    cv2.LINE_AA if depth_maps is None else cv2.LINE_8)
         tiles.append(tile)
     height = max(t.shape[0] for t in tiles)
     tiles = [cv2.copyMakeBorder(t, 0, height - t.shape[0], 0, 0, cv2.BORDER_CONSTANT) for t in tiles]
@@ -259,7 +269,14 @@ def sheet(name: str, folder: Path, result: dict, out: Path, boxes: dict, depth_m
     grid = np.vstack([np.hstack(tiles[i:i + columns]) for i in range(0, len(tiles), columns)])
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"real-{name}.png"
-    cv2.imwrite(str(path), grid)
+    colours = np.unique(grid.reshape(-1, 3), axis=0)
+    if depth_maps is not None and len(colours) <= 256:
+        from PIL import Image
+
+        Image.fromarray(grid[..., ::-1]).quantize(colors=len(colours), method=Image.Quantize.FASTOCTREE,
+                                                  dither=Image.Dither.NONE).save(path, optimize=True)
+    else:
+        cv2.imwrite(str(path), grid, [cv2.IMWRITE_PNG_COMPRESSION, 9])
     return path
 
 

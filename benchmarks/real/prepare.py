@@ -63,10 +63,16 @@ def _head(kind: str, where: Path) -> str:
     return subprocess.run([*args, "rev-parse", "HEAD"], check=True, capture_output=True, text=True).stdout.strip()
 
 
-def _files(kind: str, where: Path, pattern: str) -> list[str]:
-    """Repository paths matching ``pattern``, in natural order (img2 before img10)."""
+def _has_commit(where: Path, commit: str) -> bool:
+    """Whether the git directory ``where`` holds ``commit`` (a snapshot may hold history past it)."""
+    return subprocess.run(["git", "--git-dir", str(where), "cat-file", "-e", f"{commit}^{{commit}}"],
+                          capture_output=True).returncode == 0
+
+
+def _files(kind: str, where: Path, pattern: str, rev: str = "HEAD") -> list[str]:
+    """Repository paths matching ``pattern`` at ``rev``, in natural order (img2 before img10)."""
     if kind == "git":
-        listed = subprocess.run(["git", "--git-dir", str(where), "ls-tree", "-r", "--name-only", "-z", "HEAD"],
+        listed = subprocess.run(["git", "--git-dir", str(where), "ls-tree", "-r", "--name-only", "-z", rev],
                                 check=True, capture_output=True).stdout.decode().split("\0")
     else:
         listed = [str(p.relative_to(where)) for p in where.rglob("*") if p.is_file()]
@@ -78,7 +84,7 @@ def _natural(text: str):
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", text)]
 
 
-def _copy(kind: str, where: Path, paths: list[str], out: Path) -> list[Path]:
+def _copy(kind: str, where: Path, paths: list[str], out: Path, rev: str = "HEAD") -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for i, path in enumerate(paths):
@@ -86,7 +92,7 @@ def _copy(kind: str, where: Path, paths: list[str], out: Path) -> list[Path]:
         target = out / f"{i:03d}{Path(path).suffix.lower()}"
         if not target.exists():
             if kind == "git":
-                data = subprocess.run(["git", "--git-dir", str(where), "show", f"HEAD:{path}"], check=True,
+                data = subprocess.run(["git", "--git-dir", str(where), "show", f"{rev}:{path}"], check=True,
                                       capture_output=True).stdout
             else:
                 data = (where / path).read_bytes()
@@ -103,21 +109,25 @@ def prepare(name: str, spec: dict, sources: Path, out: Path, recalibrate: bool, 
 
     kind, where = _source(sources, spec["repo"])
     head = _head(kind, where)
+    rev = "HEAD"
+    if kind == "git" and spec.get("commit") and head != spec["commit"] and _has_commit(where, spec["commit"]):
+        # the images were removed after the commit the boxes were drawn on: read them there
+        rev = head = spec["commit"]
     if spec.get("commit") and head != spec["commit"]:
         # another version may hold other images under the same names: the boxes would not fit
         raise SystemExit(f"prepare: {name}: the snapshot of {spec['repo']} is at {head[:12]}, the boxes were "
                          f"drawn on {spec['commit'][:12]}; fetch that commit")
     folder = out / name
-    pairs = {side: _files(kind, where, spec[side]) for side in ("left", "right")}
+    pairs = {side: _files(kind, where, spec[side], rev) for side in ("left", "right")}
     if not pairs["left"] or len(pairs["left"]) != len(pairs["right"]):
         raise SystemExit(f"prepare: {name}: {len(pairs['left'])} left and {len(pairs['right'])} right images "
                          f"match {spec['left']!r} / {spec['right']!r}")
-    raw = {side: _copy(kind, where, pairs[side], folder / "raw" / side) for side in pairs}
+    raw = {side: _copy(kind, where, pairs[side], folder / "raw" / side, rev) for side in pairs}
     rig_path = rigs / f"{name}.json"
     if recalibrate or not rig_path.is_file():
         if "calibration_left" in spec:
-            views = {side: _copy(kind, where, _files(kind, where, spec[f"calibration_{side}"]),
-                                 folder / "calibration-views" / side) for side in ("left", "right")}
+            views = {side: _copy(kind, where, _files(kind, where, spec[f"calibration_{side}"], rev),
+                                 folder / "calibration-views" / side, rev) for side in ("left", "right")}
         else:
             views = raw
         cols, rows = (int(v) for v in spec["board"].split("x"))
