@@ -67,9 +67,9 @@ BLAZEFACE_FACE_MODEL = HeadSizeModel(width_mean=0.152, width_std=0.029, height_m
 #: from the face box's centre, down, in face-box widths; and sideways, ``a * nose + b`` face-box
 #: widths with ``nose`` the nose tip's offset from the face box's centre (the head reaches behind
 #: a turned face): ``(width, height, down, a, b)``, fitted on the hand-drawn whole heads of the first
-#: four real recordings that BlazeFace finds a face on (docs/benchmarks.md, seven more recordings):
-#: the head a rendered face implies is wider than a real one's, and only real faces reach this box
-#: (a rendered head is measured about its face).
+#: four real recordings that BlazeFace finds a face on (``benchmarks/real/face_head.py``;
+#: docs/benchmarks.md, seven more recordings): the head a rendered face implies is wider than a real
+#: one's, and a rendered head's own disparity gives its box about the face.
 HEAD_FROM_BLAZEFACE = (1.085, 1.643, -0.176, -2.061, -0.118)
 #: A rendered head's box ends this many BlazeFace box widths below the face box's bottom (the chin):
 #: median over the faces it finds on renders of training people.
