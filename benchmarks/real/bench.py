@@ -269,11 +269,11 @@ def sheet(name: str, folder: Path, result: dict, out: Path, boxes: dict, depth_m
     grid = np.vstack([np.hstack(tiles[i:i + columns]) for i in range(0, len(tiles), columns)])
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"real-{name}.png"
-    colours = np.unique(grid.reshape(-1, 3), axis=0)
-    if depth_maps is not None and len(colours) <= 256:
+    colours = len(np.unique(grid.reshape(-1, 3), axis=0)) if depth_maps is not None else None
+    if colours is not None and colours <= 256:
         from PIL import Image
 
-        Image.fromarray(grid[..., ::-1]).quantize(colors=len(colours), method=Image.Quantize.FASTOCTREE,
+        Image.fromarray(grid[..., ::-1]).quantize(colors=colours, method=Image.Quantize.FASTOCTREE,
                                                   dither=Image.Dither.NONE).save(path, optimize=True)
     else:
         cv2.imwrite(str(path), grid, [cv2.IMWRITE_PNG_COMPRESSION, 9])

@@ -16,15 +16,14 @@ medians, sideways ``a * nose + b`` by least squares.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
+from bench import load_boxes  # benchmarks/real/bench.py, beside this script
 
 from stereohead.frontend.detect.blazeface import BlazeFace
 from stereohead.live.sources import read_image
 
-HERE = Path(__file__).resolve().parent
 FIT_ON = ("jegovila-tablet", "jegovila-lab", "badstarss-tablet", "skyra-room")
 
 
@@ -32,8 +31,7 @@ def face_rows(real: Path, names) -> list[tuple]:
     """``(recording, frame, width, height, down, sideways, nose)`` of each drawn whole head with a face."""
     finder, rows = BlazeFace(), []
     for name in names:
-        frames = json.loads((HERE / "boxes" / f"{name}.json").read_text())["frames"]
-        for stem, entry in frames.items():
+        for stem, entry in load_boxes(name).items():
             if not (entry.get("whole") and entry.get("head")):
                 continue
             hx0, hy0, hx1, hy1 = entry["head"]

@@ -108,15 +108,13 @@ def prepare(name: str, spec: dict, sources: Path, out: Path, recalibrate: bool, 
     from stereohead.camera.rigfile import save_rig
 
     kind, where = _source(sources, spec["repo"])
-    head = _head(kind, where)
-    rev = "HEAD"
-    if kind == "git" and spec.get("commit") and head != spec["commit"] and _has_commit(where, spec["commit"]):
-        # the images were removed after the commit the boxes were drawn on: read them there
-        rev = head = spec["commit"]
-    if spec.get("commit") and head != spec["commit"]:
-        # another version may hold other images under the same names: the boxes would not fit
-        raise SystemExit(f"prepare: {name}: the snapshot of {spec['repo']} is at {head[:12]}, the boxes were "
-                         f"drawn on {spec['commit'][:12]}; fetch that commit")
+    head, rev, commit = _head(kind, where), "HEAD", spec.get("commit")
+    if commit and head != commit:
+        if not (kind == "git" and _has_commit(where, commit)):
+            # another version may hold other images under the same names: the boxes would not fit
+            raise SystemExit(f"prepare: {name}: the snapshot of {spec['repo']} is at {head[:12]}, the boxes were "
+                             f"drawn on {commit[:12]}; fetch that commit")
+        rev = commit  # a later commit removed or changed the images: read them where the boxes were drawn
     folder = out / name
     pairs = {side: _files(kind, where, spec[side], rev) for side in ("left", "right")}
     if not pairs["left"] or len(pairs["left"]) != len(pairs["right"]):

@@ -124,7 +124,7 @@ def test_a_window_without_a_head_mass_asks_the_face_cue_only_when_told(scenes, m
 
     asked = []
 
-    def faces_in_windows(self, left, dmap, band):
+    def faces_in_windows(self, left, dmap, band, finders=None):
         # a face in the middle of any window of the frame, none in the whole frame
         h, w = np.shape(left)[:2]
         asked.append((w, h))

@@ -531,9 +531,9 @@ class DisparityHeadDetector:
         """Mass ``label``'s nearest layers as new labels (:func:`~stereohead.frontend.detect.masses.near_layers`)."""
         yield from near_layers(labels, stats, disparity, label, self.jump, self.min_mass, count)
 
-    def _from_face(self, left: np.ndarray, dmap: DisparityMap) -> HeadDetection:
-        """The head of the nearest plausible face wholly in view (see ``face_cue``), or "no head"."""
-        faces = self.face_cue.faces(left, dmap, self.band) if self.face_cue is not None else []
+    def _from_face(self, left: np.ndarray, dmap: DisparityMap, finders: tuple[str, ...] | None = None) -> HeadDetection:
+        """The head of the nearest plausible face wholly in view (``face_cue``; only ``finders``'s), or "no head"."""
+        faces = self.face_cue.faces(left, dmap, self.band, finders) if self.face_cue is not None else []
         if not faces:
             return HeadDetection.none(self.name)
         return face_detection(faces[0], dmap, self.rig, self.jump, self.name)
@@ -555,9 +555,9 @@ class DisparityHeadDetector:
         """
         check_inputs(left_rgb, dmap, self.rig, need_colour=False)
         if self.face_first:
-            faces = self.face_cue.faces(left_rgb, dmap, self.band, finders=self.face_cue.finders[:1])
-            if faces:
-                return face_detection(faces[0], dmap, self.rig, self.jump, self.name)
+            first = self._from_face(left_rgb, dmap, self.face_cue.finders[:1])
+            if first.found:
+                return first
         heads = [c for c in self._scan(dmap, prune=True) if self.plausible(c)]
         if not heads:
             return self._from_face(left_rgb, dmap)
