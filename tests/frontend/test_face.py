@@ -82,7 +82,8 @@ def test_face_first_takes_a_face_in_view_over_a_head_mass(monkeypatch):
     d[int(y):int(y + face_px), int(x):int(x + face_px)] = RIG.depth_to_disparity(0.6)
     dmap = DisparityMap(d, dmap.confidence)
     frame = np.zeros((RIG.height, RIG.width), np.uint8)
-    detectors = {first: DisparityHeadDetector(RIG, band=(0.4, 1.5), face_finder="haar", face_first=first)
+    detectors = {first: DisparityHeadDetector(RIG, band=(0.4, 1.5), face_finder="haar", face_first=first,
+                                              face_check=False)
                  for first in (False, True)}
     for detector in detectors.values():
         monkeypatch.setattr(detector.face_cue, "_cascade", _StubCascade([(x, y, face_px, face_px)], RIG.width))
@@ -95,3 +96,37 @@ def test_face_first_takes_a_face_in_view_over_a_head_mass(monkeypatch):
         DisparityHeadDetector(RIG, face_cue=False, face_first=True)
     assert DisparityHeadDetector(RIG, face_finder="haar").face_cue.unmeasured  # by default
     assert not DisparityHeadDetector(RIG, face_finder="haar", face_unmeasured=False).face_cue.unmeasured
+
+
+def test_face_check_takes_a_face_outside_the_mass_head_and_keeps_one_inside(monkeypatch):
+    from tests.frontend.test_detect import _near_map
+
+    dmap, truth = _near_map("head")  # a head mass 0.6 m away
+    face_px = RIG.fx * 0.14 / 0.6
+    frame = np.zeros((RIG.height, RIG.width), np.uint8)
+
+    def detector(faces, check=True):
+        det = DisparityHeadDetector(RIG, band=(0.4, 1.5), face_finder="haar", face_check=check)
+        monkeypatch.setattr(det.face_cue, "_cascade", _StubCascade(faces, RIG.width))
+        return det
+
+    # a face of a face's size at the head's depth, apart from the mass (a flat patch: no head mass)
+    x, y = 230.0, 40.0
+    d = dmap.disparity.copy()
+    d[int(y):int(y + face_px), int(x):int(x + face_px)] = RIG.depth_to_disparity(0.6)
+    apart = DisparityMap(d, dmap.confidence)
+    elsewhere = detector([(x, y, face_px, face_px)]).detect(frame, apart)
+    assert elsewhere.found and box_iou(elsewhere.box, truth) == 0.0
+    assert box_iou(elsewhere.box, [x, y, x + face_px, y + face_px]) > 0.3
+    unasked = detector([(x, y, face_px, face_px)], check=False).detect(frame, apart)
+    assert unasked.found and box_iou(unasked.box, truth) >= 0.6
+    # the face inside the mass head's box: the mass's head stands, box and mask
+    x0, y0, x1, y1 = (float(v) for v in truth)
+    inside = (0.5 * (x0 + x1) - face_px / 2, y0 + 0.2 * (y1 - y0), face_px, face_px)
+    checking = detector([inside])
+    assert checking.face_cue.faces(frame, dmap, checking.band)  # the face is asked and passes the cue's tests
+    kept = checking.detect(frame, dmap)
+    assert kept.found and np.array_equal(kept.box, unasked.box) and np.array_equal(kept.mask, unasked.mask)
+    # no face at all: the mass's head
+    alone = detector([]).detect(frame, dmap)
+    assert alone.found and np.array_equal(alone.box, unasked.box)

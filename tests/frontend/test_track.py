@@ -140,6 +140,7 @@ def test_a_window_without_a_head_mass_asks_the_face_cue_only_when_told(scenes, m
         asked.clear()
         front = FrontEnd(RIG, track=TrackSettings(face_cue=face_cue))
         first = front.process(still["left"], still["right"])
+        asked.clear()  # the first frame's full detection asks too (face_check); the second frame's counts
         window, _, _ = head_window(first.detection.box, first.detection.depth, RIG, front.track,
                                    front.stereo.num_disparities)
         result = front.process(wall, wall)

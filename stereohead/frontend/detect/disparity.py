@@ -143,6 +143,11 @@ class DisparityHeadDetector:
         The face cue's BlazeFace faces whose head the disparity cannot measure give the head box
         the face implies (:class:`~stereohead.frontend.detect.face.FaceCue`'s ``unmeasured``;
         default); False: no head.
+    face_check : bool
+        Where the masses give a head, ask the face cue's first finder (BlazeFace) too: a face wholly
+        in view at a plausible depth whose centre lies outside the mass head's box gives the head
+        instead (a chair back, a desk's edge or a board the masses took for it). A face inside the
+        box leaves the mass's head, and where no face is found it stands. Acts only with the face cue.
     band : (lo, hi), optional
         Camera-to-head band the user gave, metres: a head whose distance along its ray lies
         outside it (:func:`~stereohead.frontend.detect.base.in_band`) is never returned, however
@@ -170,9 +175,9 @@ class DisparityHeadDetector:
                  jump_window: int = 7, depth_tier: float = 0.1, max_depth: float = DEFAULT_MAX_DEPTH_M,
                  min_crown: float = 0.5, body_depth: float = 0.25, column_share: float = 0.2,
                  clear_farther: float = 0.9, reach: float = 0.6, max_cut_crown: float = 0.95,
-                 min_relief: float = 0.025, relief_steps: float = 1.0, face_cue: bool = True,
+                 min_relief: float = 0.04, relief_steps: float = 1.0, face_cue: bool = True,
                  face_finder: str = DEFAULT_FACE_FINDER, face_first: bool = False, face_unmeasured: bool = True,
-                 band: tuple[float, float] | None = None):
+                 face_check: bool = True, band: tuple[float, float] | None = None):
         if not isinstance(rig, StereoRig):
             raise ValueError(f"rig must be a StereoRig, not {type(rig).__name__}")
         if not isinstance(size_model, HeadSizeModel):
@@ -193,6 +198,7 @@ class DisparityHeadDetector:
         if face_first and self.face_cue is None:
             raise ValueError("face_first needs the face cue (face_cue=True)")
         self.face_first = bool(face_first)
+        self.face_check = bool(face_check)
         for name, value in (("max_size_sigma", max_size_sigma), ("height_factor", height_factor),
                             ("max_depth", max_depth), ("body_depth", body_depth)):
             if not (value > 0):
@@ -538,6 +544,21 @@ class DisparityHeadDetector:
             return HeadDetection.none(self.name)
         return face_detection(faces[0], dmap, self.rig, self.jump, self.name)
 
+    def _face_elsewhere(self, left: np.ndarray, dmap: DisparityMap, box: np.ndarray) -> HeadDetection | None:
+        """The head of the nearest face of the first finder whose centre lies outside ``box`` (``face_check``), or None.
+
+        Only the nearest face is looked at: where it lies inside the mass's box, both say the same head.
+        """
+        faces = self.face_cue.faces(left, dmap, self.band, self.face_cue.finders[:1])
+        if not faces:
+            return None
+        fx0, fy0, fx1, fy1 = (float(v) for v in faces[0].face)
+        cx, cy = 0.5 * (fx0 + fx1), 0.5 * (fy0 + fy1)
+        x0, y0, x1, y1 = (float(v) for v in box)
+        if x0 <= cx < x1 and y0 <= cy < y1:
+            return None
+        return face_detection(faces[0], dmap, self.rig, self.jump, self.name)
+
     def detect(self, left_rgb: np.ndarray, dmap: DisparityMap) -> HeadDetection:
         """Find the head in one frame.
 
@@ -575,6 +596,10 @@ class DisparityHeadDetector:
                                         self.face_cue, self.jump, self.name)
         if in_front is not None:  # the person in front hides the room: their face, or no head
             return in_front
+        if self.face_check and self.face_cue is not None:
+            elsewhere = self._face_elsewhere(left_rgb, dmap, best.box)
+            if elsewhere is not None:
+                return elsewhere
         mask = np.zeros(dmap.disparity.shape, bool)
         mask[best.pixels[:, 0], best.pixels[:, 1]] = True
         return HeadDetection(True, best.box, mask, float(best.depth), float(best.log_likelihood), self.name)
