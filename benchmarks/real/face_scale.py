@@ -26,6 +26,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from bench import left_images  # benchmarks/real/bench.py, beside this script
 
 from stereohead import load_rig
 from stereohead.frontend.detect.blazeface import BlazeFace
@@ -38,16 +39,19 @@ def _gray(image: np.ndarray) -> np.ndarray:
 
 
 def face_disparity(left: np.ndarray, right: np.ndarray, face) -> tuple[float, float]:
-    """``(disparity px, score)`` of the central half of ``face`` (x0, y0, x1, y1) found in ``right`` on its rows."""
+    """``(disparity px, score)`` of the central half of ``face`` (x0, y0, x1, y1) found in ``right`` on its rows.
+
+    ``left`` and ``right`` are the rectified pair's gray images.
+    """
     x0, y0, x1, y1 = (int(round(float(v))) for v in face)
     qx, qy = (x1 - x0) // 4, (y1 - y0) // 4
     px0, py0, px1, py1 = x0 + qx, y0 + qy, x1 - qx, y1 - qy
     if px1 - px0 < 8 or py1 - py0 < 8 or px0 < 0 or py0 < 0 or py1 > left.shape[0]:
         return float("nan"), float("nan")
-    patch = _gray(left)[py0:py1, px0:px1]
+    patch = left[py0:py1, px0:px1]
     # The same rows (a rectified pair), and only columns left of the face's own: a point in front
     # of the camera lies farther left in the right image.
-    strip = _gray(right)[py0:py1, : px1]
+    strip = right[py0:py1, : px1]
     if strip.shape[1] < patch.shape[1]:
         return float("nan"), float("nan")
     scores = cv2.matchTemplate(strip, patch, cv2.TM_CCOEFF_NORMED)[0]
@@ -59,10 +63,11 @@ def recording_scale(folder: Path, min_score: float, finder: BlazeFace) -> dict:
     """Faces of one prepared recording matched in its right images, and the face width they give."""
     rig = load_rig(folder / "rig.json")
     widths = []
-    for left_path in sorted((folder / "left").glob("*.png")):
+    for left_path in left_images(folder):
         left, right = read_image(left_path), read_image(folder / "right" / left_path.name)
+        left_gray, right_gray = _gray(left), _gray(right)  # once a pair, for all its faces
         for face in finder(left):
-            disparity, score = face_disparity(left, right, face.box)
+            disparity, score = face_disparity(left_gray, right_gray, face.box)
             if score >= min_score and disparity > 0:
                 widths.append(float(face.box[2] - face.box[0]) * rig.baseline / disparity)
     width = float(np.median(widths)) if widths else float("nan")

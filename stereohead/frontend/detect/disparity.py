@@ -198,7 +198,7 @@ class DisparityHeadDetector:
         if face_first and self.face_cue is None:
             raise ValueError("face_first needs the face cue (face_cue=True)")
         self.face_first = bool(face_first)
-        self.face_check = bool(face_check)
+        self.face_check = bool(face_check) and self.face_cue is not None
         for name, value in (("max_size_sigma", max_size_sigma), ("height_factor", height_factor),
                             ("max_depth", max_depth), ("body_depth", body_depth)):
             if not (value > 0):
@@ -596,7 +596,7 @@ class DisparityHeadDetector:
                                         self.face_cue, self.jump, self.name)
         if in_front is not None:  # the person in front hides the room: their face, or no head
             return in_front
-        if self.face_check and self.face_cue is not None:
+        if self.face_check:
             elsewhere = self._face_elsewhere(left_rgb, dmap, best.box)
             if elsewhere is not None:
                 return elsewhere
