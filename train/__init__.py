@@ -18,7 +18,8 @@ Modules: :mod:`~stereohead.train.config` (the settings; no torch, so that the
 command line shows the defaults without it), :mod:`~stereohead.train.core` (the
 loop), :mod:`~stereohead.train.data` (pattern datasets in),
 :mod:`~stereohead.train.io` (model folders out, with the learning curve of
-:mod:`~stereohead.train.plots`), :mod:`~stereohead.train.ensemble`,
+:mod:`~stereohead.train.plots`), :mod:`~stereohead.train.checkpoint` (a stopped
+training goes on where it stopped), :mod:`~stereohead.train.ensemble`,
 :mod:`~stereohead.train.export` (ONNX), :mod:`~stereohead.train.synthetic`
 (known patterns for tests and benchmarks) and :mod:`~stereohead.train.headnet` (the
 head net of the ``net`` detector, from rendered full frames). ``stereohead train``,

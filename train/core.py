@@ -11,6 +11,7 @@ same weights on every run.
 from __future__ import annotations
 
 import copy
+import os
 import time
 from contextlib import contextmanager
 from typing import Iterator, Sequence
@@ -26,6 +27,7 @@ from stereohead.model.loading import PoseModel
 from stereohead.model.metrics import angle_errors, summarize_errors
 from stereohead.model.networks import PoseCNN, StackedMLP, check_patterns, describe_network
 from stereohead.pose import ANGLES, MIRROR_SIGNS
+from stereohead.train.checkpoint import load_checkpoint, save_checkpoint, training_fingerprint
 from stereohead.train.config import MIN_INPUT_STD, TrainConfig
 
 __all__ = ["split_identities", "train_pose_model", "evaluate", "mirrored", "shifted", "resolve_device"]
@@ -230,7 +232,7 @@ def mirrored(patterns: np.ndarray, targets: np.ndarray, ranges: np.ndarray) -> t
 
 def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.ndarray,
                      config: TrainConfig = TrainConfig(), *, sources: list[dict] | None = None,
-                     progress: bool = False) -> PoseModel:
+                     progress: bool = False, checkpoint: str | os.PathLike | None = None) -> PoseModel:
     """Train the pan, tilt and roll networks.
 
     Parameters
@@ -247,6 +249,12 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
         the metadata as given.
     progress : bool
         tqdm bar over the epochs with the training loss and validation MAE.
+    checkpoint : path, optional
+        File that holds the loop's state after every epoch
+        (:mod:`~stereohead.train.checkpoint`): where it holds one of this training (the same
+        config and data), the training goes on from it and ends with the weights an
+        uninterrupted run gives; one of another training is a UserError. Left in place at the
+        end (the caller removes it once the model is saved).
 
     Returns
     -------
@@ -295,9 +303,24 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
         x_train, t_train, x_val = x_train.to(device), t_train.to(device), x_val.to(device)
         opt, schedule = _optimizer(net, config)
         best, best_mae, best_epoch = copy.deepcopy(net), np.full(groups, np.inf), np.zeros(groups, dtype=int)
-        history = []
-        bar = tqdm(range(config.epochs), desc="train", unit="epoch", disable=not progress, dynamic_ncols=True)
-        for epoch in bar:
+        history, spent = [], 0.0
+        fingerprint = (training_fingerprint(config.to_dict(), patterns, poses, identities)
+                       if checkpoint is not None else None)
+        state = load_checkpoint(checkpoint, fingerprint) if checkpoint is not None else None
+        if state is not None:
+            net.load_state_dict(state["net"])
+            best.load_state_dict(state["best"])
+            opt.load_state_dict(state["optimizer"])
+            if schedule is not None:
+                schedule.load_state_dict(state["schedule"])
+            generator.set_state(state["generator"])
+            best_mae, best_epoch = np.array(state["best_mae"]), np.array(state["best_epoch"], dtype=int)
+            history, spent = list(state["history"]), float(state["seconds"])
+        t_resumed = time.perf_counter()
+        bar = tqdm(range(len(history), config.epochs), desc="train", unit="epoch", disable=not progress,
+                   dynamic_ncols=True, initial=len(history), total=config.epochs)
+        stopped = bool(history) and _stops_early(config, len(history), best_epoch)
+        for epoch in ([] if stopped else bar):
             row = {"epoch": epoch + 1, "lr": opt.param_groups[0]["lr"],
                    "train_loss": _run_epoch(net, opt, x_train, t_train, config.batch_size, generator,
                                              config.shift, config.loss, config.loss_units)}
@@ -312,7 +335,14 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
                 postfix += " val MAE " + " ".join(f"{a} {v:.2f}" for a, v in row["val_mae"].items())
             bar.set_postfix_str(postfix)
             history.append(row)
-            if config.early_stopping and np.all(epoch + 1 - best_epoch >= config.early_stopping):
+            if checkpoint is not None:
+                save_checkpoint(checkpoint, fingerprint, {
+                    "net": net.state_dict(), "best": best.state_dict(), "optimizer": opt.state_dict(),
+                    "schedule": schedule.state_dict() if schedule is not None else None,
+                    "generator": generator.get_state(), "best_mae": best_mae.tolist(),
+                    "best_epoch": best_epoch.tolist(), "history": history,
+                    "seconds": spent + time.perf_counter() - t_resumed})
+            if _stops_early(config, epoch + 1, best_epoch):
                 break
         bar.close()
     net, best = net.cpu(), best.cpu()  # the model is used and saved on the CPU
@@ -332,5 +362,10 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
     if len(x_val):
         metadata["training"]["validation"] = {"identities": val_ids.tolist(),
                                               **evaluate(model, patterns[is_val], pose_val)}
-    metadata["training"]["seconds"] = round(time.perf_counter() - t0, 3)
+    metadata["training"]["seconds"] = round(spent + time.perf_counter() - t0, 3)
     return model
+
+
+def _stops_early(config: TrainConfig, epochs_run: int, best_epoch: np.ndarray) -> bool:
+    """Whether early stopping ends the training after ``epochs_run`` epochs."""
+    return bool(config.early_stopping) and bool(np.all(epochs_run - best_epoch >= config.early_stopping))

@@ -19,6 +19,7 @@ from stereohead.data import storage
 from stereohead.errors import UserError
 from stereohead.model.folder import CURVE_NAME, FORMAT, METADATA_NAME, WEIGHTS_NAME, ModelFormatError
 from stereohead.model.loading import PoseModel, load_model
+from stereohead.train.checkpoint import CHECKPOINT_NAME
 from stereohead.train.plots import plot_learning_curve
 
 __all__ = ["ModelFormatError", "save_model", "load_model", "check_model_dir", "METADATA_NAME", "WEIGHTS_NAME",
@@ -31,11 +32,15 @@ def _fsync(path: Path) -> None:
 
 
 def check_model_dir(out: str | os.PathLike, overwrite: bool = False) -> None:
-    """ValueError unless ``out`` is new, an empty folder, or (with ``overwrite``) a model folder."""
+    """UserError unless ``out`` is new, empty, a training in progress, or (with ``overwrite``) a model folder.
+
+    A training in progress is a folder that holds only a training checkpoint
+    (:data:`~stereohead.train.checkpoint.CHECKPOINT_NAME`, :mod:`stereohead.train.checkpoint`).
+    """
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise UserError(f"{out} exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()):
+    if out.is_dir() and any(not f.name.startswith((CHECKPOINT_NAME, f".{CHECKPOINT_NAME}")) for f in out.iterdir()):
         if not overwrite:
             raise UserError(f"{out} exists and is not empty; choose a new folder or pass --overwrite "
                              "(overwrite=True) to replace the model in it")

@@ -126,14 +126,17 @@ def _add_train(sub) -> None:
     p.add_argument("--inputs", choices=tuple(KINDS), default=default_inputs,
                    help=f"pattern channels the nets see (default {default_inputs})")
     p.add_argument("--data", nargs="+", required=True, metavar="PATTERNS", help="pattern dataset folder(s)")
-    p.add_argument("--out", required=True, metavar="MODEL_DIR", help="model folder (new or empty)")
-    p.add_argument("--overwrite", action="store_true", help="replace the model already in MODEL_DIR")
+    p.add_argument("--out", required=True, metavar="MODEL_DIR",
+                   help="model folder (new or empty); a stopped training in it goes on where it stopped")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the model already in MODEL_DIR (or start a stopped training in it again)")
     add_train_config_flags(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_train)
 
 
 def _cmd_train(args) -> int:
+    from stereohead.train.checkpoint import CHECKPOINT_NAME
     from stereohead.train.core import resolve_device, train_pose_model
     from stereohead.train.data import load_pattern_sets
     from stereohead.train.io import check_model_dir, save_model
@@ -144,8 +147,13 @@ def _cmd_train(args) -> int:
     arrays, sources = load_pattern_sets(args.data, args.inputs)
     for source in sources:
         print(f"{source['path']}: {source['n_used']} of {source['n']} patterns detected and used")
+    checkpoint = Path(args.out) / CHECKPOINT_NAME
+    if checkpoint.exists() and args.overwrite:
+        checkpoint.unlink()
+    elif checkpoint.exists():
+        print(f"{args.out}: going on with the training stopped in it ({CHECKPOINT_NAME})")
     model = train_pose_model(arrays["patterns"], arrays["pose"], arrays["identity"], config,
-                             sources=sources, progress=not args.quiet)
+                             sources=sources, progress=not args.quiet, checkpoint=checkpoint)
     out = save_model(model, args.out, overwrite=args.overwrite)
     info = model.metadata["training"]
     print(f"{out}: {model!r}; {info['n_train']} training patterns ({len(info['train_identities'])} identities), "

@@ -9,11 +9,10 @@ import pytest
 import torch
 
 from stereohead.cli import main
-from stereohead.data.patterns import PatternWriter, open_patterns
+from stereohead.data.patterns import open_patterns
 from stereohead.model.folder import ModelFormatError
 from stereohead.model.loading import load_model
 from stereohead.pose import ANGLES
-from stereohead.rig import StereoRig
 from stereohead.train.config import TrainConfig
 from stereohead.train.core import evaluate, split_identities, train_pose_model
 from stereohead.train.export import export_onnx
@@ -213,22 +212,7 @@ def test_onnx_export_matches_pytorch(model, data, tmp_path):
     assert meta["stereohead_inputs"] == "depth+gray" and meta["stereohead_outputs"] == "pan_deg,tilt_deg,roll_deg"
 
 
-def write_pattern_dataset(path, n=240, seed=5):
-    d = synthetic_patterns(n, kind="depth+gray", n_identities=8, seed=seed)
-    detected = np.arange(n) % 10 != 3
-    arrays = {
-        "pattern": np.where(detected[:, None, None, None], d["patterns"], 0.0).astype(np.float32),
-        "pose": d["pose"], "identity": d["identity"], "lighting": ["daylight"] * n, "lux": np.full(n, 230.0),
-        "scenario": ["portrait"] * n, "sequence": np.arange(n), "frame": np.zeros(n, int), "detected": detected,
-        "box": np.where(detected[:, None], [100, 60, 160, 140], -1), "source_index": np.arange(n),
-    }
-    with PatternWriter(path, {"crop": "truth"}, StereoRig.from_lens(), n=n, shard_size=100) as writer:
-        writer.write_arrays(arrays)
-        writer.finish()
-    return int(detected.sum())
-
-
-def test_cli_train_and_export(tmp_path, capsys):
+def test_cli_train_and_export(tmp_path, capsys, write_pattern_dataset):
     detected_b = write_pattern_dataset(tmp_path / "b", seed=6)
     detected = write_pattern_dataset(tmp_path / "a") + detected_b
     out = tmp_path / "model"
@@ -487,7 +471,8 @@ def test_cnn_option_learns_saves_and_exports(data, tmp_path):
         TrainConfig(network="cnn", conv_widths=(8, 16))
 
 
-def test_what_is_made_from_the_shipped_model_lands_beside_the_user_not_in_the_package(tmp_path, monkeypatch, capsys):
+def test_what_is_made_from_the_shipped_model_lands_beside_the_user_not_in_the_package(tmp_path, monkeypatch, capsys,
+                                                                                    write_pattern_dataset):
     from stereohead.runtime.estimator import RECOMMENDED_MODEL
 
     write_pattern_dataset(tmp_path / "b", seed=6)
