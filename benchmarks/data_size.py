@@ -18,7 +18,9 @@ together. The figures go to
 ``OUT/data_size.json`` and a log-log plot of pan and tilt MAE against N to
 ``OUT/data_size.png``, both rewritten after each size. Rerun with the same flags (more sizes
 allowed, the pattern sets grown since), it resumes: a size already in the JSON is kept where
-the training configuration, the new-user sets and its N training labels are the same.
+the training configuration, the new-user sets and its N training labels are the same, and a
+size stopped while it trained goes on from its last epoch (``OUT/checkpoint-N.pt``,
+:mod:`stereohead.train.checkpoint`).
 """
 
 from __future__ import annotations
@@ -104,7 +106,9 @@ def main() -> None:
             rows.append(earlier[n])
             print(f"{n} renders: kept from the earlier run", flush=True)
         else:
-            model = train_pose_model(patterns, pose, identity, config)
+            checkpoint = out / f"checkpoint-{n}.pt"  # a stopped size goes on from its last epoch
+            model = train_pose_model(patterns, pose, identity, config, checkpoint=checkpoint)
+            checkpoint.unlink()
             result = evaluate(model, new["patterns"], new["pose"])
             rows.append({"n_patterns": n, "n_identities": int(len(np.unique(identity))), "labels": labels,
                          "mae": result["mae"], "seconds": model.metadata["training"]["seconds"]})

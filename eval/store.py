@@ -291,6 +291,7 @@ class Store:
         if (folder / METADATA_NAME).is_file():
             self._record(Step("train", key, str(folder), True))
             return folder
+        from stereohead.train.checkpoint import CHECKPOINT_NAME
         from stereohead.train.core import train_pose_model
         from stereohead.train.data import load_pattern_sets
         from stereohead.train.io import save_model
@@ -300,9 +301,12 @@ class Store:
             arrays, sources = load_pattern_sets(pattern_dirs, config.inputs)
         else:
             arrays, sources = _split_pattern_sets(pattern_dirs, config.inputs, split)
+        # beside the model's folder, which the finished model replaces: a stopped step goes on from it
+        checkpoint = folder.with_name(f"{key}.{CHECKPOINT_NAME}")
         model = train_pose_model(arrays["patterns"], arrays["pose"], arrays["identity"], config, sources=sources,
-                                 progress=self.progress)
+                                 progress=self.progress, checkpoint=checkpoint)
         save_model(model, folder, overwrite=True)
+        checkpoint.unlink(missing_ok=True)
         self._record(Step("train", key, str(folder), False, time.perf_counter() - start))
         return folder
 

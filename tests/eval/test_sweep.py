@@ -144,6 +144,7 @@ def test_sweep_runs_resumes_and_reuses_what_its_store_holds(tmp_path, mi):
     assert len(rows) == plan_sweep(config)["cells"] == 8
     assert rows[:2] == partial["rows"]  # carried on: the first cells were reused, not redone
     assert doc["cost"]["this_run"]["steps"]["train"] == {"built": 0, "reused": 1, "seconds": 0.0, "renders": 0}
+    assert [f.name for f in (store_dir / "models").iterdir() if not f.is_dir()] == []  # no training checkpoint left
     for r in rows:
         assert 0 <= r["detection_rate"] <= 1 and r["n"] == 3
         assert (r["train_lighting"] == "") == (r["inputs"] == COG)
