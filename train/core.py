@@ -32,6 +32,9 @@ from stereohead.train.config import MIN_INPUT_STD, TrainConfig
 
 __all__ = ["split_identities", "train_pose_model", "evaluate", "mirrored", "shifted", "resolve_device"]
 
+# Whether a convolution net trains in the channels-last memory layout (see train_pose_model).
+_CHANNELS_LAST = True
+
 
 def resolve_device(name: str) -> torch.device:
     """The torch device for ``TrainConfig.device``: ``auto`` is CUDA when torch sees a GPU, else the CPU.
@@ -299,7 +302,10 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
             net = StackedMLP(x_train.shape[1], config.hidden, groups, outputs, ranges, generator=generator,
                              input_mean=mean, input_std=std)
         # Weights are drawn on the CPU, then moved: a seed gives the same start on every device.
-        net = net.to(device)
+        # A convolution net trains in the channels-last layout, which oneDNN's kernels run faster;
+        # it goes back to the plain layout when trained.
+        net = net.to(device, memory_format=torch.channels_last) if _CHANNELS_LAST and config.network == "cnn" \
+            else net.to(device)
         x_train, t_train, x_val = x_train.to(device), t_train.to(device), x_val.to(device)
         opt, schedule = _optimizer(net, config)
         best, best_mae, best_epoch = copy.deepcopy(net), np.full(groups, np.inf), np.zeros(groups, dtype=int)
@@ -345,7 +351,8 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
             if _stops_early(config, epoch + 1, best_epoch):
                 break
         bar.close()
-    net, best = net.cpu(), best.cpu()  # the model is used and saved on the CPU
+    # the model is used and saved on the CPU, in the plain layout
+    net, best = (m.cpu().to(memory_format=torch.contiguous_format) for m in (net, best))
     metadata = describe_network(net, config.inputs)
     metadata["inference"] = {"mirror_average": config.mirror_average, "shift_average": config.shift_average}
     metadata["training"] = {

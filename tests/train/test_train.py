@@ -451,6 +451,7 @@ def test_cnn_option_learns_saves_and_exports(data, tmp_path):
     result = evaluate(cnn, unseen["patterns"], unseen["pose"])
     assert result["mae"]["pan"] < 20 and result["mae"]["tilt"] < 9, result   # guessing: 45 and 20 deg
     assert cnn.metadata["network"]["type"] == "cnn" and "cnn" in repr(cnn)
+    assert all(t.is_contiguous() for t in cnn.net.state_dict().values())  # trained channels-last, kept plain
     save_model(cnn, tmp_path / "cnn")
     loaded = load_model(tmp_path / "cnn")
     np.testing.assert_array_equal(loaded.predict(unseen["patterns"][:50]), cnn.predict(unseen["patterns"][:50]))
