@@ -32,9 +32,6 @@ from stereohead.train.config import MIN_INPUT_STD, TrainConfig
 
 __all__ = ["split_identities", "train_pose_model", "evaluate", "mirrored", "shifted", "resolve_device"]
 
-# Whether a convolution net trains in the channels-last memory layout (see train_pose_model).
-_CHANNELS_LAST = True
-
 
 def resolve_device(name: str) -> torch.device:
     """The torch device for ``TrainConfig.device``: ``auto`` is CUDA when torch sees a GPU, else the CPU.
@@ -304,8 +301,7 @@ def train_pose_model(patterns: np.ndarray, poses: np.ndarray, identities: np.nda
         # Weights are drawn on the CPU, then moved: a seed gives the same start on every device.
         # A convolution net trains in the channels-last layout, which oneDNN's kernels run faster;
         # it goes back to the plain layout when trained.
-        net = net.to(device, memory_format=torch.channels_last) if _CHANNELS_LAST and config.network == "cnn" \
-            else net.to(device)
+        net = net.to(device, memory_format=torch.channels_last) if config.network == "cnn" else net.to(device)
         x_train, t_train, x_val = x_train.to(device), t_train.to(device), x_val.to(device)
         opt, schedule = _optimizer(net, config)
         best, best_mae, best_epoch = copy.deepcopy(net), np.full(groups, np.inf), np.zeros(groups, dtype=int)
