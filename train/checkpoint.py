@@ -26,10 +26,20 @@ import torch
 
 from stereohead.errors import UserError
 
-__all__ = ["CHECKPOINT_NAME", "training_fingerprint", "save_checkpoint", "load_checkpoint"]
+__all__ = ["CHECKPOINT_NAME", "is_checkpoint_file", "training_fingerprint", "save_checkpoint", "load_checkpoint"]
 
 #: The checkpoint's file name inside a model folder that ``stereohead train`` is writing.
 CHECKPOINT_NAME = "train-checkpoint.pt"
+
+
+def _partial(path: Path) -> Path:
+    """Where a checkpoint is written before it is renamed into place."""
+    return path.with_name(f".{path.name}.tmp")
+
+
+def is_checkpoint_file(name: str) -> bool:
+    """Whether a model folder's entry ``name`` is a training checkpoint (or one being written)."""
+    return name in (CHECKPOINT_NAME, _partial(Path(CHECKPOINT_NAME)).name)
 
 
 def training_fingerprint(config: dict, patterns: np.ndarray, poses: np.ndarray, identities: np.ndarray) -> str:
@@ -52,7 +62,7 @@ def save_checkpoint(path: str | os.PathLike, fingerprint: str, state: dict) -> N
     """Write ``state`` (tensors, numbers, strings; lists and dicts of them) and ``fingerprint``, atomically."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
+    tmp = _partial(path)
     torch.save({"fingerprint": fingerprint, **state}, tmp)
     with open(tmp, "rb") as f:
         os.fsync(f.fileno())

@@ -19,7 +19,7 @@ from stereohead.data import storage
 from stereohead.errors import UserError
 from stereohead.model.folder import CURVE_NAME, FORMAT, METADATA_NAME, WEIGHTS_NAME, ModelFormatError
 from stereohead.model.loading import PoseModel, load_model
-from stereohead.train.checkpoint import CHECKPOINT_NAME
+from stereohead.train.checkpoint import is_checkpoint_file
 from stereohead.train.plots import plot_learning_curve
 
 __all__ = ["ModelFormatError", "save_model", "load_model", "check_model_dir", "METADATA_NAME", "WEIGHTS_NAME",
@@ -40,7 +40,7 @@ def check_model_dir(out: str | os.PathLike, overwrite: bool = False) -> None:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise UserError(f"{out} exists and is not a folder")
-    if out.is_dir() and any(not f.name.startswith((CHECKPOINT_NAME, f".{CHECKPOINT_NAME}")) for f in out.iterdir()):
+    if out.is_dir() and any(not is_checkpoint_file(f.name) for f in out.iterdir()):
         if not overwrite:
             raise UserError(f"{out} exists and is not empty; choose a new folder or pass --overwrite "
                              "(overwrite=True) to replace the model in it")
