@@ -16,7 +16,7 @@ sets used 80:100 and 700:720), all three lighting presets at 230, 110 and 35 lux
   thresholds written down in ``thresholds_v4.toml`` before any model was scored
   (:func:`suite_thresholds`); sequences of ten different people are reported apart
   (the Kalman filter on and off) and are not gated.
-* version 3 (the shipped model's record): portrait at 320x240 and 640x480 and robot
+* version 3 (the first shipped model's record): portrait at 320x240 and 640x480 and robot
   at 640x480, random poses and sequences, all pooled under one set of thresholds
   (``stereohead validate``'s threshold flags).
 """

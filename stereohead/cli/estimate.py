@@ -164,8 +164,8 @@ def _add_validate(sub) -> None:
                    help="rendered datasets (default: the default suite, rendered once into --suite-dir)")
     p.add_argument("--suite", type=int, default=None, metavar="VERSION",
                    help="without --data: the default suite's version (default: the newest, each random-pose "
-                        "set gated by its own thresholds, written in the suite's thresholds file; 3: the shipped "
-                        "model's record, one gate by the threshold flags)")
+                        "set gated by its own thresholds, written in the suite's thresholds file; 3: the first "
+                        "shipped model's record, one gate by the threshold flags)")
     p.add_argument("--report", default=None, help="report folder (default MODEL/validation-report)")
     p.add_argument("--suite-dir", default=None, help="where the default suite is cached (default: in stereohead's "
                                                     f"cache folder, ${CACHE_ENV}, else ~/.cache/stereohead)")

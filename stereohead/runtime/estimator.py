@@ -237,8 +237,8 @@ class Estimator:
         covers (:attr:`TrainedCamera.band <stereohead.runtime.coverage.TrainedCamera.band>`:
         the one it was validated for, ``model.json``'s ``inference.distance``, else the one
         its training renders had), else heads 1.4 m or farther. A search range recorded
-        with the model that falls short of that on this rig is widened; the part it recorded stays matched at full size
-        (``StereoSettings.full_size_range``).
+        with the model is fitted to that band on this rig, widened or narrowed; the part the model's
+        patterns were matched with at full size stays matched at full size (``StereoSettings.full_size_range``).
     track : bool or TrackSettings, optional
         Follow the head between full detections, matching only a window about it
         (:mod:`stereohead.frontend.track`). Default: on with the filter (frames of one
@@ -272,11 +272,12 @@ class Estimator:
             # rig's heads in the band come
             stereo = model_stereo_settings(self.model.metadata)
             needed = StereoSettings.for_rig(self.rig, nearest_depth(band)).max_disparity
-            if stereo is not None and stereo.max_disparity < needed:  # recorded for another rig or band
-                # The range the model's patterns were matched with stays at full size, so its heads
-                # are matched as in training; the nearer heads the rest is for are large.
+            if stereo is not None and stereo.max_disparity != needed:  # recorded for another rig or band
+                # The range the model's patterns were matched with at full size stays at full size, so
+                # its heads are matched as in training (the nearer heads the rest is for are large);
+                # a range the band does not need here is not searched.
                 stereo = StereoSettings.from_dict({**stereo.to_dict(), "max_disparity": needed,
-                                                   "full_size_range": stereo.full_size_disparities})
+                                                   "full_size_range": min(stereo.full_size_disparities, needed)})
         aim = DEFAULT_AIM
         if self.model is not None:
             anchor = model_pattern_anchor(self.model.metadata) or DEFAULT_ANCHOR

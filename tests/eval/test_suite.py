@@ -58,18 +58,18 @@ def test_v4_sequences_are_of_ten_people_or_more():
     assert len(people) >= 10 and len(set().union(*people.values())) == len(people)
 
 
-def test_v3_stays_the_suite_of_the_shipped_models_record():
+def test_the_shipped_models_record_is_made_on_the_sets_of_v4():
     import stereohead
 
     record = json.loads((Path(stereohead.__file__).parent / "pretrained" / "recommended" / "validation.json")
                         .read_text())
-    configs = _configs(3)
+    configs = _configs(4)
     assert [d["path"] for d in record["datasets"]] == list(configs)
     for d in record["datasets"]:
         c = configs[d["path"]]
         assert (d["n"], d["scenario"], d["identities"]) == (c.n, c.scenario, list(c.identities))
         assert (d["rig"]["width"], d["rig"]["height"]) == c.resolution
-    assert suite_thresholds(3) is None  # one gate over all frames: the threshold flags
+    assert suite_thresholds(3) is None  # v3 (the first model's record): one gate over all frames, the flags
     assert default_suite_dir(3).name == "validation-suite-v3" and default_suite_dir().name == "validation-suite-v4"
 
 

@@ -35,7 +35,7 @@ def test_shipped_records_hold_no_absolute_path(path):
 
 def test_the_shipped_records_still_name_their_datasets():
     model = json.loads(SHIPPED[0].read_text())
-    assert [d["path"] for d in model["training"]["data"]] == ["train640-truth", "train640-jitter"]
+    assert [d["path"] for d in model["training"]["data"]] == ["W-truth", "W-jitter"]
     validation = json.loads(SHIPPED[1].read_text())
-    assert len(validation["datasets"]) == 6 and all(d["path"] and len(d["manifest_sha256"]) == 64
+    assert len(validation["datasets"]) == 7 and all(d["path"] and len(d["manifest_sha256"]) == 64
                                                     for d in validation["datasets"])

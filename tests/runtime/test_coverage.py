@@ -95,8 +95,10 @@ def test_a_validated_band_is_the_estimators_default_and_the_band_it_warns_outsid
     narrow = model.with_inference(distance=(2.0, 3.0))
     assert (narrow.mirror_average, narrow.shift_average) == (model.mirror_average, model.shift_average)
     assert narrow.with_inference(shift_average=0).metadata["inference"]["distance"] == [2.0, 3.0]  # kept
+    own = TrainedCamera.from_metadata(model.metadata)
+    assert own.distance == (0.4, 4.5)  # the recommended model's renders cover a desk to a far robot
     trained = TrainedCamera.from_metadata(narrow.metadata)
-    assert trained.distance == (1.5, 4.5) and trained.validated == (2.0, 3.0) == trained.band
+    assert trained.distance == own.distance and trained.validated == (2.0, 3.0) == trained.band
     assert "validated for heads 2-3 m away" in trained.describe()
     assert Estimator(trained.rig, narrow, backend="torch").frontend.distance == (2.0, 3.0)
     assert Estimator(trained.rig, narrow, backend="torch", distance=(0.5, 0.7)).frontend.distance == (0.5, 0.7)
@@ -107,7 +109,7 @@ def test_a_validated_band_is_the_estimators_default_and_the_band_it_warns_outsid
         monitor.update(True, 4.2)
     assert len(said) == 1 and "outside the band this model covers (2-3 m" in said[0]
     unvalidated = TrainedCamera.from_metadata(model.with_inference().metadata | {"inference": {}})
-    assert unvalidated.validated is None and unvalidated.band == (1.5, 4.5)
+    assert unvalidated.validated is None and unvalidated.band == own.distance
     with pytest.raises(UserError, match="distance band"):
         TrainedCamera.from_metadata({**narrow.metadata, "inference": {"distance": [3.0, 2.0]}})
 
@@ -122,11 +124,11 @@ def test_render_command_picks_the_close_range_scenario():
 def test_the_recommended_model_states_its_camera_and_the_estimator_warns_on_another():
     model = load_model(RECOMMENDED_MODEL)
     trained = TrainedCamera.from_metadata(model.metadata)
-    assert trained.distance == (1.5, 4.5) and trained.rig.width == 640 and trained.rig.baseline == 0.09
-    # validated at every distance (docs/benchmarks.md): that is the band its estimator searches by default
-    assert trained.validated == (0.4, 4.5) and trained.band == (0.4, 4.5)
+    assert trained.distance == (0.4, 4.5) and trained.rig.width == 640 and trained.rig.baseline == 0.09
+    # trained at every distance, a desk's included: that is the band its estimator searches by default
+    assert trained.band == (0.4, 4.5)
     card = (RECOMMENDED_MODEL / "README.md").read_text()
-    assert "1.5-4.5 m" in card and "0.090 m" in card and "640x480" in card
+    assert "0.4-4.5 m" in card and "0.090 m" in card and "640x480" in card
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         Estimator(trained.rig, model, backend="torch")  # its own camera: no warning

@@ -14,7 +14,7 @@ from stereohead.data.renders import open_dataset
 from stereohead.eval.frames import GROUPS, FrameRecords, summarize_frames
 from stereohead.eval.gate import Thresholds, check_identities, training_identities, validate_model
 from stereohead.frontend.detect.base import box_iou
-from stereohead.frontend.stereo import nearest_depth
+from stereohead.frontend.stereo import StereoSettings, nearest_depth
 from stereohead.frontend.track import TrackSettings
 from stereohead.live.outputs import run_estimator
 from stereohead.live.sources import DatasetFrames, Frame, FrameSource
@@ -378,17 +378,34 @@ def test_the_recommended_model_ships_in_the_package_and_loads():
     assert model.predict(patterns).shape == (2, 3)
 
 
+def _with_recorded_stereo(model, stereo):
+    """The same nets, their training patterns recorded as matched with ``stereo``."""
+    from stereohead.model.loading import PoseModel
+
+    metadata = json.loads(json.dumps(model.metadata))
+    for data in metadata["training"]["data"]:
+        data["settings"]["stereo"] = stereo.to_dict()
+    return PoseModel(model.net, metadata)
+
+
 def test_a_near_band_keeps_the_models_own_range_at_full_size():
     rig = StereoRig.from_fov(640, 480)
-    recorded = model_stereo_settings(load_model(resolve_model_dir(None)).metadata)
-    est = Estimator.load(None, rig, distance=(0.4, 4.5), report=lambda message: None)
-    stereo = est.frontend.stereo
+    shipped = load_model(resolve_model_dir(None))
+    # a model trained on far heads only: its patterns matched over the range heads 1.5 m away need
+    far = StereoSettings.for_rig(rig, 1.5)
+    model = _with_recorded_stereo(shipped, far)
+    recorded = model_stereo_settings(model.metadata)
+    assert recorded == far
+    stereo = Estimator(rig, model, backend="torch", distance=(0.4, 4.5)).frontend.stereo
     assert stereo.max_disparity >= rig.disparity_focal * rig.baseline / nearest_depth((0.4, 4.5))
     assert stereo.full_size_disparities == recorded.num_disparities < stereo.num_disparities
     # The band its training renders had needs no more than it recorded: all at full size, as in training.
-    assert Estimator.load(None, rig, distance=(1.5, 4.5), report=lambda message: None).frontend.stereo == recorded
-    # Given no band, the estimator searches the one the model was validated for: every distance.
-    assert Estimator.load(None, rig, report=lambda message: None).frontend.stereo == stereo
+    assert Estimator(rig, model, backend="torch", distance=(1.5, 4.5)).frontend.stereo == recorded
+    # The recommended model was trained at every distance: given no band, its estimator searches
+    # that band with the matcher its patterns were made with.
+    own = Estimator.load(None, rig, report=lambda message: None).frontend.stereo
+    assert own == model_stereo_settings(shipped.metadata)
+    assert own.max_disparity >= rig.disparity_focal * rig.baseline / nearest_depth((0.4, 4.5))
 
 
 def test_the_estimator_follows_the_head_in_frame_sequences_and_not_frame_by_frame():
