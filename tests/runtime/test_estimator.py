@@ -1,5 +1,6 @@
 """The full estimator, `stereohead estimate` and `stereohead validate` on small renders of their own."""
 
+import copy
 import csv
 import json
 import math
@@ -105,8 +106,6 @@ def test_kalman_bridges_a_lost_frame_as_predicted(renders, model_dir):
 
 
 def test_model_records_the_stereo_settings_of_its_training_patterns():
-    from stereohead.frontend.stereo import StereoSettings
-
     full = StereoSettings(block_size=7).to_dict()
     meta = {"training": {"data": [{"settings": {"stereo": full}}, {"settings": {"stereo": full}}]}}
     assert model_stereo_settings(meta) == StereoSettings(block_size=7)
@@ -382,7 +381,7 @@ def _with_recorded_stereo(model, stereo):
     """The same nets, their training patterns recorded as matched with ``stereo``."""
     from stereohead.model.loading import PoseModel
 
-    metadata = json.loads(json.dumps(model.metadata))
+    metadata = copy.deepcopy(model.metadata)
     for data in metadata["training"]["data"]:
         data["settings"]["stereo"] = stereo.to_dict()
     return PoseModel(model.net, metadata)
