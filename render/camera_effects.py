@@ -37,6 +37,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from stereohead.errors import UserError
+from stereohead.frontend.residual import residual_matrix  # the one map, measured and undone on the robot side
 from stereohead.render.sensor import (
     LUMA,
     LUT_MAX,
@@ -308,22 +309,6 @@ def motion_blur(image: np.ndarray, length_px: float, angle_deg: float) -> np.nda
     if length_px <= 0:
         return image
     return cv2.filter2D(image, -1, motion_kernel(length_px, angle_deg), borderType=cv2.BORDER_REPLICATE)
-
-
-def residual_matrix(row_offset_px: float, rotation_deg: float, frame_size: tuple[int, int],
-                    origin: tuple[int, int] = (0, 0)) -> np.ndarray:
-    """The 2x3 affine map, in the image's pixels, of a rotation about the full frame's centre and a row offset.
-
-    A point at ``p`` of the ideal second view appears at ``R (p - c) + c + (0, row_offset)``
-    of the full frame (``c`` its centre); in an image whose top-left is ``origin`` of the frame
-    the same map is taken there.
-    """
-    a = math.radians(rotation_deg)
-    rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
-    c = np.array([(frame_size[0] - 1) / 2, (frame_size[1] - 1) / 2])
-    o = np.asarray(origin, float)
-    shift = rot @ (o - c) + c + np.array([0.0, row_offset_px]) - o
-    return np.hstack([rot, shift[:, None]])
 
 
 def calibration_residual(image: np.ndarray, row_offset_px: float, rotation_deg: float,

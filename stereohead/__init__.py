@@ -31,6 +31,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "stereohead.frontend.stereo": ("StereoSettings", "DisparityMap", "compute_disparity", "window_disparity",
                                    "depth_from_disparity"),
     "stereohead.frontend.refine": ("refine_disparity",),
+    "stereohead.frontend.residual": ("CalibrationResidual", "estimate_residual", "undo_residual"),
     "stereohead.frontend.pattern": ("extract_pattern", "pattern_box"),
     "stereohead.frontend.aim": ("Aim", "aimed_pose", "camera_pose"),
     "stereohead.frontend.detect.base": ("HeadDetection",),

@@ -52,6 +52,9 @@ def _add_estimate(sub) -> None:
                    help="follow the head in a window about it between full detections (faster): on, off, or "
                         "auto (default: on with the Kalman filter, i.e. for frames of one camera in order)")
     p.add_argument("--backend", choices=BACKENDS, default="auto", help="how the network runs (auto: onnxruntime)")
+    p.add_argument("--no-align-rows", action="store_true",
+                   help="match the pair as it comes, without measuring and undoing the rows' residual offset and "
+                        "rotation a calibration leaves (docs/frontend.md)")
     p.add_argument("--out", default="poses.csv",
                    help="CSV file (default poses.csv); '-' (or a .jsonl file) streams JSON lines, one per frame")
     p.add_argument("--video", default=None, help="also write the annotated frames to this .mp4")
@@ -109,6 +112,7 @@ def _cmd_estimate(args) -> int:
             raise UserError(f"--track on follows the head with the disparity detector, not {args.detector!r}")
         est = Estimator.load(model_dir, rig_source, method=args.method, filter=filter_, backend=args.backend,
                              distance=band, track=TRACK_CHOICES[args.track], detector=args.detector,
+                             align_rows=not args.no_align_rows,
                              report=lambda message: print(f"stereohead estimate: warning: {message}", file=sys.stderr))
         if args.view == "rerun":
             from stereohead.live.view import RerunView

@@ -1,5 +1,6 @@
 """The estimator's front end: a rectified stereo pair in, a head pattern out (robot side).
 
+:mod:`~stereohead.frontend.residual` (the residual a calibration leaves between the views, measured and undone),
 :mod:`~stereohead.frontend.stereo` (disparity and its confidence, of the whole frame or a window),
 :mod:`~stereohead.frontend.stereo_settings` (the matcher's settings and search range),
 :mod:`~stereohead.frontend.refine` (sub-pixel refinement in the head box),

@@ -20,6 +20,14 @@ from stereohead.frontend.detect.base import HeadDetection
 from stereohead.frontend.fusion import PatternFusion
 from stereohead.frontend.pattern import DEFAULT_ANCHOR, check_anchor, check_kind, extract_pattern
 from stereohead.frontend.refine import refine_disparity
+from stereohead.frontend.residual import (
+    MIN_POINTS,
+    MIN_SHIFT_PX,
+    CalibrationResidual,
+    ResidualPool,
+    estimate_residual,
+    undo_residual,
+)
 from stereohead.frontend.stereo import (
     DisparityMap,
     StereoSettings,
@@ -56,6 +64,12 @@ class FrontEndResult:
         For ``aim="head"``: the rotation from the camera aimed at the head, whose view the
         pattern is, to the camera (:func:`~stereohead.frontend.aim.camera_pose` turns a pose
         against it back); None for ``aim="camera"`` or when no head was found.
+    residual : CalibrationResidual or None
+        The calibration residual of the camera (``align_rows``): measured on each full
+        detection and pooled over the sequence so far
+        (:class:`~stereohead.frontend.residual.ResidualPool`); the second view was matched
+        with it undone where it moves a pixel at least
+        :data:`~stereohead.frontend.residual.MIN_SHIFT_PX`. None without ``align_rows``.
     """
 
     dmap: DisparityMap
@@ -64,6 +78,7 @@ class FrontEndResult:
     pattern: np.ndarray | None
     tracked: bool = False
     aim: np.ndarray | None = None
+    residual: CalibrationResidual | None = None
 
 
 class FrontEnd:
@@ -104,6 +119,12 @@ class FrontEnd:
         fraction of a full frame. False (default): every frame is a full detection, as
         for random poses. True takes :class:`TrackSettings`' defaults. Needs a detector
         that can search a window of the frame (``searches_windows``: the disparity method).
+    align_rows : bool
+        Measure the residual a real calibration leaves between the rectified views (rows a
+        pixel or two apart, a small rotation: :mod:`stereohead.frontend.residual`) on each
+        full detection, pool it over the sequence (until :meth:`reset`) and undo it in the
+        second view before matching (default). A perfectly rectified pair measures none and
+        is matched as it is.
     **detector_options
         Passed to the detector's constructor.
 
@@ -117,7 +138,8 @@ class FrontEnd:
     def __init__(self, rig: StereoRig, stereo: StereoSettings | None = None,
                  detector: str = DEFAULT_DETECTOR, kind: str = "depth+gray", anchor: str = DEFAULT_ANCHOR,
                  fuse: int = 1, distance: tuple[float, float] | None = None,
-                 track: bool | TrackSettings = False, aim: str = DEFAULT_AIM, **detector_options):
+                 track: bool | TrackSettings = False, aim: str = DEFAULT_AIM, align_rows: bool = True,
+                 **detector_options):
         if not isinstance(rig, StereoRig):
             raise TypeError(f"rig must be a StereoRig, got {type(rig).__name__}")
         self.rig = rig
@@ -149,6 +171,9 @@ class FrontEnd:
             self._window_options["face_cue"] = False
         self._last: tuple[np.ndarray, float] | None = None
         self._tracked_frames = 0
+        self.align_rows = bool(align_rows)
+        self._residual: CalibrationResidual | None = None
+        self._residuals = ResidualPool()
 
     @staticmethod
     def can_track(detector: str) -> bool:
@@ -161,6 +186,8 @@ class FrontEnd:
         if self.fusion is not None:
             self.fusion.reset()
         self._last, self._tracked_frames = None, 0
+        self._residual = None
+        self._residuals.reset()
 
     def _check_size(self, left: np.ndarray, right: np.ndarray) -> None:
         expected = (self.rig.height, self.rig.width)
@@ -181,18 +208,43 @@ class FrontEnd:
         return window_disparity(left, right, (0, 0, self.rig.width, self.rig.height), self.stereo.num_disparities,
                                 scale=scale, settings=self.stereo, orientation=self.rig.orientation)
 
+    def measure_residual(self, left: np.ndarray, right: np.ndarray) -> CalibrationResidual:
+        """The calibration residual between the views of a pair from this rig (:func:`estimate_residual`)."""
+        self._check_size(left, right)
+        return estimate_residual(left, right, self.stereo.num_disparities, self.rig.orientation)
+
+    def aligned(self, right: np.ndarray, residual: CalibrationResidual | None) -> np.ndarray:
+        """``right`` with ``residual`` undone, or as it is where that moves no pixel ``MIN_SHIFT_PX`` or more."""
+        if (residual is None or residual.points < MIN_POINTS
+                or residual.largest_shift_px((self.rig.width, self.rig.height)) < MIN_SHIFT_PX):
+            return right
+        return undo_residual(right, residual, self.rig.orientation)
+
     def process(self, left: np.ndarray, right: np.ndarray, timings: dict | None = None) -> FrontEndResult:
         """Run the front end on one rectified pair (uint8 RGB or gray, the rig's size).
 
-        ``timings``, if given, receives the milliseconds spent in ``disparity``
+        ``timings``, if given, receives the milliseconds spent in ``alignment`` (the
+        calibration residual measured and undone, ``align_rows``), ``disparity``
         (matching), ``detection`` and ``pattern`` (refinement, depth and pattern).
         With ``track``, a frame after one with a head searches a window about it first.
         """
-        if self.track is not None and self._last is not None and self._tracked_frames < self.track.redetect_every:
+        follow = self.track is not None and self._last is not None and self._tracked_frames < self.track.redetect_every
+        recorded = right
+        if self.align_rows:
+            t0 = time.perf_counter()
+            if not follow:  # the residual is the rig's: a followed window keeps the one measured last
+                self._residual = self._residuals.update(self.measure_residual(left, recorded))
+            right = self.aligned(recorded, self._residual)
+            if timings is not None:
+                timings["alignment"] = 1e3 * (time.perf_counter() - t0)
+        if follow:
             result = self._process_window(left, right, timings)
             if result is not None:
                 self._tracked_frames += 1
                 return result
+            if self.align_rows:  # the head was lost: the full detection measures too
+                self._residual = self._residuals.update(self.measure_residual(left, recorded))
+                right = self.aligned(recorded, self._residual)
         result = self._process_frame(left, right, timings)
         self._tracked_frames = 0
         return result
@@ -255,7 +307,7 @@ class FrontEnd:
                            pattern=1e3 * (time.perf_counter() - t2))
         self._last = (detection.box, detection.depth) if detection.found else None
         return FrontEndResult(dmap, depth, detection, pattern, tracked=tracked,
-                              aim=None if aim is None else aim.rotation)
+                              aim=None if aim is None else aim.rotation, residual=self._residual)
 
     def aim_at(self, box: np.ndarray, rig: StereoRig | None = None) -> Aim | None:
         """The virtual camera the pattern of the head in ``box`` is taken in (None for ``aim="camera"``).

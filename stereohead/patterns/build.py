@@ -102,8 +102,11 @@ class _ShardBuilder:
         self.crop, self.depth = crop, depth
         self.stereo = StereoSettings.from_dict(stereo)
         self.box_errors = None if box_errors is None else BoxErrors.from_dict(box_errors)
+        # Training patterns keep the calibration residual the renders draw (the nets learn to bear
+        # it), and pattern datasets made before the estimator undid it stay reproducible.
         self.frontend = FrontEnd(self.source.rig, self.stereo, detector=detector or DEFAULT_DETECTOR,
-                                 distance=source_distance_band(self.source), anchor=anchor, aim=aim)
+                                 distance=source_distance_band(self.source), anchor=anchor, aim=aim,
+                                 align_rows=False)
 
     def _exact_pattern(self, left: np.ndarray, exact_depth: np.ndarray, box: np.ndarray, aim) -> np.ndarray:
         from stereohead.frontend.pattern import extract_pattern

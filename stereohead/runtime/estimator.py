@@ -248,12 +248,17 @@ class Estimator:
         Receives each message of the coverage check, once each: the rig is not the one the
         model was trained for, heads turn up outside its band, none is found at all in the
         first frames (default: a :class:`~stereohead.runtime.coverage.CoverageWarning`).
+    align_rows : bool
+        Measure the residual the rig's calibration left between the rectified views and undo
+        it before matching (default; :class:`~stereohead.frontend.pipeline.FrontEnd`'s
+        ``align_rows``). Each result's ``frontend.residual`` holds what was measured.
     """
 
     def __init__(self, rig, model=None, *, method: str = "network", filter: bool | FilterSettings = True,
                  stereo: StereoSettings | None = None, detector: str = DEFAULT_DETECTOR, backend: str = "auto",
                  threads: int = 1, distance: tuple[float, float] | None = None,
-                 track: bool | TrackSettings | None = None, report: Callable[[str], None] | None = None):
+                 track: bool | TrackSettings | None = None, report: Callable[[str], None] | None = None,
+                 align_rows: bool = True):
         if method not in METHODS:
             raise UserError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
         if backend not in BACKENDS:
@@ -289,7 +294,7 @@ class Estimator:
         if track is None:  # frames of one camera, one after another: what the filter is for too
             track = filter is not False and FrontEnd.can_track(detector)
         self.frontend = FrontEnd(self.rig, stereo, detector=detector, kind=kind, anchor=anchor, distance=band,
-                                 track=track, aim=aim)
+                                 track=track, aim=aim, align_rows=align_rows)
         nd = self.frontend.stereo.num_disparities
         self.coverage = CoverageMonitor(trained, self.rig, self.rig.disparity_focal * self.rig.baseline / nd,
                                         float(getattr(self.frontend.detector, "max_depth", math.inf)), nd,

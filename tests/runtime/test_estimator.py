@@ -53,7 +53,7 @@ def test_estimator_answers_what_its_own_front_end_and_network_give(renders, mode
     for i in range(len(ds)):
         s = ds[i]
         r = est.process(s.left, s.right)
-        assert set(r.timings) == {"disparity", "detection", "pattern", "network", "filter"}
+        assert set(r.timings) == {"alignment", "disparity", "detection", "pattern", "network", "filter"}
         assert r.ms >= sum(r.timings.values()) * 0.99
         if not r.found:
             assert np.isnan(r.raw).all() and math.isnan(r.pan) and r.box is None
