@@ -58,11 +58,15 @@ class CalibrationResidual:
         the right side lower, in image coordinates with y down).
     points : int
         Matches the fit rests on (0 where it was not measured).
+    frames : int
+        Pairs it was measured on: 1 for one pair's measurement, more for a pooled one
+        (:class:`ResidualPool`), 0 where it was not measured.
     """
 
     row_offset_px: float = 0.0
     rotation_deg: float = 0.0
     points: int = 0
+    frames: int = 0
 
     def largest_shift_px(self, frame_size: tuple[int, int]) -> float:
         """The farthest any pixel of a ``(width, height)`` frame is moved by the residual."""
@@ -72,7 +76,8 @@ class CalibrationResidual:
 
     def to_dict(self) -> dict:
         """The fields as a plain dict (JSON)."""
-        return {"row_offset_px": self.row_offset_px, "rotation_deg": self.rotation_deg, "points": self.points}
+        return {"row_offset_px": self.row_offset_px, "rotation_deg": self.rotation_deg, "points": self.points,
+                "frames": self.frames}
 
 
 class ResidualPool:
@@ -94,7 +99,7 @@ class ResidualPool:
         self._kept.clear()
 
     def update(self, measured: CalibrationResidual) -> CalibrationResidual:
-        """Add one frame's measurement; the pooled residual (``points``: the matches of all it pools)."""
+        """Add one frame's measurement; the pooled residual (``points``, ``frames``: the matches and pairs it pools)."""
         if measured.points:
             self._kept.append(measured)
         return self.residual
@@ -106,7 +111,7 @@ class ResidualPool:
             return CalibrationResidual()
         return CalibrationResidual(float(np.median([m.row_offset_px for m in self._kept])),
                                    float(np.median([m.rotation_deg for m in self._kept])),
-                                   sum(m.points for m in self._kept))
+                                   sum(m.points for m in self._kept), sum(m.frames for m in self._kept))
 
 
 def residual_matrix(row_offset_px: float, rotation_deg: float, frame_size: tuple[int, int],
@@ -199,7 +204,7 @@ def estimate_residual(left: np.ndarray, right: np.ndarray, max_disparity: int,
     # What the fit cannot tell from none (within SIGNIFICANCE standard errors) is taken as none.
     kept = [float(c) if abs(c) >= SIGNIFICANCE * e else 0.0 for c, e in zip(coef, errors)]
     offset, slope = kept[0], (kept[1] if len(kept) > 1 else 0.0)
-    return CalibrationResidual(offset, math.degrees(math.atan(slope)), int(inliers.sum()))
+    return CalibrationResidual(offset, math.degrees(math.atan(slope)), int(inliers.sum()), 1)
 
 
 def undo_residual(right: np.ndarray, residual: CalibrationResidual, orientation: str = "horizontal") -> np.ndarray:

@@ -6,7 +6,8 @@ and the detector's head sizes, and a head nearer than the matcher's search range
 never found at all. A model records both (:class:`TrainedCamera`, from the pattern
 datasets it was trained on); the estimator compares them with its own rig and with
 where it finds heads, and says once, in words a user can act on, what differs and
-which command renders training data for this camera (:class:`CoverageMonitor`).
+which command renders training data for this camera (:class:`CoverageMonitor`). It
+also says when the rig's rectified rows stay apart: a calibration to do again.
 """
 
 from __future__ import annotations
@@ -30,6 +31,9 @@ FRAMES_WITHOUT_HEAD = 30
 #: Heads found outside the band: this many, and this share of the heads found, before it is said
 #: (one false box on a shelf behind the person is no reason).
 OUTSIDE_FRAMES, OUTSIDE_SHARE = 5, 0.2
+#: A calibration residual pooled over this many pairs that moves a pixel this far (px) is said:
+#: the estimator undoes it, but the rig wants calibrating again.
+RESIDUAL_FRAMES, RESIDUAL_WARN_PX = 10, 1.0
 
 
 class CoverageWarning(UserWarning):
@@ -186,6 +190,22 @@ class CoverageMonitor:
                              f"{'; '.join(diffs)}. Its poses on this camera are not validated: "
                              + self._advice(self.trained.distance))
         return diffs
+
+    def check_residual(self, residual) -> None:
+        """Warn (once) when the rig's rectified rows stay far apart.
+
+        ``residual``: the front end's pooled
+        :class:`~stereohead.frontend.residual.CalibrationResidual` (None without ``align_rows``).
+        """
+        if residual is None or residual.frames < RESIDUAL_FRAMES:
+            return
+        shift = residual.largest_shift_px((self.rig.width, self.rig.height))
+        if shift >= RESIDUAL_WARN_PX:
+            self._say("residual", f"the rectified views' rows are {residual.row_offset_px:+.1f} px apart at the "
+                                  f"centre and turned {residual.rotation_deg:+.2f} deg (a pixel moved by up to "
+                                  f"{shift:.1f} px), measured over {residual.frames} pairs: the estimator undoes "
+                                  "it, but the rig's calibration has drifted or was poor. Calibrate again "
+                                  "(`stereohead calibrate`, docs/cameras.md)")
 
     def update(self, found: bool, depth: float) -> None:
         """One frame: whether a head was found and its median depth (m)."""

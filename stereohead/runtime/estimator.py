@@ -363,6 +363,7 @@ class Estimator:
         front = self.frontend.process(left, right, timings)
         det = front.detection
         self.coverage.update(bool(det.found), float(det.depth))
+        self.coverage.check_residual(front.residual)
         t1 = time.perf_counter()
         raw = _NAN3.copy()
         if det.found:

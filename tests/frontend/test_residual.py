@@ -91,11 +91,11 @@ def test_a_rectified_pair_is_matched_as_it_is(scene):
 def test_the_pool_stands_for_the_camera_by_the_median():
     pool = ResidualPool(size=3)
     assert pool.residual == CalibrationResidual()
-    pool.update(CalibrationResidual(1.0, 0.10, 40))
-    pool.update(CalibrationResidual(0.0, 0.0, 0))  # measured nothing: not counted
-    pool.update(CalibrationResidual(1.2, 0.12, 50))
-    assert pool.update(CalibrationResidual(5.0, -0.3, 60)) == CalibrationResidual(1.2, 0.10, 150)
-    assert pool.update(CalibrationResidual(1.1, 0.11, 40)).row_offset_px == pytest.approx(1.2)  # 1.0 dropped
+    pool.update(CalibrationResidual(1.0, 0.10, 40, 1))
+    pool.update(CalibrationResidual(0.0, 0.0, 0, 0))  # measured nothing: not counted
+    pool.update(CalibrationResidual(1.2, 0.12, 50, 1))
+    assert pool.update(CalibrationResidual(5.0, -0.3, 60, 1)) == CalibrationResidual(1.2, 0.10, 150, 3)
+    assert pool.update(CalibrationResidual(1.1, 0.11, 40, 1)).row_offset_px == pytest.approx(1.2)  # 1.0 dropped
     pool.reset()
     assert pool.residual == CalibrationResidual()
     with pytest.raises(ValueError, match="size"):
@@ -107,6 +107,21 @@ def test_the_front_end_pools_the_residual_over_a_sequence(scene):
     front = FrontEnd(RIG)
     one = front.process(scene["left"], moved).residual
     two = front.process(scene["left"], moved).residual
+    assert (one.frames, two.frames) == (1, 2)
     assert two.points == 2 * one.points and two.row_offset_px == pytest.approx(one.row_offset_px)
     front.reset()
     assert front.process(scene["left"], moved).residual.points == one.points
+
+
+def test_the_estimator_says_when_a_rig_keeps_its_rows_apart(scene):
+    from stereohead import Estimator
+
+    moved = _with_residual(scene["right"], 1.5, 0.12)
+    said = []
+    est = Estimator(RIG, None, method="cog", filter=False, report=said.append)
+    for _ in range(12):
+        est.process(scene["left"], scene["right"])
+    assert not [m for m in said if "rows" in m]
+    for _ in range(20):
+        est.process(scene["left"], moved)  # the pool's median moves to the drifted rig's
+    assert len([m for m in said if "rows are" in m]) == 1

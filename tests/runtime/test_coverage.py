@@ -7,11 +7,13 @@ import pytest
 
 from stereohead import Estimator
 from stereohead.errors import UserError
+from stereohead.frontend.residual import CalibrationResidual
 from stereohead.frontend.stereo import StereoSettings, nearest_depth
 from stereohead.model.loading import load_model
 from stereohead.rig import StereoRig
 from stereohead.runtime.coverage import (
     FRAMES_WITHOUT_HEAD,
+    RESIDUAL_FRAMES,
     CoverageMonitor,
     CoverageWarning,
     TrainedCamera,
@@ -27,6 +29,19 @@ TRAINED = StereoRig.from_fov(320, 240, 58.0, 0.09)
 def _meta(rig: StereoRig, distance, scenario=("portrait",)) -> dict:
     entry = {"settings": {}, "rig": rig.to_dict(), "distance": list(distance), "scenario": list(scenario)}
     return {"training": {"data": [entry, dict(entry)]}}
+
+
+def test_monitor_says_once_when_the_rows_stay_apart_over_many_pairs():
+    said = []
+    monitor = CoverageMonitor(TrainedCamera(None, None), TRAINED, 1.2, 5.0, 32, report=said.append)
+    monitor.check_residual(None)
+    monitor.check_residual(CalibrationResidual(3.0, 0.0, 400, RESIDUAL_FRAMES - 1))  # too few pairs yet
+    monitor.check_residual(CalibrationResidual(0.4, 0.05, 900, 25))  # under a pixel at every corner
+    assert said == []
+    for _ in range(3):
+        monitor.check_residual(CalibrationResidual(-1.3, 0.1, 900, 25))
+    assert len(said) == 1
+    assert "-1.3 px apart" in said[0] and "over 25 pairs" in said[0] and "Calibrate again" in said[0]
 
 
 def test_trained_camera_reads_rig_and_band_and_joins_bands():
