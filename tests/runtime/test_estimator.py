@@ -150,6 +150,11 @@ def test_estimate_command_writes_one_row_per_frame_and_a_video(renders, model_di
 
     assert answers(untracked) == answers(plain)
     assert len(_read_csv(tracked)) == 12
+    # Renders of an ideal camera are rectified exactly: undoing no residual changes no answer.
+    unaligned = tmp_path / "unaligned.csv"
+    assert main(["estimate", str(renders), "--model", str(model_dir), "--out", str(unaligned), "--filter", "none",
+                 "--no-align-rows", "--quiet"]) == 0
+    assert answers(unaligned) == answers(plain)
     # Another head detector: each frame of its own (the net does not search windows), and following
     # the head with it is refused in one line.
     net = tmp_path / "net.csv"
