@@ -36,8 +36,12 @@ def main() -> None:
     cases = [(float(h), float(t)) for h in args.windows.split(",") for t in args.thresholds.split(",")]
     offsets = {c: [] for c in cases}
     pans = []
+    last = None
     for i in range(min(args.n, len(ds))):
         s = ds[i]
+        if s.sequence != last:  # a new sequence (each random pose is one): its own camera
+            front.reset()
+            last = s.sequence
         r = front.process(s.left, s.right)
         det = r.detection
         if not det.found or box_iou(det.box, s.head_box) < 0.5:

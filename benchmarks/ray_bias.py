@@ -63,7 +63,11 @@ def measure(path: str, model) -> dict:
     rig = ds.rig
     est = Estimator.load(model, rig, filter=False, distance=source_distance_band(ds), report=lambda message: None)
     rows = []
+    last = None
     for s in ds:
+        if s.sequence != last:  # a new sequence (each random pose is one): its own camera, as validation runs it
+            est.reset()
+            last = s.sequence
         r = est.process(s.left, s.right)
         if not r.found or box_iou(r.box, s.head_box) < 0.5:
             continue
