@@ -37,7 +37,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from stereohead.errors import UserError
-from stereohead.frontend.residual import residual_matrix  # the one map, measured and undone on the robot side
+
+# the one warp, drawn here and measured and undone on the robot side
+from stereohead.frontend.residual import residual_warp
 from stereohead.render.sensor import (
     LUMA,
     LUT_MAX,
@@ -313,17 +315,8 @@ def motion_blur(image: np.ndarray, length_px: float, angle_deg: float) -> np.nda
 
 def calibration_residual(image: np.ndarray, row_offset_px: float, rotation_deg: float,
                          frame_size: tuple[int, int], origin: tuple[int, int] = (0, 0)) -> np.ndarray:
-    """The second view as a real calibration leaves it: moved by :func:`residual_matrix`.
-
-    Bilinear interpolation, at OpenCV's 1/32-pixel steps: finer than any residual a calibration leaves.
-    """
-    import cv2
-
-    if row_offset_px == 0 and rotation_deg == 0:
-        return image
-    m = residual_matrix(row_offset_px, rotation_deg, frame_size, origin)
-    return cv2.warpAffine(image, m, (image.shape[1], image.shape[0]), flags=cv2.INTER_LINEAR,
-                          borderMode=cv2.BORDER_REPLICATE)
+    """The second view as a real calibration leaves it: moved by :func:`residual_matrix` (:func:`residual_warp`)."""
+    return residual_warp(image, row_offset_px, rotation_deg, frame_size, origin)
 
 
 def blur_scale(frame_size: tuple[int, int]) -> float:

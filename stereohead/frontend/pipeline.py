@@ -20,14 +20,7 @@ from stereohead.frontend.detect.base import HeadDetection
 from stereohead.frontend.fusion import PatternFusion
 from stereohead.frontend.pattern import DEFAULT_ANCHOR, check_anchor, check_kind, extract_pattern
 from stereohead.frontend.refine import refine_disparity
-from stereohead.frontend.residual import (
-    MIN_POINTS,
-    MIN_SHIFT_PX,
-    CalibrationResidual,
-    ResidualPool,
-    estimate_residual,
-    undo_residual,
-)
+from stereohead.frontend.residual import CalibrationResidual, ResidualPool, estimate_residual, undo_residual
 from stereohead.frontend.stereo import (
     DisparityMap,
     StereoSettings,
@@ -214,9 +207,8 @@ class FrontEnd:
         return estimate_residual(left, right, self.stereo.num_disparities, self.rig.orientation)
 
     def aligned(self, right: np.ndarray, residual: CalibrationResidual | None) -> np.ndarray:
-        """``right`` with ``residual`` undone, or as it is where that moves no pixel ``MIN_SHIFT_PX`` or more."""
-        if (residual is None or residual.points < MIN_POINTS
-                or residual.largest_shift_px((self.rig.width, self.rig.height)) < MIN_SHIFT_PX):
+        """``right`` with ``residual`` undone, or as it is where it is not worth undoing (``worth_undoing``)."""
+        if residual is None or not residual.worth_undoing((self.rig.width, self.rig.height)):
             return right
         return undo_residual(right, residual, self.rig.orientation)
 

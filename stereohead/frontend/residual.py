@@ -26,7 +26,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-__all__ = ["CalibrationResidual", "ResidualPool", "estimate_residual", "residual_matrix", "undo_residual"]
+from stereohead.frontend.stereo import _ORIENTATIONS, _to_gray
+
+__all__ = ["CalibrationResidual", "ResidualPool", "estimate_residual", "residual_matrix", "residual_warp",
+           "undo_residual"]
 
 # A fit on fewer inlier matches than this, or whose offset is less certain than this (its
 # standard error, pixels: dim, low-texture frames), measures nothing; a residual that moves no
@@ -73,6 +76,10 @@ class CalibrationResidual:
         w, h = frame_size
         a = math.radians(abs(self.rotation_deg))
         return abs(self.row_offset_px) + a * math.hypot(w / 2, h / 2)
+
+    def worth_undoing(self, frame_size: tuple[int, int]) -> bool:
+        """Measured on enough matches, and moving some pixel of the frame ``MIN_SHIFT_PX`` or more."""
+        return self.points >= MIN_POINTS and self.largest_shift_px(frame_size) >= MIN_SHIFT_PX
 
     def to_dict(self) -> dict:
         """The fields as a plain dict (JSON)."""
@@ -130,18 +137,14 @@ def residual_matrix(row_offset_px: float, rotation_deg: float, frame_size: tuple
     return np.hstack([rot, shift[:, None]])
 
 
-def _gray(image: np.ndarray) -> np.ndarray:
-    return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
-
-
 def _as_rows(image: np.ndarray, orientation: str) -> np.ndarray:
     """The image turned so that its epipolar lines are rows (as the matcher turns a vertical rig)."""
     return cv2.rotate(image, cv2.ROTATE_90_COUNTERCLOCKWISE) if orientation == "vertical" else image
 
 
 def _check_orientation(orientation: str) -> None:
-    if orientation not in ("horizontal", "vertical"):
-        raise ValueError(f"orientation must be 'horizontal' or 'vertical', not {orientation!r}")
+    if orientation not in _ORIENTATIONS:
+        raise ValueError(f"orientation must be one of {_ORIENTATIONS}, not {orientation!r}")
 
 
 def estimate_residual(left: np.ndarray, right: np.ndarray, max_disparity: int,
@@ -169,7 +172,7 @@ def estimate_residual(left: np.ndarray, right: np.ndarray, max_disparity: int,
     if np.shape(left) != np.shape(right):
         raise ValueError(f"left {np.shape(left)} and right {np.shape(right)} images differ in shape")
     _check_orientation(orientation)
-    first, second = (_as_rows(_gray(np.asarray(v)), orientation) for v in (left, right))
+    first, second = (_as_rows(_to_gray(np.asarray(v)), orientation) for v in (left, right))
     corners = cv2.goodFeaturesToTrack(first, maxCorners=max_points, qualityLevel=0.01, minDistance=10, blockSize=5)
     if corners is None or len(corners) < MIN_POINTS:
         return CalibrationResidual()
@@ -207,15 +210,28 @@ def estimate_residual(left: np.ndarray, right: np.ndarray, max_disparity: int,
     return CalibrationResidual(offset, math.degrees(math.atan(slope)), int(inliers.sum()), 1)
 
 
+def residual_warp(image: np.ndarray, row_offset_px: float, rotation_deg: float, frame_size: tuple[int, int],
+                  origin: tuple[int, int] = (0, 0), undo: bool = False) -> np.ndarray:
+    """``image`` moved by the residual (:func:`residual_matrix`), or with it taken back out (``undo``).
+
+    Moved is the second view as a calibration leaves it; the image itself is returned where the
+    residual is none. Bilinear, at OpenCV's 1/32-pixel steps (finer than any residual a calibration leaves); the border
+    repeats the edge pixels.
+    """
+    if row_offset_px == 0 and rotation_deg == 0:
+        return image
+    m = residual_matrix(row_offset_px, rotation_deg, frame_size, origin)
+    # Undoing takes dst(p) = src(M p): the ideal view's point p is where the residual moved it to.
+    flags = cv2.INTER_LINEAR | (cv2.WARP_INVERSE_MAP if undo else 0)
+    return cv2.warpAffine(image, m, (image.shape[1], image.shape[0]), flags=flags, borderMode=cv2.BORDER_REPLICATE)
+
+
 def undo_residual(right: np.ndarray, residual: CalibrationResidual, orientation: str = "horizontal") -> np.ndarray:
-    """The second view with ``residual`` taken out (bilinear); the image itself where there is none to undo."""
+    """The second view with ``residual`` taken out (:func:`residual_warp`); the image itself where there is none."""
     _check_orientation(orientation)
     if residual.row_offset_px == 0 and residual.rotation_deg == 0:
         return right
     turned = _as_rows(np.asarray(right), orientation)
     h, w = turned.shape[:2]
-    m = residual_matrix(residual.row_offset_px, residual.rotation_deg, (w, h))
-    # dst(p) = src(M p): the ideal view's point p is where the residual moved it to.
-    out = cv2.warpAffine(turned, m, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                         borderMode=cv2.BORDER_REPLICATE)
+    out = residual_warp(turned, residual.row_offset_px, residual.rotation_deg, (w, h), undo=True)
     return cv2.rotate(out, cv2.ROTATE_90_CLOCKWISE) if orientation == "vertical" else out

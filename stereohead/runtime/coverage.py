@@ -197,7 +197,7 @@ class CoverageMonitor:
         ``residual``: the front end's pooled
         :class:`~stereohead.frontend.residual.CalibrationResidual` (None without ``align_rows``).
         """
-        if residual is None or residual.frames < RESIDUAL_FRAMES:
+        if residual is None or residual.frames < RESIDUAL_FRAMES or "residual" in self.said:
             return
         shift = residual.largest_shift_px((self.rig.width, self.rig.height))
         if shift >= RESIDUAL_WARN_PX:

@@ -11,17 +11,15 @@ from stereohead.frontend.residual import (
     CalibrationResidual,
     ResidualPool,
     estimate_residual,
-    residual_matrix,
+    residual_warp,
     undo_residual,
 )
 from tests.frontend.conftest import RIG
 
 
 def _with_residual(right: np.ndarray, offset: float, rotation: float) -> np.ndarray:
-    """The second view as a calibration with this residual leaves it (the renderer's map)."""
-    h, w = right.shape[:2]
-    return cv2.warpAffine(right, residual_matrix(offset, rotation, (w, h)), (w, h), flags=cv2.INTER_LINEAR,
-                          borderMode=cv2.BORDER_REPLICATE)
+    """The second view as a calibration with this residual leaves it (the renderer's warp)."""
+    return residual_warp(right, offset, rotation, (right.shape[1], right.shape[0]))
 
 
 @pytest.mark.parametrize("offset, rotation", [(1.3, 0.15), (-0.6, -0.1), (2.0, 0.0)])

@@ -7,6 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
+from stereohead.frontend.residual import residual_matrix
 from stereohead.render.camera_effects import (
     CameraEffects,
     CameraModel,
@@ -18,7 +19,6 @@ from stereohead.render.camera_effects import (
     jpeg,
     motion_kernel,
     reference_table,
-    residual_matrix,
     response_lut,
     sample_effects,
     vignette,
