@@ -4,7 +4,8 @@ Patterns: :mod:`~stereohead.eval.evaluate` (a model on pattern datasets) and
 :mod:`~stereohead.eval.lighting` (changed lighting). The full estimator:
 :mod:`~stereohead.eval.frames` (on rendered datasets), :mod:`~stereohead.eval.gate`
 (the validation gate and ``validation.json``) over :mod:`~stereohead.eval.suite`
-(the default suite). Experiments: :mod:`~stereohead.eval.sweep` (lighting sweeps, their
+(the default suite); :mod:`~stereohead.eval.ray_share` (how much of the ray's angle a model
+reports into its pose). Experiments: :mod:`~stereohead.eval.sweep` (lighting sweeps, their
 rows :mod:`~stereohead.eval.sweep_results` and plots :mod:`~stereohead.eval.sweep_plots`)
 and :mod:`~stereohead.eval.protocol` (the paper's protocols) over
 :mod:`~stereohead.eval.store` (a content-keyed store); :mod:`~stereohead.eval.paper`

@@ -22,6 +22,7 @@ from typing import Sequence
 import numpy as np
 from tqdm.auto import tqdm
 
+from stereohead.frontend.aim import box_ray_angles
 from stereohead.frontend.detect.base import box_iou
 from stereohead.pose import ANGLES
 from stereohead.scenes.poses import SEQUENCE_SAMPLERS
@@ -55,6 +56,7 @@ class FrameRecords:
     found: np.ndarray                 # (N,) bool: a head was detected
     predicted: np.ndarray             # (N,) bool: the filter bridged a dropout
     iou: np.ndarray                   # (N,) IoU of the detection with the true head box (0 if none)
+    ray: np.ndarray                   # (N, 2) azimuth, elevation of the detected box's centre, deg (NaN if none)
     ms: np.ndarray                    # (N,) milliseconds per frame
     timings: dict                     # stage -> (N,) milliseconds
     labels: dict                      # group -> (N,) labels
@@ -91,7 +93,7 @@ def run_estimator_on(estimator_for, datasets: Sequence, progress: bool = True) -
     progress : bool
         tqdm bar over all frames.
     """
-    cols: dict[str, list] = {k: [] for k in ("truth", "estimate", "raw", "found", "predicted", "iou", "ms",
+    cols: dict[str, list] = {k: [] for k in ("truth", "estimate", "raw", "found", "predicted", "iou", "ray", "ms",
                                               "sequence", "is_sequence")}
     timings: dict[str, list] = {}
     labels: dict[str, list] = {g: [] for g in GROUPS}
@@ -118,6 +120,7 @@ def run_estimator_on(estimator_for, datasets: Sequence, progress: bool = True) -
             cols["found"].append(r.found)
             cols["predicted"].append(r.predicted)
             cols["iou"].append(box_iou(r.box, s.head_box) if r.found and s.head_box[0] >= 0 else 0.0)
+            cols["ray"].append(box_ray_angles(ds.rig, r.box) if r.found else (math.nan, math.nan))
             cols["ms"].append(r.ms)
             cols["sequence"].append(s.sequence)
             cols["is_sequence"].append(rendered_sequences)
@@ -137,6 +140,7 @@ def run_estimator_on(estimator_for, datasets: Sequence, progress: bool = True) -
     return FrameRecords(
         truth=as3("truth"), estimate=as3("estimate"), raw=as3("raw"), found=np.array(cols["found"], bool),
         predicted=np.array(cols["predicted"], bool), iou=np.array(cols["iou"], np.float64),
+        ray=np.array(cols["ray"], np.float64).reshape(n, 2),
         ms=np.array(cols["ms"], np.float64), timings={k: np.array(v) for k, v in timings.items()},
         labels={g: np.array(v) for g, v in labels.items()}, sequence=np.array(cols["sequence"]),
         is_sequence=np.array(cols["is_sequence"], bool), datasets=names)

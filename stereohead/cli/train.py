@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -267,6 +268,47 @@ def _cmd_evaluate(args) -> int:
     return 0
 
 
+def _add_ray_share(sub) -> None:
+    p = sub.add_parser("ray-share", help="fit how much of the head's angle off the axis a model reports into pan "
+                                         "and tilt",
+                       description="Run the full estimator (defaults, no filter, the model's nets alone) over "
+                                   "rendered datasets that spread heads across the image (robot scenes of people "
+                                   "the model did not train on), fit pan_est = a pan + b azimuth + c and the same "
+                                   "for tilt on elevation, and print the fits; with --out, write the model with "
+                                   "the shares b recorded, which the estimator then takes off.")
+    p.add_argument("model_dir", help="model folder")
+    p.add_argument("--data", nargs="+", required=True, metavar="RENDERS", help="rendered dataset folder(s), "
+                   "full frames")
+    p.add_argument("--out", default=None, metavar="MODEL_DIR", help="write the model with the shares recorded here "
+                   "(new or empty)")
+    p.add_argument("--overwrite", action="store_true", help="replace the model already in --out")
+    p.add_argument("--json", default=None, metavar="FILE", help="write the fits as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_ray_share)
+
+
+def _cmd_ray_share(args) -> int:
+
+    from stereohead.data.renders import open_dataset
+    from stereohead.eval.ray_share import measure_ray_share
+    from stereohead.model.loading import load_model
+    from stereohead.train.io import check_model_dir, save_model
+
+    if args.out is not None:
+        check_model_dir(args.out, args.overwrite)
+    model = load_model(args.model_dir)
+    fit = measure_ray_share(model, [open_dataset(d) for d in args.data], progress=not args.quiet)
+    for name, f, angle in (("pan", fit.pan, "azimuth"), ("tilt", fit.tilt, "elevation")):
+        print(f"{name}_est = {f.a:.3f} {name} {f.b:+.3f} (+-{f.b_error:.3f}) {angle} {f.c:+.2f} over {f.n} heads "
+              f"(rms {f.rms:.1f} deg; {angle} spread {f.spread:.1f} deg)")
+    if args.json:
+        Path(args.json).write_text(json.dumps(fit.to_dict(), indent=1) + "\n")
+    if args.out is not None:
+        out = save_model(model.with_inference(ray_share=fit.shares), args.out, overwrite=args.overwrite)
+        print(f"{out}: ray share pan {fit.pan.b:+.3f}, tilt {fit.tilt.b:+.3f} recorded")
+    return 0
+
+
 def _beside_model(model_dir: Path, name: str, shipped_name: str) -> Path:
     """Where a command writes without ``--out``: ``MODEL_DIR/name``, never inside the installed package.
 
@@ -331,9 +373,10 @@ def _cmd_train_detector(args) -> int:
 
 
 def add_commands(sub) -> None:
-    """``train``, ``export``, ``ensemble``, ``evaluate`` and ``train-detector`` on the subparsers ``sub``."""
+    """The model commands (train, export, ensemble, evaluate, ray-share, train-detector) on ``sub``."""
     _add_train(sub)
     _add_export(sub)
     _add_ensemble(sub)
     _add_evaluate(sub)
+    _add_ray_share(sub)
     _add_train_detector(sub)

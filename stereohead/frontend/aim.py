@@ -20,6 +20,7 @@ what every model before this one was trained on.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,7 +28,8 @@ import numpy as np
 from stereohead.pose import matrix_to_pose, pose_to_matrix
 from stereohead.rig import StereoRig
 
-__all__ = ["AIMS", "DEFAULT_AIM", "Aim", "check_aim", "layout_aim", "aim_rotation", "aimed_pose", "camera_pose"]
+__all__ = ["AIMS", "DEFAULT_AIM", "Aim", "check_aim", "layout_aim", "aim_rotation", "aimed_pose", "camera_pose",
+           "ray_angles", "box_ray_angles", "remove_ray_share"]
 
 #: Frames a pattern and its pose can be taken in: ``camera`` (the camera's own axes) or ``head``
 #: (a virtual camera aimed at the head's box centre).
@@ -45,6 +47,41 @@ def check_aim(aim: str) -> str:
 def layout_aim(layout: dict | None) -> str:
     """The aim of a recorded pattern layout: the camera's frame where it names none (all layouts before the choice)."""
     return (layout or {}).get("aim", DEFAULT_AIM)
+
+
+def ray_angles(rig: StereoRig, point) -> tuple[float, float]:
+    """Azimuth and elevation (degrees) of the ray through pixel ``point = (u, v)`` (OpenCV pixel centres).
+
+    The angles a pan-tilt head turns a camera by to look along the ray: azimuth right of the
+    optical axis about the camera's vertical, then elevation above the camera's x-z plane.
+    :func:`aim_rotation` turns by the same two angles.
+    """
+    u, v = (float(c) for c in point)
+    x, y = (u - rig.cx) / rig.fx, (v - rig.cy) / rig.fy
+    return math.degrees(math.atan(x)), math.degrees(math.atan2(-y, math.hypot(1.0, x)))
+
+
+def box_ray_angles(rig: StereoRig, box) -> tuple[float, float]:
+    """:func:`ray_angles` of the centre of ``box = (x0, y0, x1, y1)`` (exclusive ends, pixel edges)."""
+    x0, y0, x1, y1 = (float(v) for v in box)
+    # a box's edges are pixel edges: pixel i spans [i, i + 1) and has its centre at i in OpenCV's terms
+    return ray_angles(rig, (0.5 * (x0 + x1) - 0.5, 0.5 * (y0 + y1) - 0.5))
+
+
+def remove_ray_share(pose, angles: tuple[float, float], share: tuple[float, float]) -> np.ndarray:
+    """``pose`` (pan, tilt, roll, degrees) less ``share`` of the ray's ``angles`` (azimuth, elevation).
+
+    A net trained on crops as the camera sees them reports part of the head's angle off the
+    optical axis into its pose: a crop shows the head along the ray through it, and a head
+    facing the camera from the side looks frontal. Fitted over heads across the image, the
+    estimated pan is about ``pan + share_pan * azimuth`` and the tilt ``tilt + share_tilt *
+    elevation`` (the model's recorded :attr:`~stereohead.model.loading.PoseModel.ray_share`);
+    this takes that part off again. Roll is left as it is.
+    """
+    out = np.array(pose, np.float64, copy=True)
+    out[0] -= share[0] * angles[0]
+    out[1] -= share[1] * angles[1]
+    return out
 
 
 def aim_rotation(rig: StereoRig, point) -> np.ndarray:

@@ -7,7 +7,8 @@ A model folder (written by :func:`stereohead.train.io.save_model`, read by
       model.json           # format, version, inputs (kind, channels, 32x24, layout),
                            # outputs (angle ranges: the normalisation), network (sizes,
                            # per-angle or joint), inference (mirror_average, shift_average,
-                           # and where validated beyond the training band, distance),
+                           # ray_share where fitted, and where validated beyond the
+                           # training band, distance),
                            # weights (file, SHA-256, tensor shapes), training (config, seed,
                            # data sources with manifest SHA-256, identities, split, validation
                            # figures, history), versions
@@ -26,7 +27,8 @@ from pathlib import Path
 
 from stereohead.errors import InputNotFoundError, UserError
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "NETWORKS", "CNN_WIDTHS", "MAX_SHIFT", "check_shift", "ModelFormatError",
+__all__ = ["FORMAT", "FORMAT_VERSION", "NETWORKS", "CNN_WIDTHS", "MAX_SHIFT", "check_shift", "MAX_RAY_SHARE",
+           "check_ray_share", "ModelFormatError",
            "read_json", "METADATA_NAME", "WEIGHTS_NAME", "CURVE_NAME", "VALIDATION_NAME", "read_metadata"]
 
 FORMAT = "stereohead-pose-model"
@@ -52,6 +54,24 @@ def check_shift(value, name: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_SHIFT:
         raise UserError(f"{name} must be a whole number of pattern pixels in [0, {MAX_SHIFT}], got {value!r}")
     return value
+
+
+#: The largest share of a ray's angle a model may record: a net that reports the pose against
+#: the ray has a share of 1.
+MAX_RAY_SHARE = 1.0
+
+
+def check_ray_share(value) -> tuple[float, float]:
+    """``{"pan": b, "tilt": b}`` (either may be left out: 0) as ``(pan, tilt)``; UserError otherwise."""
+    if not isinstance(value, dict) or set(value) - {"pan", "tilt"}:
+        raise UserError(f"ray_share must be an object with pan and tilt shares, got {value!r}")
+    shares = []
+    for name in ("pan", "tilt"):
+        v = value.get(name, 0.0)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not -MAX_RAY_SHARE <= v <= MAX_RAY_SHARE:
+            raise UserError(f"ray_share {name} must be a number within +-{MAX_RAY_SHARE}, got {v!r}")
+        shares.append(float(v))
+    return shares[0], shares[1]
 
 
 def read_json(path: Path, error: type[Exception], advice: str):

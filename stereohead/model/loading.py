@@ -23,7 +23,15 @@ from stereohead.data.files import sha256_file
 from stereohead.distance import check_distance
 from stereohead.errors import InputNotFoundError
 from stereohead.frontend.pattern import PATTERN_HEIGHT, PATTERN_WIDTH, check_kind
-from stereohead.model.folder import MAX_SHIFT, METADATA_NAME, ModelFormatError, check_shift, read_metadata
+from stereohead.model.folder import (
+    MAX_RAY_SHARE,
+    MAX_SHIFT,
+    METADATA_NAME,
+    ModelFormatError,
+    check_ray_share,
+    check_shift,
+    read_metadata,
+)
 from stereohead.model.networks import (
     PoseCNN,
     StackedMLP,
@@ -74,6 +82,12 @@ class PoseModel:
         Predictions average each pattern moved by up to this many pattern pixels.
         Both are ``model.json``'s ``inference`` section, set by the TrainConfig
         fields of the same names.
+    ray_share : (float, float)
+        The shares of the head's azimuth and elevation that the nets report into pan and
+        tilt (``inference.ray_share``, fitted on validation renders by ``stereohead
+        ray-share``; (0, 0) where none is recorded). The estimator takes them off
+        (:func:`~stereohead.frontend.aim.remove_ray_share`); :meth:`predict` gives the
+        nets' own answer.
     inputs : str
         The input kind: "gray", "depth" or "depth+gray".
     channels : tuple of str
@@ -89,6 +103,7 @@ class PoseModel:
         inference = metadata.get("inference", {})
         self.mirror_average = bool(inference.get("mirror_average", False))
         self.shift_average = int(inference.get("shift_average", 0))
+        self.ray_share = check_ray_share(inference.get("ray_share", {}))
         inference_net = copy.deepcopy(net)
         if self.mirror_average or self.shift_average:
             inference_net = TestTimeAverage(inference_net, self.mirror_average, self.shift_average)
@@ -104,17 +119,21 @@ class PoseModel:
         shape = network_shape(self.net)
         averaged = (["mirror"] if self.mirror_average else []) + ([f"shifts +-{self.shift_average}"]
                                                                    if self.shift_average else [])
+        share = (f", ray share {self.ray_share[0]:+.2f} / {self.ray_share[1]:+.2f}" if any(self.ray_share)
+                 else "")
         return (f"PoseModel(inputs={self.inputs!r}, {shape}"
-                f"{', averaged over ' + ' and '.join(averaged) if averaged else ''})")
+                f"{', averaged over ' + ' and '.join(averaged) if averaged else ''}{share})")
 
     def with_inference(self, mirror_average: bool | None = None, shift_average: int | None = None,
-                       distance: tuple[float, float] | None = None) -> "PoseModel":
+                       distance: tuple[float, float] | None = None,
+                       ray_share: tuple[float, float] | None = None) -> "PoseModel":
         """The same trained nets run another way (None: keep the model's).
 
-        Test-time averaging, and ``distance``: the camera-to-head band (m) the estimator
+        Test-time averaging; ``distance``: the camera-to-head band (m) the estimator
         searches when given none, recorded where the model was validated beyond its
-        training renders' band (:attr:`TrainedCamera.band <stereohead.runtime.coverage.TrainedCamera.band>`).
-        Neither touches the weights, so both can be tried on (and saved with
+        training renders' band (:attr:`TrainedCamera.band <stereohead.runtime.coverage.TrainedCamera.band>`);
+        ``ray_share``: (pan, tilt) shares of the ray's angles the estimator takes off
+        (:attr:`ray_share`). None touches the weights, so each can be tried on (and saved with
         :func:`~stereohead.train.io.save_model` for) a trained model.
         """
         inference = {**self.metadata.get("inference", {}),
@@ -123,6 +142,9 @@ class PoseModel:
                      else check_shift(shift_average, "shift_average")}
         if distance is not None:
             inference["distance"] = list(check_distance(distance))
+        if ray_share is not None:
+            pan, tilt = check_ray_share({"pan": ray_share[0], "tilt": ray_share[1]})
+            inference["ray_share"] = {"pan": pan, "tilt": tilt}
         return PoseModel(self.net, {**self.metadata, "inference": inference})
 
     def predict(self, patterns: np.ndarray, batch_size: int = 8192) -> np.ndarray:
@@ -281,9 +303,11 @@ def load_model(model_dir: str | os.PathLike) -> PoseModel:
         if not isinstance(inference, dict) or not isinstance(inference.get("mirror_average", False), bool):
             raise ValueError("mirror_average must be true or false")
         check_shift(inference.get("shift_average", 0), "shift_average")
+        check_ray_share(inference.get("ray_share", {}))
     except ValueError as exc:
         raise ModelFormatError(f"{folder / METADATA_NAME}: the inference section must be an object with a "
-                               f"true/false mirror_average and a shift_average of 0 to {MAX_SHIFT}, got "
+                               f"true/false mirror_average, a shift_average of 0 to {MAX_SHIFT} and ray_share "
+                               f"shares within +-{MAX_RAY_SHARE}, got "
                                f"{inference!r} ({exc})") from None
     try:
         net = network_from_metadata(metadata)

@@ -31,7 +31,7 @@ import numpy as np
 
 from stereohead.data.files import MANIFEST_NAME
 from stereohead.errors import InputNotFoundError, UserError
-from stereohead.frontend.aim import DEFAULT_AIM, camera_pose, layout_aim
+from stereohead.frontend.aim import DEFAULT_AIM, box_ray_angles, camera_pose, layout_aim, remove_ray_share
 from stereohead.frontend.cog import COG_CONFIDENCE, cog_yaw
 from stereohead.frontend.detect import DEFAULT_DETECTOR
 from stereohead.frontend.pattern import DEFAULT_ANCHOR
@@ -76,7 +76,8 @@ class EstimateResult:
         ``cog`` gives pan only).
     raw : (3,) float64
         This frame's own angles before the filter, in the camera's frame like the filtered
-        ones (a model aimed at the head has had its answer turned back); NaN when no head was found.
+        ones (a model aimed at the head has had its answer turned back, a recorded ray share taken off);
+        NaN when no head was found.
     box : (4,) int or None
         Head box ``x0, y0, x1, y1`` (exclusive ends) in the left image.
     depth : float
@@ -371,6 +372,8 @@ class Estimator:
                 raw = self._predict(front.pattern[None])[0].astype(np.float64)
                 if front.aim is not None:  # the pose against the camera aimed at the head, in the camera's frame
                     raw = camera_pose(raw, front.aim)
+                if any(self.model.ray_share):  # the part of the head's angle off the axis the nets report into it
+                    raw = remove_ray_share(raw, box_ray_angles(self.rig, det.box), self.model.ray_share)
             else:
                 feature = morphological_feature(front.dmap, COG_CONFIDENCE)
                 raw[0] = cog_yaw(feature, det.box, head_mask=det.mask)

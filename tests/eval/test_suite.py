@@ -127,7 +127,8 @@ def _records(per_set: dict) -> FrameRecords:
     labels = {g: names if g == "dataset" else np.array(["x"] * n) for g in GROUPS}
     return FrameRecords(truth=np.zeros((n, 3)), estimate=estimate, raw=estimate.copy(),
                         found=np.concatenate([v[1] for v in per_set.values()]), predicted=np.zeros(n, bool),
-                        iou=np.concatenate([v[2] for v in per_set.values()]), ms=np.full(n, 10.0),
+                        iou=np.concatenate([v[2] for v in per_set.values()]), ray=np.zeros((n, 2)),
+                        ms=np.full(n, 10.0),
                         timings={"network": np.full(n, 10.0)}, labels=labels, sequence=np.arange(n),
                         is_sequence=np.concatenate([[v[3]] * len(v[0]) for v in per_set.values()]),
                         datasets=list(per_set))

@@ -5,7 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stereohead.frontend.aim import Aim, aim_rotation, aimed_pose, camera_pose, check_aim
+from stereohead.frontend.aim import (
+    Aim,
+    aim_rotation,
+    aimed_pose,
+    box_ray_angles,
+    camera_pose,
+    check_aim,
+    ray_angles,
+    remove_ray_share,
+)
 from stereohead.frontend.pattern import extract_pattern
 from stereohead.pose import matrix_to_pose, pose_to_matrix
 from stereohead.rig import StereoRig
@@ -134,3 +143,21 @@ def test_a_window_of_the_frame_aims_as_the_frame_does():
     np.testing.assert_allclose(Aim.at_box(crop, box - offset).rotation, Aim.at_box(RIG, box).rotation, atol=1e-12)
     np.testing.assert_allclose(Aim.at_box(crop, box - offset).box(box - offset), Aim.at_box(RIG, box).box(box),
                                atol=1e-9)
+
+
+@pytest.mark.parametrize("point", [(319.5, 239.5), (600.0, 239.5), (319.5, 20.0), (40.0, 450.0), (500.0, 100.0)])
+def test_ray_angles_are_the_turns_of_the_aimed_camera(point):
+    azimuth, elevation = ray_angles(RIG, point)
+    ray = aim_rotation(RIG, point)[:, 2]
+    assert azimuth == pytest.approx(np.degrees(np.arctan2(ray[0], ray[2])), abs=1e-9)
+    assert elevation == pytest.approx(-np.degrees(np.arcsin(ray[1])), abs=1e-9)  # above: image y points down
+    assert np.sign(azimuth) == np.sign(point[0] - RIG.cx) and np.sign(elevation) == np.sign(RIG.cy - point[1])
+
+
+def test_a_box_ray_is_its_centre_pixels_and_a_ray_share_comes_off_pan_and_tilt_only():
+    box = (300, 200, 340, 280)  # edges: pixels 300-339 and 200-279, centre pixel (319.5, 239.5)
+    assert box_ray_angles(RIG, box) == pytest.approx((0.0, 0.0), abs=1e-12)
+    at_45 = (RIG.cx + RIG.fx, RIG.cy)
+    assert ray_angles(RIG, at_45) == pytest.approx((45.0, 0.0))
+    out = remove_ray_share([10.0, -5.0, 3.0], (20.0, -8.0), (0.5, 0.25))
+    np.testing.assert_allclose(out, [0.0, -3.0, 3.0])

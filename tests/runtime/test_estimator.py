@@ -258,7 +258,7 @@ def test_summary_counts_frames_without_an_answer_as_failures():
     estimate = np.array([[5.0, 1, 0], [15.0, -1, 0], [np.nan] * 3, [-30.0, 2, 0]])
     rec = FrameRecords(truth=truth, estimate=estimate, raw=estimate.copy(),
                        found=np.array([True, True, False, True]), predicted=np.zeros(4, bool),
-                       iou=np.array([0.8, 0.7, 0.0, 0.2]), ms=np.full(4, 10.0),
+                       iou=np.array([0.8, 0.7, 0.0, 0.2]), ray=np.zeros((4, 2)), ms=np.full(4, 10.0),
                        timings={"disparity": np.full(4, 6.0), "network": np.full(4, 4.0)},
                        labels={g: np.array(["a", "a", "b", "b"]) for g in GROUPS},
                        sequence=np.array([0, 0, 0, 0]), is_sequence=np.ones(4, bool), datasets=["a", "b"])
@@ -420,3 +420,40 @@ def test_the_estimator_follows_the_head_in_frame_sequences_and_not_frame_by_fram
     assert Estimator(rig, method="cog", detector="skin").frontend.track is None  # it cannot search a window
     with pytest.raises(ValueError, match="cannot search a window"):
         Estimator(rig, method="cog", detector="skin", track=True)
+
+
+def test_a_recorded_ray_share_comes_off_the_nets_answer_by_the_boxs_angles(renders, model_dir):
+    from stereohead.frontend.aim import box_ray_angles
+
+    ds = open_dataset(renders)
+    model = load_model(model_dir)
+    shared = model.with_inference(ray_share=(0.5, -0.25))
+    assert shared.ray_share == (0.5, -0.25) and model.ray_share == (0.0, 0.0)
+    plain, corrected = (Estimator(ds, m, filter=False, backend="torch") for m in (model, shared))
+    compared = 0
+    for i in range(len(ds)):
+        s = ds[i]
+        a, b = plain.process(s.left, s.right), corrected.process(s.left, s.right)
+        assert a.found == b.found
+        if a.found:
+            azimuth, elevation = box_ray_angles(ds.rig, a.box)
+            np.testing.assert_allclose(b.raw, a.raw - [0.5 * azimuth, -0.25 * elevation, 0.0], atol=1e-9)
+            compared += 1
+    assert compared >= 6
+
+
+def test_a_ray_share_is_saved_with_the_model_and_a_bad_one_refused(model_dir, tmp_path):
+    from stereohead.model.folder import ModelFormatError
+    from stereohead.train.io import save_model
+
+    out = save_model(load_model(model_dir).with_inference(ray_share=(0.42, 0.2)), tmp_path / "m")
+    assert load_model(out).ray_share == (0.42, 0.2)
+    assert "ray share +0.42 / +0.20" in repr(load_model(out))
+    meta = json.loads((out / "model.json").read_text())
+    for bad in ({"pan": 1.5}, {"pan": "0.4"}, {"yaw": 0.1}, [0.4, 0.2]):
+        meta["inference"]["ray_share"] = bad
+        (out / "model.json").write_text(json.dumps(meta))
+        with pytest.raises(ModelFormatError, match="ray_share"):
+            load_model(out)
+    with pytest.raises(ValueError, match="ray_share pan"):
+        load_model(model_dir).with_inference(ray_share=(float("nan"), 0.0))
