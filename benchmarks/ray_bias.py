@@ -30,11 +30,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from dataclasses import fields
 
 import numpy as np
 
 from stereohead import Estimator, open_dataset
-from stereohead.eval.frames import IOU_FOUND, run_estimator_on
+from stereohead.eval.frames import IOU_FOUND, FrameRecords, run_estimator_on
 from stereohead.eval.ray_share import fit_ray_share
 from stereohead.model.loading import load_model
 from stereohead.patterns.build import source_distance_band
@@ -75,13 +76,16 @@ def summarise(records) -> dict:
             "pan_slopes": band_slopes(raw[:, 0], true[:, 0])}
 
 
-def concatenate(parts: list):
-    """One record set of several datasets' (the fields the summary reads)."""
-    from dataclasses import replace
+def concatenate(parts: list) -> FrameRecords:
+    """The frame records of several datasets as one (arrays joined, dicts of arrays joined per key)."""
+    def join(values):
+        if isinstance(values[0], np.ndarray):
+            return np.concatenate(values)
+        if isinstance(values[0], dict):
+            return {k: join([v[k] for v in values]) for k in values[0]}
+        return [x for v in values for x in v]
 
-    first = parts[0]
-    return replace(first, **{k: np.concatenate([getattr(p, k) for p in parts])
-                             for k in ("truth", "raw", "found", "iou", "ray")})
+    return FrameRecords(**{f.name: join([getattr(p, f.name) for p in parts]) for f in fields(FrameRecords)})
 
 
 def main(argv=None) -> int:

@@ -61,11 +61,16 @@ def ray_angles(rig: StereoRig, point) -> tuple[float, float]:
     return math.degrees(math.atan(x)), math.degrees(math.atan2(-y, math.hypot(1.0, x)))
 
 
-def box_ray_angles(rig: StereoRig, box) -> tuple[float, float]:
-    """:func:`ray_angles` of the centre of ``box = (x0, y0, x1, y1)`` (exclusive ends, pixel edges)."""
+def _box_centre_pixel(box) -> tuple[float, float]:
+    """The centre of ``box = (x0, y0, x1, y1)`` (exclusive ends, pixel edges) in OpenCV pixel-centre terms."""
     x0, y0, x1, y1 = (float(v) for v in box)
     # a box's edges are pixel edges: pixel i spans [i, i + 1) and has its centre at i in OpenCV's terms
-    return ray_angles(rig, (0.5 * (x0 + x1) - 0.5, 0.5 * (y0 + y1) - 0.5))
+    return 0.5 * (x0 + x1) - 0.5, 0.5 * (y0 + y1) - 0.5
+
+
+def box_ray_angles(rig: StereoRig, box) -> tuple[float, float]:
+    """:func:`ray_angles` of the centre of ``box = (x0, y0, x1, y1)`` (exclusive ends, pixel edges)."""
+    return ray_angles(rig, _box_centre_pixel(box))
 
 
 def remove_ray_share(pose, angles: tuple[float, float], share: tuple[float, float]) -> np.ndarray:
@@ -90,11 +95,8 @@ def aim_rotation(rig: StereoRig, point) -> np.ndarray:
     Returns the (3, 3) matrix taking aimed-camera vectors to camera vectors: its third
     column is the unit ray through ``point``, its first lies in the camera's x-z plane.
     """
-    u, v = (float(c) for c in point)
-    ray = np.array([(u - rig.cx) / rig.fx, (v - rig.cy) / rig.fy, 1.0])
-    ray /= np.linalg.norm(ray)
-    azimuth = np.arctan2(ray[0], ray[2])  # right of the optical axis
-    down = np.arcsin(np.clip(ray[1], -1.0, 1.0))  # below the camera's x-z plane (image y points down)
+    azimuth, elevation = (math.radians(a) for a in ray_angles(rig, point))
+    down = -elevation  # the turn about the aimed camera's x axis, whose y points down
     ca, sa, cd, sd = np.cos(azimuth), np.sin(azimuth), np.cos(down), np.sin(down)
     turn_y = np.array([[ca, 0.0, sa], [0.0, 1.0, 0.0], [-sa, 0.0, ca]])
     turn_x = np.array([[1.0, 0.0, 0.0], [0.0, cd, sd], [0.0, -sd, cd]])
@@ -135,9 +137,7 @@ class Aim:
     @classmethod
     def at_box(cls, rig: StereoRig, box) -> "Aim":
         """The camera aimed at the centre of ``box = (x0, y0, x1, y1)`` (exclusive ends, pixel edges)."""
-        x0, y0, x1, y1 = (float(v) for v in box)
-        # a box's edges are pixel edges: pixel i spans [i, i + 1) and has its centre at i in OpenCV's terms
-        return cls(rig, aim_rotation(rig, (0.5 * (x0 + x1) - 0.5, 0.5 * (y0 + y1) - 0.5)))
+        return cls(rig, aim_rotation(rig, _box_centre_pixel(box)))
 
     def to_image(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Image pixel coordinates (OpenCV centres) of aimed-camera pixel coordinates ``x, y``."""
